@@ -1,0 +1,102 @@
+"""The ``leo`` command line: thin wrappers that parse arguments, call the library and print.
+
+Each subcommand lives in one ``_cmd_*`` function below and imports what it needs lazily, so
+``leo --help`` stays fast. Add a subcommand by writing its ``_cmd_`` function and one
+``_add_*`` block in :func:`build_parser`.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def _print_json(obj) -> None:
+    print(json.dumps(obj, indent=2, sort_keys=True))
+
+
+# --------------------------------------------------------------------------- block world
+def _cmd_demo(args) -> int:
+    from leo_tutorial.demo import run_demo
+
+    result = run_demo(task=args.task, episodes=args.episodes, out=args.out, seed=args.seed)
+    _print_json(result)
+    return 0
+
+
+def _cmd_expert(args) -> int:
+    from leo_tutorial import planner
+
+    if args.verify:
+        _print_json(planner.verify(args.task, episodes=args.episodes, seed=args.seed))
+        return 0
+    if args.out is None:
+        raise SystemExit("leo expert: --out FILE is required unless --verify is given")
+    info = planner.write_dataset(
+        args.task, episodes=args.episodes, out=args.out, seed=args.seed,
+        samples_per_class=args.samples_per_class,
+    )
+    _print_json(info)
+    return 0
+
+
+def _cmd_bench(args) -> int:
+    if args.what == "env":
+        from benchmarks_entry import env_speed  # type: ignore  # noqa: F401
+    raise SystemExit(f"unknown benchmark {args.what!r}")
+
+
+def _cmd_build_students(args) -> int:
+    from leo_tutorial.course.build import build_students
+
+    written = build_students(args.solutions, args.out)
+    for path in written:
+        print(path)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="leo", description="leo-tutorial: Learning from Expert Observations")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    d = sub.add_parser("demo", help="generate expert episodes and draw the structure being built")
+    d.add_argument("--task", default="HB1")
+    d.add_argument("--episodes", type=int, default=3)
+    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--out", default="out/demo")
+    d.set_defaults(func=_cmd_demo)
+
+    e = sub.add_parser("expert", help="write expert datasets, or --verify the expert")
+    e.add_argument("--task", default="HB4")
+    e.add_argument("--episodes", type=int, default=10)
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--out", default=None, help="dataset file (.npz)")
+    e.add_argument("--samples-per-class", type=int, default=None,
+                   help="also write the abstractor's per-class sample set (250/500/1000 in the paper)")
+    e.add_argument("--verify", action="store_true", help="replay reversed episodes and print JSON")
+    e.set_defaults(func=_cmd_expert)
+
+    b = sub.add_parser("bench", help="speed benchmarks, printed as JSON")
+    b.add_argument("what", choices=["env"])
+    b.add_argument("--quick", action="store_true")
+    b.set_defaults(func=_cmd_bench)
+
+    s = sub.add_parser("build-students", help="write notebooks/ from solutions/")
+    s.add_argument("--solutions", default="solutions")
+    s.add_argument("--out", default="notebooks")
+    s.set_defaults(func=_cmd_build_students)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (ValueError, TypeError, FileNotFoundError) as exc:
+        print(f"leo {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""The block world (being written): tasks, pybullet scene, heightmap camera, Gymnasium env."""
