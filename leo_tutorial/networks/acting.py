@@ -1,0 +1,76 @@
+"""Acting with the Q-networks, exporting them, and safe target-network copies."""
+from __future__ import annotations
+
+import copy
+
+import torch
+from torch import nn
+
+from leo_tutorial.networks.blocks import EquivariantConv
+from leo_tutorial.networks.symmetry import crop_patch
+
+
+@torch.no_grad()
+def greedy_action(q_xy, q_theta, heightmap, in_hand, holding, goal=None, patch_size: int | None = None):
+    """The greedy action of ASR for a batch of states.
+
+    heightmap (B, 1, H, W) metres; in_hand (B, 1, h, h) metres; holding (B,) 0/1 (k, is the
+    gripper holding a block); goal (B, 2 * n_classes) or None. The pick map is used where
+    holding == 0 and the place map where holding == 1; the pixel is its argmax, then
+    ``Q_theta`` on the patch around that pixel picks the rotation index.
+    ``patch_size`` defaults to the side ``q_theta`` needs (24 in ``paper``, 12 in ``cpu``)
+    and must be given when the network does not record it.
+
+    Returns (row, col, rot): three long tensors (B,); rot means angle rot * pi / R radians.
+    """
+    holding = torch.as_tensor(holding, device=heightmap.device).long().reshape(-1)
+    if holding.shape[0] != heightmap.shape[0] or ((holding != 0) & (holding != 1)).any():
+        raise ValueError(f"holding must be (B,) = ({heightmap.shape[0]},) of 0/1; got {holding.tolist()}")
+    if patch_size is None:
+        patch_size = getattr(q_theta, "patch_size", None)
+        if patch_size is None:
+            raise ValueError("pass patch_size= (the Q_theta patch side in pixels, e.g. preset.patch_size)")
+    maps, features = q_xy(heightmap, in_hand, goal)
+    batch, _, height, width = maps.shape
+    chosen = maps[torch.arange(batch, device=maps.device), holding].reshape(batch, -1)
+    flat = chosen.float().argmax(dim=1)
+    row, col = flat // width, flat % width
+    patch = crop_patch(heightmap, torch.stack([row, col], dim=1), patch_size)
+    rot = q_theta(patch, in_hand, features, goal).float().argmax(dim=1)
+    return row, col, rot
+
+
+def export_for_acting(net: nn.Module) -> nn.Module:
+    """A copy of ``net`` in eval mode where every escnn ``R2Conv`` is replaced by the plain
+    ``torch.nn.Conv2d`` from escnn's ``export()``. Same outputs (tested), no escnn
+    bookkeeping at call time; the original ``net`` is left untouched."""
+    exported = copy.deepcopy(net).eval()
+    for module in exported.modules():
+        if isinstance(module, EquivariantConv):
+            module.export_conv()
+    for parameter in exported.parameters():
+        parameter.requires_grad_(False)
+    return exported.eval()
+
+
+def copy_to_target(online: nn.Module, target: nn.Module) -> None:
+    """Hard target update: copy ``online``'s weights into ``target`` safely.
+
+    escnn trap: an escnn layer in eval mode caches its expanded filter, and loading a
+    state_dict in eval mode does not refresh that cache (a fresh eval-mode net then outputs
+    zeros). So: switch to train mode, load, switch back to eval (which re-expands)."""
+    target.train()
+    target.load_state_dict(online.state_dict())
+    target.eval()
+    for parameter in target.parameters():
+        parameter.requires_grad_(False)
+
+
+def make_target(online: nn.Module) -> nn.Module:
+    """A frozen eval-mode deep copy of ``online`` to use as its target network."""
+    target = copy.deepcopy(online)
+    target.train()  # deepcopy of an eval-mode escnn net is fine too; this keeps one path
+    target.eval()
+    for parameter in target.parameters():
+        parameter.requires_grad_(False)
+    return target

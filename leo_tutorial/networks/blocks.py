@@ -1,0 +1,238 @@
+"""Building blocks shared by ``Q_xy`` and ``Q_theta``.
+
+Both networks are written once against a small *layer factory*:
+
+* :class:`EquivariantLayers` builds escnn ``R2Conv`` layers over **regular fields** of a
+  gspace (D4 for ``Q_xy``, C_{2R} for ``Q_theta``); a regular field of a group with |G|
+  elements is |G| ordinary channels that the group permutes.
+* :class:`PlainLayers` builds ordinary ``torch.nn.Conv2d`` layers with the same channel
+  counts (``fields * |G|``), which makes the non-equivariant twins cost about the same.
+
+Every layer maps a plain ``torch.Tensor`` to a plain ``torch.Tensor``: the escnn
+``GeometricTensor`` wrapper lives inside :class:`EquivariantConv` only. That keeps the
+network code readable and lets :func:`leo_tutorial.networks.acting.export_for_acting`
+swap every ``R2Conv`` for the plain ``Conv2d`` that escnn's ``export()`` returns.
+
+Pointwise operations (ReLU, 2x2 max pooling, nearest upsampling, channel concatenation)
+are already equivariant for regular and trivial fields, so they are plain torch here.
+"""
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from escnn import gspaces
+from escnn import nn as enn
+from torch import nn
+
+
+class EquivariantConv(nn.Module):
+    """An escnn ``R2Conv`` that takes and returns plain tensors (B, C, H, W).
+
+    ``in_type`` / ``out_type`` are escnn ``FieldType`` objects; C is their ``size``.
+    After :meth:`export_conv` the layer holds the plain ``Conv2d`` escnn exports, with
+    exactly the same outputs, and no longer needs escnn at call time.
+    """
+
+    def __init__(self, in_type: enn.FieldType, out_type: enn.FieldType, kernel_size: int):
+        super().__init__()
+        self.in_type = in_type
+        self.out_type = out_type
+        self.conv: nn.Module = enn.R2Conv(
+            in_type, out_type, kernel_size=kernel_size, padding=kernel_size // 2
+        )
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if isinstance(self.conv, enn.R2Conv):
+            return self.conv(enn.GeometricTensor(x, self.in_type)).tensor
+        return self.conv(x)
+
+    def export_conv(self) -> None:
+        """Replace the escnn layer by its ``export()``: a plain ``torch.nn.Conv2d``."""
+        if isinstance(self.conv, enn.R2Conv):
+            self.conv.eval()
+            self.conv = self.conv.export()
+
+
+class EquivariantLayers:
+    """Factory of equivariant layers over one gspace.
+
+    A feature layout is ``(regular, trivial)``: that many regular fields followed by that
+    many trivial (invariant scalar) fields, i.e. ``regular * group_order + trivial``
+    channels in that order.
+    """
+
+    equivariant = True
+
+    def __init__(self, gspace: gspaces.GSpace):
+        self.gspace = gspace
+        self.group_order = gspace.fibergroup.order()
+
+    def field_type(self, regular: int, trivial: int = 0) -> enn.FieldType:
+        reps = [self.gspace.regular_repr] * regular + [self.gspace.trivial_repr] * trivial
+        return enn.FieldType(self.gspace, reps)
+
+    def conv(self, in_layout: tuple[int, int], out_layout: tuple[int, int], kernel_size: int) -> nn.Module:
+        return EquivariantConv(self.field_type(*in_layout), self.field_type(*out_layout), kernel_size)
+
+
+class PlainLayers:
+    """Factory of ordinary convolutions with the same channel counts as
+    :class:`EquivariantLayers` for a group of ``group_order`` elements (no symmetry)."""
+
+    equivariant = False
+
+    def __init__(self, group_order: int):
+        self.group_order = group_order
+
+    def channels(self, layout: tuple[int, int]) -> int:
+        regular, trivial = layout
+        return regular * self.group_order + trivial
+
+    def conv(self, in_layout: tuple[int, int], out_layout: tuple[int, int], kernel_size: int) -> nn.Module:
+        return nn.Conv2d(
+            self.channels(in_layout), self.channels(out_layout), kernel_size, padding=kernel_size // 2
+        )
+
+
+def group_pool(x: torch.Tensor, n_fields: int, group_order: int) -> torch.Tensor:
+    """Max over the |G| channels of each regular field: (B, n*|G|, H, W) -> (B, n, H, W).
+
+    For regular fields the group only permutes those channels, so the max is invariant
+    (escnn's ``GroupPooling`` computes the same thing)."""
+    batch, channels, height, width = x.shape
+    if channels != n_fields * group_order:
+        raise ValueError(f"expected {n_fields} x {group_order} channels, got {channels}")
+    return x.reshape(batch, n_fields, group_order, height, width).amax(dim=2)
+
+
+class ResidualBlock(nn.Module):
+    """``relu(conv3x3(relu(conv3x3(x))) + skip(x))`` over regular fields.
+
+    ``skip`` is the identity when the widths match and a 1x1 convolution otherwise.
+    Widths count regular fields (see the layer factories)."""
+
+    def __init__(self, layers, in_fields: int, out_fields: int):
+        super().__init__()
+        self.conv1 = layers.conv((in_fields, 0), (out_fields, 0), 3)
+        self.conv2 = layers.conv((out_fields, 0), (out_fields, 0), 3)
+        self.skip = None if in_fields == out_fields else layers.conv((in_fields, 0), (out_fields, 0), 1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        residual = x if self.skip is None else self.skip(x)
+        return F.relu(self.conv2(F.relu(self.conv1(x))) + residual)
+
+
+# Which of the 3 free numbers of a D4-symmetric 3x3 kernel sits at each tap:
+# 0 = centre, 1 = the 4 edge neighbours, 2 = the 4 corners.
+_SYMMETRIC_TAPS = torch.tensor([[2, 1, 2], [1, 0, 1], [2, 1, 2]])
+_FREE_TAPS = torch.arange(9).reshape(3, 3)
+
+
+class DynamicFilter(nn.Module):
+    """A 3x3 convolution whose weights are predicted per sample from a condition vector.
+
+    This is how inputs that do *not* rotate with the heightmap (the in-hand image H, the
+    abstract state/goal) enter an equivariant network ("dynamic filter", Wang et al. 2022).
+
+    x: (B, C, H, W) scalar (trivial) feature maps; condition: (B, D).
+    Returns (B, C, H, W): ``conv3x3(x; static_kernel + kernel(condition)) + bias(condition)``.
+
+    With ``symmetric=True`` each predicted 3x3 kernel has one number for the centre, one
+    for the 4 edge taps and one for the 4 corner taps, so it is unchanged by every D4
+    element; convolving scalar maps with it commutes with quarter turns and flips, which
+    keeps ``Q_xy`` D4-equivariant whatever the condition is. ``symmetric=False`` (the
+    plain twin) predicts all 9 taps. The per-sample convolution is one grouped conv with
+    ``groups=B``.
+    """
+
+    def __init__(self, channels: int, condition_dim: int, symmetric: bool):
+        super().__init__()
+        self.channels = channels
+        taps = _SYMMETRIC_TAPS if symmetric else _FREE_TAPS
+        self.register_buffer("tap_index", taps.clone(), persistent=False)
+        n_taps = int(taps.max()) + 1
+        self.n_taps = n_taps
+        self.to_kernel = nn.Linear(condition_dim, channels * channels * n_taps + channels)
+        fan_in_std = math.sqrt(2.0 / (channels * 9))
+        with torch.no_grad():
+            self.to_kernel.weight.normal_(0.0, fan_in_std / math.sqrt(max(condition_dim, 1)))
+            self.to_kernel.bias.zero_()
+        self.static_taps = nn.Parameter(torch.randn(channels, channels, n_taps) * fan_in_std)
+
+    def forward(self, x: torch.Tensor, condition: torch.Tensor) -> torch.Tensor:
+        batch, channels, height, width = x.shape
+        if condition.shape[0] != batch:
+            raise ValueError(f"condition batch {condition.shape[0]} != feature batch {batch}")
+        predicted = self.to_kernel(condition)
+        n_weights = channels * channels * self.n_taps
+        taps = predicted[:, :n_weights].reshape(batch, channels, channels, self.n_taps)
+        taps = taps + self.static_taps
+        bias = predicted[:, n_weights:].reshape(batch * channels)
+        kernel = taps[..., self.tap_index]  # (B, C_out, C_in, 3, 3)
+        out = F.conv2d(
+            x.reshape(1, batch * channels, height, width),
+            kernel.reshape(batch * channels, channels, 3, 3).to(x.dtype),
+            bias.to(x.dtype),
+            padding=1,
+            groups=batch,
+        )
+        return out.reshape(batch, channels, height, width)
+
+
+class InHandEncoder(nn.Module):
+    """Plain CNN on the in-hand image H (B, 1, h, h), metres -> (B, out_dim).
+
+    H is *not* transformed by the heightmap symmetry (alpha s = (alpha I, H, k)), so an
+    ordinary CNN is right here. Any h >= 4 works (global average pooling at the end)."""
+
+    def __init__(self, out_dim: int, width: int = 16):
+        super().__init__()
+        self.body = nn.Sequential(
+            nn.Conv2d(1, width, 3, padding=1), nn.ReLU(), nn.MaxPool2d(2),
+            nn.Conv2d(width, 2 * width, 3, padding=1), nn.ReLU(), nn.MaxPool2d(2),
+            nn.Conv2d(2 * width, 2 * width, 3, padding=1), nn.ReLU(),
+            nn.AdaptiveAvgPool2d(1), nn.Flatten(),
+            nn.Linear(2 * width, out_dim), nn.ReLU(),
+        )
+
+    def forward(self, in_hand: torch.Tensor) -> torch.Tensor:
+        return self.body(in_hand)
+
+
+class GoalEncoder(nn.Module):
+    """MLP on [one-hot abstract state, one-hot abstract goal] (B, 2 * n_classes) -> (B, out_dim)."""
+
+    def __init__(self, n_classes: int, out_dim: int):
+        super().__init__()
+        self.n_classes = n_classes
+        self.body = nn.Sequential(nn.Linear(2 * n_classes, 64), nn.ReLU(), nn.Linear(64, out_dim), nn.ReLU())
+
+    def forward(self, goal: torch.Tensor) -> torch.Tensor:
+        return self.body(goal)
+
+
+def check_image(name: str, x, channels: int) -> None:
+    """Raise TypeError/ValueError unless ``x`` is a float tensor (B, channels, H, W)."""
+    if not isinstance(x, torch.Tensor):
+        raise TypeError(f"{name} must be a torch.Tensor (B, {channels}, H, W); got {type(x).__name__}")
+    if x.dim() != 4 or x.shape[1] != channels:
+        raise ValueError(f"{name} must have shape (B, {channels}, H, W); got {tuple(x.shape)}")
+    if not x.is_floating_point():
+        raise TypeError(f"{name} must be floating point (metres); got {x.dtype}. Use .float()")
+
+
+def check_goal(goal, batch: int, n_classes: int, goal_conditioned: bool):
+    """Validate the goal vector; returns it, or None for a network without goal input."""
+    if not goal_conditioned:
+        return None
+    if goal is None:
+        raise ValueError(
+            "this network was built with goal_conditioned=True: pass goal = "
+            f"[one-hot state, one-hot goal] of shape ({batch}, {2 * n_classes})"
+        )
+    if not isinstance(goal, torch.Tensor) or goal.shape != (batch, 2 * n_classes):
+        shape = tuple(goal.shape) if isinstance(goal, torch.Tensor) else type(goal).__name__
+        raise ValueError(f"goal must have shape ({batch}, {2 * n_classes}); got {shape}")
+    return goal.float()

@@ -1,0 +1,139 @@
+"""Network size presets, device choice, and the one place that builds both Q-networks.
+
+* ``paper``: the sizes of the LEO paper / equivariant ASR (128 x 128 heightmap, 24 x 24
+  patch and in-hand image, R = 16, D4 widths 16-32-64-128 regular fields). Meant for a GPU;
+  on a 2-core CPU one training step takes many seconds (see ``leo bench models``).
+* ``cpu``: chosen by measurement on a 2-core CPU (numbers in the docstring of ``PRESETS``
+  and in ``benchmarks/models_speed.py``): 64 x 64 heightmap (patch and in-hand 12), few
+  regular fields, bf16 autocast and channels_last inputs.
+"""
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+
+import torch
+
+from leo_tutorial.networks.q_theta import QTheta
+from leo_tutorial.networks.q_xy import QXY
+
+
+@dataclasses.dataclass(frozen=True)
+class Preset:
+    """Everything that fixes the Q-networks' size and numerics.
+
+    Sizes are in pixels; ``lr`` is Adam's learning rate; ``gamma`` the discount.
+    ``autocast_dtype`` is ``"bfloat16"`` or ``None`` (fp32); ``torch_threads`` of 0 leaves
+    torch's default.
+    """
+
+    name: str
+    heightmap_size: int
+    patch_size: int
+    in_hand_size: int
+    n_rotations: int
+    q_xy_widths: tuple
+    q_xy_head_channels: int
+    q_theta_widths: tuple
+    condition_dim: int
+    batch_size: int = 16
+    lr: float = 1e-4
+    gamma: float = 0.95
+    autocast_dtype: str | None = None
+    channels_last: bool = False
+    device: str = "auto"
+    torch_threads: int = 0
+
+    def torch_device(self) -> torch.device:
+        """The device to train on: ``pick_device()`` when ``device == "auto"``."""
+        return pick_device() if self.device == "auto" else torch.device(self.device)
+
+    def autocast(self, device=None):
+        """Context manager for forward passes: bf16 autocast when the preset asks for it."""
+        if self.autocast_dtype is None:
+            return contextlib.nullcontext()
+        device = torch.device(device) if device is not None else self.torch_device()
+        return torch.autocast(device.type, dtype=getattr(torch, self.autocast_dtype))
+
+    def apply_threads(self) -> None:
+        """Set torch's intra-op thread count when the preset fixes one."""
+        if self.torch_threads:
+            torch.set_num_threads(self.torch_threads)
+
+
+PRESETS = {
+    "paper": Preset(
+        name="paper",
+        heightmap_size=128,
+        patch_size=24,
+        in_hand_size=24,
+        n_rotations=16,
+        q_xy_widths=(16, 32, 64, 128),
+        q_xy_head_channels=16,
+        q_theta_widths=(16, 32, 32),
+        condition_dim=32,
+        batch_size=16,
+    ),
+    "cpu": Preset(
+        name="cpu",
+        heightmap_size=64,
+        patch_size=12,
+        in_hand_size=12,
+        n_rotations=16,
+        q_xy_widths=(4, 8, 8, 8),
+        q_xy_head_channels=8,
+        q_theta_widths=(4, 8),
+        condition_dim=16,
+        batch_size=16,
+        autocast_dtype="bfloat16",
+        channels_last=True,
+        torch_threads=2,
+    ),
+}
+
+
+def get_preset(name: str) -> Preset:
+    """The preset called ``name`` (one of ``PRESETS``); ValueError otherwise."""
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}; choose one of {sorted(PRESETS)}")
+    return PRESETS[name]
+
+
+def pick_device() -> torch.device:
+    """CUDA when a GPU is visible, else the CPU."""
+    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+
+
+def build_q_networks(preset: Preset | str, n_classes: int, goal_conditioned: bool = True, equivariant: bool = True):
+    """Build ``(q_xy, q_theta)`` for a preset (or preset name), on the CPU, train mode.
+
+    n_classes: number of abstract states (goal vectors have 2 * n_classes entries).
+    Move them with ``.to(preset.torch_device())``.
+    """
+    if isinstance(preset, str):
+        preset = get_preset(preset)
+    if not isinstance(preset, Preset):
+        raise TypeError(f"preset must be a Preset or a name in {sorted(PRESETS)}; got {type(preset).__name__}")
+    if isinstance(n_classes, bool) or not isinstance(n_classes, int) or n_classes < 1:
+        raise ValueError(f"n_classes={n_classes!r} must be a positive int (number of abstract states)")
+    q_xy = QXY(
+        widths=preset.q_xy_widths,
+        n_classes=n_classes,
+        goal_conditioned=goal_conditioned,
+        equivariant=equivariant,
+        head_channels=preset.q_xy_head_channels,
+        condition_dim=preset.condition_dim,
+        channels_last=preset.channels_last,
+    )
+    q_theta = QTheta(
+        widths=preset.q_theta_widths,
+        n_rotations=preset.n_rotations,
+        xy_feature_dim=q_xy.feature_dim,
+        n_classes=n_classes,
+        goal_conditioned=goal_conditioned,
+        equivariant=equivariant,
+        condition_dim=preset.condition_dim,
+        channels_last=preset.channels_last,
+        patch_size=preset.patch_size,
+    )
+    return q_xy, q_theta
