@@ -1,0 +1,91 @@
+"""The top-down heightmap camera and the pixel <-> world conversions.
+
+The workspace is a square of side ``workspace_size`` metres centred at ``center`` on the
+table. The heightmap has ``size x size`` pixels; pixel (row, col) covers the square whose
+centre is::
+
+    x = center_x - workspace_size / 2 + (row + 0.5) * pixel_size     (row follows world x)
+    y = center_y - workspace_size / 2 + (col + 0.5) * pixel_size     (col follows world y)
+
+Heights are metres above the table. pybullet has no orthographic camera, so we look down from
+10 m with a field of view just wide enough for the workspace (about 1.7 degrees): the depth
+buffer then gives heights to a fraction of a millimetre (checked in tests against cube heights).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pybullet as pb
+
+CAMERA_HEIGHT = 10.0  # m above the table
+
+
+class HeightmapCamera:
+    """Renders heightmaps of one pybullet client.
+
+    Args:
+        client: pybullet physics client id.
+        size: heightmap side in pixels (paper: 128).
+        workspace_size: side of the workspace square in metres (paper: 0.3).
+        center: (x, y) of the workspace centre in metres.
+    """
+
+    def __init__(self, client: int, size: int, workspace_size: float, center=(0.5, 0.0)):
+        self.client = client
+        self.size = int(size)
+        self.workspace_size = float(workspace_size)
+        self.center = (float(center[0]), float(center[1]))
+        self.pixel_size = self.workspace_size / self.size
+        cz = CAMERA_HEIGHT
+        self._near, self._far = cz - 0.5, cz + 0.1
+        fov = 2.0 * math.degrees(math.atan(self.workspace_size / 2.0 / cz))
+        self._view = pb.computeViewMatrix([*self.center, cz], [*self.center, 0.0], [-1.0, 0.0, 0.0])
+        self._proj = pb.computeProjectionMatrixFOV(fov, 1.0, self._near, self._far)
+
+    # ------------------------------------------------------------------ conversions
+    def pixel_to_world(self, row, col) -> tuple[float, float]:
+        """World (x, y) in metres of the centre of pixel (row, col)."""
+        half = self.workspace_size / 2.0
+        return (self.center[0] - half + (row + 0.5) * self.pixel_size,
+                self.center[1] - half + (col + 0.5) * self.pixel_size)
+
+    def world_to_pixel(self, x, y) -> tuple[int, int]:
+        """The pixel (row, col) whose square contains world point (x, y), clipped to the map."""
+        half = self.workspace_size / 2.0
+        row = int(math.floor((x - self.center[0] + half) / self.pixel_size))
+        col = int(math.floor((y - self.center[1] + half) / self.pixel_size))
+        return min(max(row, 0), self.size - 1), min(max(col, 0), self.size - 1)
+
+    def in_workspace(self, x, y, margin: float = 0.0) -> bool:
+        half = self.workspace_size / 2.0 - margin
+        return abs(x - self.center[0]) <= half and abs(y - self.center[1]) <= half
+
+    # ------------------------------------------------------------------ rendering
+    def render(self) -> np.ndarray:
+        """Heightmap (size, size) float32, metres above the table (>= 0)."""
+        _, _, _, depth, _ = pb.getCameraImage(
+            self.size, self.size, self._view, self._proj, renderer=pb.ER_TINY_RENDERER,
+            flags=pb.ER_NO_SEGMENTATION_MASK, physicsClientId=self.client)
+        depth = np.asarray(depth, dtype=np.float64).reshape(self.size, self.size)
+        near, far = self._near, self._far
+        dist = far * near / (far - (far - near) * depth)
+        return np.clip(CAMERA_HEIGHT - dist, 0.0, None).astype(np.float32)
+
+
+def rotated_crop(image: np.ndarray, row: int, col: int, size: int, angle: float) -> np.ndarray:
+    """A ``size x size`` crop of ``image`` (H, W) centred on pixel (row, col), rotated by minus
+    ``angle`` (radians) so that the gripper's frame becomes the crop's frame; nearest-neighbour
+    sampling, zeros outside the image. This is how the in-hand image H is made from the
+    heightmap at a pick.
+    """
+    half = (size - 1) / 2.0
+    u, v = np.meshgrid(np.arange(size) - half, np.arange(size) - half, indexing="ij")
+    c, s = math.cos(angle), math.sin(angle)
+    src_r = np.rint(row + c * u - s * v).astype(int)
+    src_c = np.rint(col + s * u + c * v).astype(int)
+    h, w = image.shape
+    ok = (src_r >= 0) & (src_r < h) & (src_c >= 0) & (src_c < w)
+    out = np.zeros((size, size), dtype=np.float32)
+    out[ok] = image[src_r[ok], src_c[ok]]
+    return out
