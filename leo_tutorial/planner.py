@@ -81,11 +81,13 @@ def reverse_episode(observations: list[dict], actions: list, start_poses) -> dic
     }
 
 
-def _grasp_rotation(env: BlockConstructionEnv, kind: str, yaw: float) -> int:
-    """Rotation index that closes the jaws across an object's narrow side."""
-    if kind == CUBE:  # a cube is the same every quarter turn: take the nearest of the four
-        return env.angle_to_rotation(yaw % (math.pi / 2))
-    return env.angle_to_rotation(yaw)
+def _grasp_rotation(env: BlockConstructionEnv, kind: str, x: float, y: float, yaw: float) -> int:
+    """Rotation index that closes the jaws across an object's narrow side. A cube is the same
+    every quarter turn: of its two grasps take the one whose fingers come down on free space."""
+    if kind != CUBE:
+        return env.angle_to_rotation(yaw)
+    options = [env.angle_to_rotation(yaw + k * math.pi / 2) for k in (0, 1)]
+    return min(options, key=lambda r: env._finger_floor(x, y, env.rotation_angle(r)))
 
 
 def structure_poses(env: BlockConstructionEnv, rng: np.random.Generator) -> list:
@@ -128,12 +130,14 @@ def deconstruct(env: BlockConstructionEnv, rng: np.random.Generator):
     obs, info = env.reset(seed=int(rng.integers(2**31)), options={"poses": start})
     if info["abstract_state"] != 0:
         raise ExpertFailure(f"built structure not complete (abstract state {info['abstract_state']})")
-    observations, actions = [obs], []
+    observations, actions, moved = [obs], [], set()
     for _ in range(env.task.n_objects - 1):
-        objs = env.scene.object_states()
-        top = max(objs, key=lambda o: (o.position[2], -o.index))
+        objs = [o for o in env.scene.object_states() if o.index not in moved]
+        top = max(objs, key=lambda o: (o.position[2], -o.index))  # highest object of the structure
+        moved.add(top.index)
         row, col = env.camera.world_to_pixel(top.position[0], top.position[1])
-        pick = (row, col, _grasp_rotation(env, top.kind, top.yaw))
+        x, y = env.camera.pixel_to_world(row, col)
+        pick = (row, col, _grasp_rotation(env, top.kind, x, y, top.yaw))
         obs, _, term, _, info = env.step(np.array(pick))
         if not info["grasped"] or term:
             raise ExpertFailure("the expert missed a grasp")

@@ -24,7 +24,7 @@ import pybullet as pb
 from gymnasium import spaces
 
 from leo_tutorial.env.camera import HeightmapCamera, rotated_crop
-from leo_tutorial.env.scene import Scene, quaternion_from_yaw
+from leo_tutorial.env.scene import FINGER_HALF, MAX_OPENING, Scene, quaternion_from_yaw
 from leo_tutorial.env.tasks import BLOCK, HALF_EXTENTS, MUST_STAY_UPRIGHT, SPACING, get_task, upright
 
 
@@ -181,25 +181,28 @@ class BlockConstructionEnv(gym.Env):
         c0, c1 = max(col - radius_px, 0), min(col + radius_px + 1, self.heightmap_size)
         return float(self._heightmap[r0:r1, c0:c1].max())
 
-    def _max_under(self, corners_xy: np.ndarray) -> float:
-        """Highest heightmap value inside the axis-aligned pixel box around some world points."""
-        px = [self.camera.world_to_pixel(x, y) for x, y in corners_xy]
-        rows, cols = [p[0] for p in px], [p[1] for p in px]
-        return float(self._heightmap[min(rows):max(rows) + 1, min(cols):max(cols) + 1].max())
+    def max_height_in_rectangle(self, x: float, y: float, yaw: float, half_a: float, half_b: float) -> float:
+        """Highest heightmap value (m) over the pixels whose centres lie in the rectangle centred
+        at (x, y) with half sides ``half_a`` along angle ``yaw`` and ``half_b`` across it."""
+        ca, sa = math.cos(yaw), math.sin(yaw)
+        reach = abs(ca) * half_a + abs(sa) * half_b, abs(sa) * half_a + abs(ca) * half_b
+        r0, c0 = self.camera.world_to_pixel(x - reach[0], y - reach[1])
+        r1, c1 = self.camera.world_to_pixel(x + reach[0], y + reach[1])
+        rows, cols = np.arange(r0, r1 + 1), np.arange(c0, c1 + 1)
+        px, py = self.camera.pixel_to_world(rows[:, None], cols[None, :])
+        dx, dy = px - x, py - y
+        a, b = dx * ca + dy * sa, -dx * sa + dy * ca
+        tol = 0.5 * self.camera.pixel_size
+        inside = (np.abs(a) <= half_a + tol) & (np.abs(b) <= half_b + tol)
+        window = self._heightmap[r0:r1 + 1, c0:c1 + 1]
+        return float(window[inside].max()) if inside.any() else 0.0
 
     def _finger_floor(self, x: float, y: float, yaw: float) -> float:
         """Highest surface under the two open fingers (m): the gripper cannot go lower."""
-        from leo_tutorial.env.scene import FINGER_HALF, MAX_OPENING
-
-        jaw = np.array([-math.sin(yaw), math.cos(yaw)])
-        along = np.array([math.cos(yaw), math.sin(yaw)])
-        best = 0.0
-        for side in (-1, 1):
-            centre = np.array([x, y]) + side * (MAX_OPENING / 2 + FINGER_HALF[1]) * jaw
-            corners = [centre + sa * FINGER_HALF[0] * along + sj * FINGER_HALF[1] * jaw
-                       for sa in (-1, 1) for sj in (-1, 1)]
-            best = max(best, self._max_under(np.array(corners)))
-        return best
+        jaw = (-math.sin(yaw), math.cos(yaw))
+        offset = MAX_OPENING / 2 + FINGER_HALF[1]
+        return max(self.max_height_in_rectangle(x + side * offset * jaw[0], y + side * offset * jaw[1], yaw,
+                                                FINGER_HALF[0], FINGER_HALF[1]) for side in (-1, 1))
 
     def step(self, action):
         row, col, rot = self.validate_action(action)
@@ -215,8 +218,8 @@ class BlockConstructionEnv(gym.Env):
             if grasped:
                 self._in_hand = rotated_crop(before, row, col, self.in_hand_size, yaw)
         else:
-            corners, _ = self.scene.held_footprint(x, y, yaw)
-            self.scene.place(x, y, yaw, support=self._max_under(corners))
+            cx, cy, obj_yaw, half_a, half_b = self.scene.held_footprint(x, y, yaw)
+            self.scene.place(x, y, yaw, support=self.max_height_in_rectangle(cx, cy, obj_yaw, half_a, half_b))
             self._in_hand[:] = 0.0
         self.steps += 1
         obs = self._observe()

@@ -246,22 +246,25 @@ class Scene:
         orn = pb.getQuaternionFromEuler([0, 0, yaw])
         return pb.multiplyTransforms([x, y, 0.0], orn, self.held.rel_pos, self.held.rel_orn)
 
-    def held_footprint(self, x: float, y: float, yaw: float) -> tuple[np.ndarray, float]:
-        """World xy of the carried object's bounding-box corners (8, 2) and the height of its
-        lowest corner above its centre, negative (m), for a gripper at (x, y) with ``yaw``."""
+    def held_footprint(self, x: float, y: float, yaw: float) -> tuple[float, float, float, float, float]:
+        """Where the carried object would lie for a gripper at (x, y) with ``yaw``: its centre
+        (x, y), its yaw and the half sides of its footprint rectangle (m)."""
         pos, orn = self.held_pose_at(x, y, yaw)
+        hx, hy, _ = HALF_EXTENTS[self.kinds[self.held.index]]
+        return pos[0], pos[1], yaw_of(orn), hx, hy
+
+    def _lowest_below_centre(self, orn) -> float:
+        """Height of the carried object's lowest corner relative to its centre (m, <= 0)."""
         hx, hy, hz = HALF_EXTENTS[self.kinds[self.held.index]]
         rot = np.array(pb.getMatrixFromQuaternion(orn)).reshape(3, 3)
         corners = np.array([[sx * hx, sy * hy, sz * hz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
-        world = corners @ rot.T + np.array(pos)
-        return world[:, :2], float((world[:, 2] - pos[2]).min())
+        return float((corners @ rot.T)[:, 2].min())
 
     def place(self, x: float, y: float, yaw: float, support: float) -> None:
         """Release the carried object above height ``support`` (m) and let the scene settle."""
         c = self.client
         pos, orn = self.held_pose_at(x, y, yaw)
-        _, lowest = self.held_footprint(x, y, yaw)
-        z = support + 0.002 - lowest
+        z = support + 0.002 - self._lowest_below_centre(orn)
         i = self.held.index
         self.held = None
         self._set_mass(i, OBJECT_MASS)

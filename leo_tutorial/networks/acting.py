@@ -10,6 +10,17 @@ from leo_tutorial.networks.blocks import EquivariantConv
 from leo_tutorial.networks.symmetry import crop_patch
 
 
+def _copy_module(net: nn.Module) -> nn.Module:
+    """``copy.deepcopy`` that also works for escnn nets in eval mode (their cached
+    expanded filters are non-leaf tensors, which deepcopy refuses): copy in train mode."""
+    was_training = net.training
+    net.train()
+    try:
+        return copy.deepcopy(net)
+    finally:
+        net.train(was_training)
+
+
 @torch.no_grad()
 def greedy_action(q_xy, q_theta, heightmap, in_hand, holding, goal=None, patch_size: int | None = None):
     """The greedy action of ASR for a batch of states.
@@ -44,7 +55,7 @@ def export_for_acting(net: nn.Module) -> nn.Module:
     """A copy of ``net`` in eval mode where every escnn ``R2Conv`` is replaced by the plain
     ``torch.nn.Conv2d`` from escnn's ``export()``. Same outputs (tested), no escnn
     bookkeeping at call time; the original ``net`` is left untouched."""
-    exported = copy.deepcopy(net).eval()
+    exported = _copy_module(net).eval()
     for module in exported.modules():
         if isinstance(module, EquivariantConv):
             module.export_conv()
@@ -58,9 +69,17 @@ def copy_to_target(online: nn.Module, target: nn.Module) -> None:
 
     escnn trap: an escnn layer in eval mode caches its expanded filter, and loading a
     state_dict in eval mode does not refresh that cache (a fresh eval-mode net then outputs
-    zeros). So: switch to train mode, load, switch back to eval (which re-expands)."""
-    target.train()
-    target.load_state_dict(online.state_dict())
+    zeros). So: read ``online``'s weights in train mode (no cached filter buffers), load
+    them into ``target`` in train mode, then switch ``target`` to eval (which re-expands).
+    ``online`` is returned to the mode it was in."""
+    was_training = online.training
+    online.train()
+    try:
+        weights = online.state_dict()
+        target.train()
+        target.load_state_dict(weights)
+    finally:
+        online.train(was_training)
     target.eval()
     for parameter in target.parameters():
         parameter.requires_grad_(False)
@@ -68,9 +87,8 @@ def copy_to_target(online: nn.Module, target: nn.Module) -> None:
 
 def make_target(online: nn.Module) -> nn.Module:
     """A frozen eval-mode deep copy of ``online`` to use as its target network."""
-    target = copy.deepcopy(online)
-    target.train()  # deepcopy of an eval-mode escnn net is fine too; this keeps one path
-    target.eval()
+    target = _copy_module(online)
+    target.eval()  # re-expands the escnn filters from the copied weights
     for parameter in target.parameters():
         parameter.requires_grad_(False)
     return target
