@@ -291,8 +291,7 @@ def compare_on_cases(
                 f"  expected: {_fmt(expected)}\n  got:      {_fmt(got)}"
             )
     if failures:
-        head = f"{len(failures)} of {len(cases)} cases wrong; the smallest:"
-        raise CheckFailure(f"{head}\n  {failures[0]}")
+        raise CheckFailure(f"{len(failures)} of {len(cases)} cases wrong, smallest: {failures[0]}")
     return len(cases)
 
 
@@ -324,8 +323,8 @@ def for_all(
             broken.append(f"{_fmt_call(student_fn, args, kwargs)} returned {_fmt(got)}")
     if broken:
         raise CheckFailure(
-            f"should {description}, but does not in {len(broken)} of {len(cases)} cases; "
-            f"the smallest:\n  {broken[0]}"
+            f"should {description}, but does not in {len(broken)} of {len(cases)} cases, "
+            f"smallest: {broken[0]}"
         )
     return len(cases)
 
