@@ -192,13 +192,13 @@ def _mismatch(got: Any, expected: Any, rtol: float, atol: float) -> str | None:
             return None
         return None if np.array_equal(g, e) else "arrays differ"
     if isinstance(expected, bool) or isinstance(got, bool):
-        return None if got is expected or (type(got) is bool and got == expected) else "values differ"
+        return None if got is expected or (type(got) is bool and got == expected) else "wrong value"
     if isinstance(expected, (int, float, np.number)) and not isinstance(expected, bool):
         if not isinstance(got, (int, float, np.number)) or isinstance(got, bool):
             return f"expected a number, got {type(got).__name__}"
         if math.isnan(float(expected)) and math.isnan(float(got)):
             return None
-        return None if math.isclose(float(got), float(expected), rel_tol=rtol, abs_tol=atol) else "values differ"
+        return None if math.isclose(float(got), float(expected), rel_tol=rtol, abs_tol=atol) else "wrong value"
     if isinstance(expected, (list, tuple)):
         if not isinstance(got, (list, tuple, np.ndarray)):
             return f"expected a {type(expected).__name__} of {len(expected)}, got {type(got).__name__}"
@@ -220,9 +220,9 @@ def _mismatch(got: Any, expected: Any, rtol: float, atol: float) -> str | None:
                 return f"key {k!r}: {why}"
         return None
     try:
-        return None if got == expected else "values differ"
+        return None if got == expected else "wrong value"
     except Exception:  # noqa: BLE001 - objects whose == raises are simply different
-        return "values differ"
+        return "wrong value"
 
 
 def call(fn: Callable, *args: Any, **kwargs: Any) -> Any:
