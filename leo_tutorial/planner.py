@@ -28,7 +28,7 @@ from tqdm.auto import tqdm
 
 from leo_tutorial.env import BlockConstructionEnv, make_env, rotated_crop
 from leo_tutorial.env.scene import quaternion_from_yaw
-from leo_tutorial.env.tasks import BLOCK, CUBE, HALF_EXTENTS, SPACING
+from leo_tutorial.env.tasks import CUBE, HALF_EXTENTS, SIDE_BY_SIDE
 
 
 @dataclass
@@ -109,18 +109,30 @@ def structure_poses(env: BlockConstructionEnv, rng: np.random.Generator) -> list
     return poses
 
 
-def _free_ground_pixel(env: BlockConstructionEnv, kind: str, rng: np.random.Generator):
-    """A random pixel on free ground for an object of ``kind``, clear of every other object."""
+def _clearance(a: str, b: str) -> float:
+    """Centre distance (m) that keeps two objects apart at any yaws; two cubes also stay further
+    apart than "side by side" (0.07 m), so a scattered scene never looks half built."""
+    reach = {k: math.hypot(*HALF_EXTENTS[k][:2]) for k in HALF_EXTENTS}
+    gap = reach[a] + reach[b] + 0.01
+    return max(gap, SIDE_BY_SIDE[1] + 0.005) if a == b == CUBE else gap
+
+
+def _free_ground_place(env: BlockConstructionEnv, kind: str, rng: np.random.Generator):
+    """A random place action (row, col, rotation) on free ground for the carried object of
+    ``kind``: clear of every other object, and with room for the open fingers at that angle,
+    so that the reversed episode can pick it there again."""
     objs = env.scene.object_states()
-    radius = SPACING[kind] * BLOCK / 2
+    margin = math.hypot(*HALF_EXTENTS[kind][:2]) + 0.005
     for _ in range(500):
         row, col = (int(v) for v in rng.integers(0, env.heightmap_size, size=2))
+        rot = int(rng.integers(env.n_rotations))
         x, y = env.camera.pixel_to_world(row, col)
-        if not env.camera.in_workspace(x, y, margin=radius):
+        if not env.camera.in_workspace(x, y, margin=margin):
             continue
-        if all(math.hypot(x - o.position[0], y - o.position[1]) >= radius + SPACING[o.kind] * BLOCK / 2
-               for o in objs):
-            return row, col
+        if any(math.hypot(x - o.position[0], y - o.position[1]) < _clearance(kind, o.kind) for o in objs):
+            continue
+        if env._finger_floor(x, y, env.rotation_angle(rot)) < 0.002:
+            return row, col, rot
     raise ExpertFailure("no free ground left for the object")
 
 
@@ -143,8 +155,7 @@ def deconstruct(env: BlockConstructionEnv, rng: np.random.Generator):
             raise ExpertFailure("the expert missed a grasp")
         observations.append(obs)
         actions.append(pick)
-        row, col = _free_ground_pixel(env, top.kind, rng)
-        place = (row, col, int(rng.integers(env.n_rotations)))
+        place = _free_ground_place(env, top.kind, rng)
         obs, _, term, _, info = env.step(np.array(place))
         if term:
             raise ExpertFailure("the scene became invalid during the deconstruction")
