@@ -10,10 +10,14 @@ own preprocessors, run standalone (no nbgrader course database is needed):
 * ``ClearHiddenTests`` -- hidden test regions are removed from check cells;
 * ``LockCells`` -- check cells become non-deletable/non-editable, as ``nbgrader
   generate_assignment`` makes them (so the grader finds them again by ``grade_id``);
+* ``ComputeChecksums`` -- nbgrader's per-cell checksums, so ``nbgrader autograde`` accepts
+  these files without "checksum has changed" warnings;
 * ``ClearOutput`` -- outputs and execution counts are cleared;
 
 plus: notebook-level widget state (``metadata.widgets``) and per-cell execution timing are
-removed. The result is deterministic -- the same source gives byte-identical files -- so
+removed. Apart from those two removals, the file is byte-identical to what ``nbgrader
+generate_assignment`` releases from the same source (checked with nbgrader 0.9.6). The
+result is deterministic -- the same source gives byte-identical files -- so
 :func:`is_up_to_date` can tell whether ``notebooks/`` still matches ``solutions/``
 (run ``leo build-students`` when it does not).
 """
@@ -91,12 +95,12 @@ def validate_source(nb: NotebookNode, where: str = "notebook") -> None:
 
 def student_version(nb: NotebookNode, where: str = "notebook") -> NotebookNode:
     """The student version of source notebook ``nb`` (``nb`` itself is left unchanged)."""
-    from nbgrader.preprocessors import ClearHiddenTests, ClearOutput, ClearSolutions, LockCells
+    from nbgrader.preprocessors import ClearHiddenTests, ClearOutput, ClearSolutions, ComputeChecksums, LockCells
 
     validate_source(nb, where)
     out = copy.deepcopy(nb)
     resources: dict = {}
-    for pre in (ClearSolutions(), ClearHiddenTests(), LockCells(), ClearOutput()):
+    for pre in (ClearSolutions(), ClearHiddenTests(), LockCells(), ComputeChecksums(), ClearOutput()):
         out, resources = pre.preprocess(out, resources)
     out.metadata.pop("widgets", None)
     out.metadata.pop("celltoolbar", None)
