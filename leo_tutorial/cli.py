@@ -42,8 +42,11 @@ def _cmd_expert(args) -> int:
 
 def _cmd_bench(args) -> int:
     if args.what == "env":
-        from benchmarks_entry import env_speed  # type: ignore  # noqa: F401
-    raise SystemExit(f"unknown benchmark {args.what!r}")
+        from leo_tutorial.env.bench import run
+    else:
+        from leo_tutorial.networks.bench import run
+    _print_json(run(quick=args.quick))
+    return 0
 
 
 def _cmd_build_students(args) -> int:
@@ -77,7 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.set_defaults(func=_cmd_expert)
 
     b = sub.add_parser("bench", help="speed benchmarks, printed as JSON")
-    b.add_argument("what", choices=["env"])
+    b.add_argument("what", choices=["env", "models"])
     b.add_argument("--quick", action="store_true")
     b.set_defaults(func=_cmd_bench)
 

@@ -45,7 +45,13 @@ def _prism(hx: float, hy: float, hz: float, ridge_axis: str):
     else:
         tri = [(-hx, -hz), (hx, -hz), (0.0, hz)]  # (x, z)
         verts = [(x, sy, z) for sy in (-hy, hy) for (x, z) in tri]
-    idx = [0, 1, 2, 3, 5, 4, 0, 3, 4, 0, 4, 1, 1, 4, 5, 1, 5, 2, 2, 5, 3, 2, 3, 0]
+    faces = [(0, 1, 2), (3, 4, 5), (0, 1, 4), (0, 4, 3), (1, 2, 5), (1, 5, 4), (2, 0, 3), (2, 3, 5)]
+    v = np.array(verts)
+    idx = []
+    for a, b, c in faces:  # wind every face counter-clockwise seen from outside (renderers cull the rest)
+        normal = np.cross(v[b] - v[a], v[c] - v[a])
+        outward = (v[a] + v[b] + v[c]) / 3.0 - v.mean(axis=0)
+        idx += [a, b, c] if normal @ outward > 0 else [a, c, b]
     return [list(v) for v in verts], idx
 
 

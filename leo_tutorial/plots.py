@@ -1,0 +1,81 @@
+"""Figures: expert episode strips, heightmaps, learning curves.
+
+Every function returns a matplotlib Figure and never calls ``plt.show()``, so the same code serves
+notebooks (the figure displays itself) and scripts (``fig.savefig(path)``).
+"""
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use(matplotlib.get_backend() if matplotlib.get_backend().lower() != "agg" else "agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+HEIGHT_CMAP = "viridis"
+
+
+def show_heightmap(heightmap, ax=None, title: str | None = None, vmax: float = 0.15, action=None):
+    """Draw one heightmap (H, W) or (1, H, W) in metres; ``action`` (row, col, rot) is marked."""
+    hm = np.asarray(heightmap, dtype=np.float32)
+    hm = hm[0] if hm.ndim == 3 else hm
+    if ax is None:
+        _, ax = plt.subplots(figsize=(3, 3))
+    im = ax.imshow(hm, cmap=HEIGHT_CMAP, vmin=0.0, vmax=vmax, origin="upper")
+    if action is not None:
+        ax.plot(action[1], action[0], "r+", ms=12, mew=2)
+    ax.set_xticks([]), ax.set_yticks([])
+    if title:
+        ax.set_title(title, fontsize=9)
+    return im
+
+
+def episode_strip(episode, max_states: int | None = None, title: str | None = None):
+    """An expert episode as a strip of heightmaps, each labelled with its abstract state, the
+    next action marked with a red cross (pick when the gripper is empty, place when holding)."""
+    n = len(episode.abstract_states) if max_states is None else min(max_states, len(episode.abstract_states))
+    fig, axes = plt.subplots(2, n, figsize=(1.6 * n, 3.4), gridspec_kw={"height_ratios": [3, 1.2]})
+    axes = np.atleast_2d(axes).reshape(2, n)
+    for k in range(n):
+        act = episode.actions[k] if k < len(episode.actions) else None
+        verb = "" if act is None else (" place" if episode.holding[k] else " pick")
+        show_heightmap(episode.heightmaps[k], ax=axes[0, k], action=act,
+                       title=f"s̄={episode.abstract_states[k]}{verb}")
+        axes[1, k].imshow(np.asarray(episode.in_hands[k])[0], cmap=HEIGHT_CMAP, vmin=0, vmax=0.15)
+        axes[1, k].set_xticks([]), axes[1, k].set_yticks([])
+    axes[1, 0].set_ylabel("in hand", fontsize=8)
+    fig.suptitle(title or f"{episode.task}: an expert episode (abstract state = steps left)", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def learning_curves(curves: dict, xlabel: str = "training steps (updates)", ylabel: str = "eval success rate",
+                    title: str | None = None, ax=None):
+    """Mean over seeds with one standard error shaded, one curve per agent.
+
+    ``curves`` maps a label to a list of (steps (n,), values (n,)) pairs, one per seed; seeds are
+    aligned on the steps they share.
+    """
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(5, 3.2))
+    else:
+        fig = ax.figure
+    for label, runs in curves.items():
+        if not runs:
+            continue
+        common = sorted(set.intersection(*[set(np.asarray(s).tolist()) for s, _ in runs]))
+        if not common:
+            continue
+        vals = np.array([[dict(zip(np.asarray(s).tolist(), np.asarray(v).tolist()))[x] for x in common]
+                         for s, v in runs], dtype=float)
+        mean = vals.mean(axis=0)
+        se = vals.std(axis=0, ddof=1) / np.sqrt(len(runs)) if len(runs) > 1 else np.zeros_like(mean)
+        line, = ax.plot(common, mean, label=f"{label} (n={len(runs)})")
+        ax.fill_between(common, mean - se, mean + se, color=line.get_color(), alpha=0.25)
+    ax.set_xlabel(xlabel), ax.set_ylabel(ylabel)
+    ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    if title:
+        ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    return fig
