@@ -1,9 +1,10 @@
 """Batch grading end to end: made-up course + submissions in tmp_path, real kernels.
 
-One module-scoped grading run (8 notebooks, 2 at a time) covers: complete, empty (student
+One module-scoped grading run (9 notebooks, 2 at a time) covers: complete, empty (student
 version unchanged), half done, raising, looping forever, printing megabytes, deleting the
-files in its working folder + importing a missing module, and a missing notebook. The rest
-are quick checks of the input validation that start no kernel.
+files in its working folder + importing a missing module, killing its kernel, and a
+missing notebook; another run covers a loop that ignores interrupts (killed at the
+notebook limit). The rest are quick checks of input validation that start no kernel.
 """
 from __future__ import annotations
 
@@ -96,6 +97,8 @@ def graded(tmp_path_factory):
     _submission(nb1, subs / "gina" / "01_basics.ipynb",
                 {**RIGHT, "square": "def square(x):\n    import not_a_module_xyz\n    return x * x"},
                 extra_after={"add": "import os\nfor name in os.listdir('.'):\n    os.remove(name)\nprint(os.listdir('.'))"})
+    _submission(nb1, subs / "hank" / "01_basics.ipynb",
+                {**RIGHT, "mean": "import os\nos._exit(1)"})  # kills its own kernel
     before = {p: p.read_bytes() for p in [*sol.iterdir(), *subs.rglob("*.ipynb")]}
     out = root / "out" / "grades.csv"
     summary = grade(subs, out, solutions_dir=sol, timeout_per_notebook=60, cell_timeout=5, jobs=2,
@@ -116,6 +119,7 @@ EXPECTED = {  # student: (check_add, check_square, check_mean, check_one, total)
     "erin": ("1", "2", "0", "0", "3"),
     "frank": ("1", "2", "2", "0", "5"),
     "gina": ("1", "0", "2", "0", "3"),
+    "hank": ("1", "2", "0", "0", "3"),
 }
 COLS = ["01_basics:check_add", "01_basics:check_square", "01_basics:check_mean", "02_more:check_one"]
 
@@ -140,6 +144,7 @@ def test_reasons(graded):
     assert "01_basics:check_square: AssertionError: [not right yet] check_square" in reasons["dave"]
     assert "01_basics:check_mean: timeout" in reasons["erin"]
     assert "ModuleNotFoundError: No module named 'not_a_module_xyz'" in reasons["gina"]
+    assert "01_basics:check_mean: kernel died" in reasons["hank"]
     for student, row in rows.items():
         lost = sum(1 for c in COLS if row[c] == "0")
         assert len([r for r in row["reasons"].split("; ") if r]) == lost, student
@@ -192,3 +197,21 @@ def test_find_submissions_layouts(tmp_path):
     assert sorted(Path(i["path"]).name for i in ignored) == ["ben__99_x.ipynb", "loose.ipynb"]
     found, _ = find_submissions(tmp_path, ["01_a"])  # one-notebook course: STUDENT.ipynb works
     assert found["loose"] == {"01_a": tmp_path / "loose.ipynb"}
+
+
+def test_uninterruptible_loop_is_killed_at_the_notebook_limit(graded, tmp_path):
+    """A cell that ignores interrupts runs into the wall-clock limit; its kernel is killed."""
+    pid_file = tmp_path / "kernel.pid"
+    stubborn = (f"import os, signal\nopen({str(pid_file)!r}, 'w').write(str(os.getpid()))\n"
+                "signal.signal(signal.SIGINT, signal.SIG_IGN)\nwhile True:\n    pass")
+    _submission(graded["root"] / "notebooks" / "01_basics.ipynb", tmp_path / "subs" / "zed" / "01_basics.ipynb",
+                {**RIGHT, "add": stubborn})
+    summary = grade(tmp_path / "subs", tmp_path / "g.csv", solutions_dir=graded["root"] / "solutions",
+                    timeout_per_notebook=8, cell_timeout=2, jobs=1, progress=False)
+    zed = summary["students"]["zed"]["notebooks"]["01_basics"]
+    assert zed["status"].startswith("timeout")
+    assert {e["reason"] for e in zed["exercises"].values()} == {"timeout"}
+    assert summary["students"]["zed"]["total"] == 0
+    pid = int(pid_file.read_text())
+    status = Path(f"/proc/{pid}/status")
+    assert not status.exists() or "State:\tZ" in status.read_text()  # gone (or a reaped-late zombie)

@@ -207,6 +207,20 @@ def _kill_group(pid: int) -> None:
         pass
 
 
+def _wait_gone(pid: int, seconds: float = 5.0) -> None:
+    """Wait until process ``pid`` has exited (or is a zombie), so no killed kernel spins on."""
+    deadline = time.monotonic() + seconds
+    stat = Path(f"/proc/{pid}/stat")
+    while time.monotonic() < deadline:
+        try:
+            os.kill(pid, 0)
+            if stat.is_file() and stat.read_text().rsplit(")", 1)[-1].split()[0] == "Z":
+                return
+        except (ProcessLookupError, PermissionError, FileNotFoundError):
+            return
+        time.sleep(0.05)
+
+
 def _execute(nb: NotebookNode, scratch: Path, *, cell_timeout: float, notebook_timeout: float,
              max_output_bytes: int) -> _Run:
     """Run ``nb`` in ``scratch/work`` via ``_runner.py``, killing it after ``notebook_timeout``."""
@@ -253,15 +267,17 @@ def _execute(nb: NotebookNode, scratch: Path, *, cell_timeout: float, notebook_t
         text = kernel_pid.read_text().strip()
         if text.isdigit():
             _kill_group(int(text))
+            _wait_gone(int(text))
     run.seconds = time.monotonic() - start
     progress = scratch / "progress.jsonl"
     for line in progress.read_text(encoding="utf-8").splitlines() if progress.is_file() else []:
         entry = json.loads(line)
         if entry["status"] == "started":
             run.running = entry["index"]
-        elif entry["status"] in ("dead", "runner_error"):
-            run.dead = entry["status"] == "dead"
-            run.failure = f"{entry.get('ename', 'kernel died')}: {entry.get('evalue', '')}".strip(": ")
+        elif entry["status"] == "dead":
+            run.dead, run.running = True, entry.get("index")
+        elif entry["status"] == "runner_error":
+            run.failure = f"{entry.get('ename', '')}: {_first_line(entry.get('evalue', ''))}"
             run.running = entry.get("index")
         else:
             run.cells[entry["index"]] = entry
@@ -346,8 +362,10 @@ def _grade_one(student: str, stem: str, path: Path | None, exercises: list[Exerc
         report["seconds"] = round(run.seconds, 2)
         if run.over_time:
             report["status"] = f"timeout (notebook ran over {settings['notebook_timeout']:g} s)"
-        elif run.dead or run.failure:
+        elif run.dead:
             report["status"] = f"kernel died ({run.failure})" if run.failure else "kernel died"
+        elif run.failure:
+            report["status"] = f"grader error ({run.failure})"
         report["exercises"] = _score_notebook(nb, where, exercises, run)
         if feedback_dir is not None and run.executed is not None:
             target = feedback_dir / student / f"{stem}.ipynb"
