@@ -1,0 +1,84 @@
+"""Source of solutions/00_welcome.ipynb (run: python solutions/src/nb00_welcome.py)."""
+from leo_tutorial.course.authoring import code, md, new_notebook, write_notebook
+
+cells = [
+    md("""
+    # 00 · Welcome: learning to build from expert *observations*
+
+    A robot sees a table from above and must build a small house of blocks. It gets a reward
+    only when the house is finished — one bit of feedback after many actions. Learning from
+    that alone takes a long time. Experts help, but **expert actions** (where exactly to grasp,
+    at what angle) are costly to record. **Expert observations** — pictures of the scene as an
+    expert builds — are cheap.
+
+    This course builds, piece by piece, the method of *Learning from Pixels with Expert
+    Observations* (LEO, Hoang, Dinh & Nguyen): a state abstractor recognises which step of an
+    expert episode a scene looks like, and a goal-conditioned Q-network learns to reach the
+    next step. One sparse-reward task becomes a chain of one-step goals.
+
+    | notebook | you build |
+    |---|---|
+    | 01 | the block world: state, action, reward |
+    | 02 | the deconstruction expert and its labelled episodes |
+    | 03 | symmetry: rotations, reflections, equivariant networks |
+    | 04 | the state abstractor C(s) |
+    | 05 | the ASR Q-networks Q_xy and Q_θ |
+    | 06 | DQN and SDQfD |
+    | 07 | LEO |
+    | 08 | the hierarchical baseline h-DQN |
+    | 09 | training HB4 end to end |
+
+    Everything runs on a laptop CPU. Each exercise is followed by a check cell that tells you at
+    once whether your code is right.
+    """),
+    md("## Install check\nThe library, its simulator and its networks should import, and torch should be the CPU build pinned by the course."),
+    code("""
+    import platform
+    import torch, escnn, pybullet, gymnasium, numpy as np
+    import leo_tutorial
+    from leo_tutorial import quick
+
+    print("python", platform.python_version(), "| torch", torch.__version__, "| numpy", np.__version__,
+          "| gymnasium", gymnasium.__version__, "| leo_tutorial", leo_tutorial.__version__)
+    print("CPU threads:", torch.get_num_threads(), "| CUDA available:", torch.cuda.is_available(),
+          "| quick mode:", quick.is_quick())
+    """),
+    md("""
+    ## The idea in one picture
+
+    The expert below builds the HB1 house (three cubes and a triangle roof). Each scene is
+    numbered with its **abstract state**: how many steps are still needed. LEO's agent, standing
+    in a scene numbered s̄, is given the goal s̄ − 1: reach the *next* expert picture. When it
+    does, it gets the next goal; when it does not, the episode restarts.
+    """),
+    code("""
+    from leo_tutorial import planner, plots
+
+    (episode,) = planner.generate("HB1", episodes=1, seed=0, progress=False)
+    fig = plots.episode_strip(episode, title="HB1: the expert's observations, labelled with steps left")
+    """),
+    md("## The five tasks\nEach task's finished structure, built by the expert and seen by the top-down camera (colour picture and heightmap)."),
+    code("""
+    import matplotlib.pyplot as plt
+    from leo_tutorial.env import TASKS, make_env
+
+    fig, axes = plt.subplots(2, 5, figsize=(13, 5.4))
+    rng = np.random.default_rng(1)
+    for i, (name, task) in enumerate(TASKS.items()):
+        env = make_env(name)
+        obs, info = env.reset(options={"poses": planner.structure_poses(env, rng)})
+        axes[0, i].imshow(env.render()); axes[0, i].set_title(f"{name}: {task.n_objects} objects, {task.optimal_steps} steps", fontsize=9)
+        plots.show_heightmap(obs["heightmap"], ax=axes[1, i], title=f"max height {obs['heightmap'].max():.3f} m")
+        axes[0, i].axis("off")
+        env.close()
+    fig.tight_layout()
+    """),
+    code("""
+    for name, task in TASKS.items():
+        print(f"{name:4s} {task.description:70s} max steps {task.max_steps}, abstract states 0..{task.optimal_steps}")
+    """),
+    md("Next: **01 · The block world**, where you drive the gripper yourself."),
+]
+
+if __name__ == "__main__":
+    write_notebook(new_notebook(cells), "solutions/00_welcome.ipynb")

@@ -1,0 +1,141 @@
+"""Source of solutions/01_block_world.ipynb (run: python solutions/src/nb01_block_world.py)."""
+from leo_tutorial.course.authoring import check, code, md, new_notebook, solution, write_notebook
+
+cells = [
+    md("""
+    # 01 · The block world
+
+    Our robot is a floating parallel-jaw gripper above a 0.3 m × 0.3 m workspace. It sees the
+    scene through a camera looking straight down. In this notebook you meet the state, the
+    action and the reward of the tasks, and drive the gripper yourself.
+
+    **State** s = (I, H, k):
+    * I — the **heightmap**, 128 × 128 pixels, each the height above the table in metres;
+    * H — the **in-hand image**, 24 × 24: what the gripper picked, seen from above in the
+      gripper's own frame (zeros when empty);
+    * k — the **holding** flag (0 empty, 1 holding).
+
+    **Action** a = (row, col, rotation): a pixel of I and one of 16 gripper angles over [0, π)
+    (a parallel-jaw gripper looks the same turned by π, so 16 angles over π are the paper's 32
+    over 2π). The primitive is not chosen: the gripper **picks** when empty and **places** when
+    holding.
+
+    **Reward** 1 when the structure is finished, 0 otherwise — sparse.
+    """),
+    code("""
+    import numpy as np
+    import matplotlib.pyplot as plt
+    import gymnasium as gym
+    import leo_tutorial
+    from leo_tutorial import checks, plots
+    from leo_tutorial.env import make_env
+
+    env = gym.make("leo_tutorial/HB1-v0")
+    obs, info = env.reset(seed=0)
+    print({k: (v.shape, v.dtype) if hasattr(v, "shape") else v for k, v in obs.items()})
+    print("action space:", env.action_space, "| info:", info)
+    """),
+    md("The heightmap is a picture of heights: the three cubes are 0.03 m high, the triangle 0.025 m."),
+    code("""
+    fig = plt.figure(figsize=(4, 4))
+    plots.show_heightmap(obs["heightmap"], ax=fig.gca(), vmax=0.05, title="HB1 heightmap (m)")
+    print("highest point:", obs["heightmap"].max(), "m")
+    """),
+    md("""
+    ## Pick, then place
+
+    `env.unwrapped` gives the raw environment with its helpers. We find the first cube and pick
+    it up: its centre pixel, and the angle of its sides.
+    """),
+    code("""
+    raw = env.unwrapped
+    cube = raw.scene.object_states()[0]
+    row, col = raw.camera.world_to_pixel(cube.position[0], cube.position[1])
+    rotation = raw.angle_to_rotation(cube.yaw % (np.pi / 2))
+    obs, reward, terminated, truncated, info = env.step(np.array([row, col, rotation]))
+    print("grasped:", info["grasped"], "| holding:", obs["holding"], "| abstract state:", info["abstract_state"])
+    fig, axes = plt.subplots(1, 2, figsize=(6, 3))
+    plots.show_heightmap(obs["heightmap"], ax=axes[0], vmax=0.05, title="after the pick")
+    plots.show_heightmap(obs["in_hand"], ax=axes[1], vmax=0.05, title="in-hand image H")
+    """),
+    md("""
+    Now place it on the second cube. The place height is decided for you (just above the
+    highest point under the carried object); physics decides whether it stays. The abstract
+    state — the number of optimal steps still needed — drops from 6 to 4.
+    """),
+    code("""
+    other = raw.scene.object_states()[0]          # the held cube is no longer in the scene
+    row, col = raw.camera.world_to_pixel(other.position[0], other.position[1])
+    obs, reward, terminated, truncated, info = env.step(np.array([row, col, rotation]))
+    print("reward:", reward, "| abstract state:", info["abstract_state"], "| heights:",
+          sorted(round(o.position[2], 3) for o in raw.scene.object_states()))
+    """),
+    md("""
+    ## Your turn: play
+
+    Move the red cross with the sliders, choose an angle, press **pick** / **place**. Try to
+    build the HB1 house: three cubes in a stack, the triangle on top. (Bad grasp angles miss;
+    a block placed off-centre topples.)
+    """),
+    code("""
+    from leo_tutorial.widgets import BlockWorldPlayer
+
+    player = BlockWorldPlayer(make_env("HB1"), seed=1)
+    player
+    """),
+    md("""
+    ## Exercise 1 · pixel → world
+
+    Every action names a pixel; the gripper needs metres. The workspace is a square of side
+    `workspace_size` centred at `center = (x, y)`. Row indices follow world **x**, columns world
+    **y**; pixel (0, 0) is the corner with the smallest x and y. A pixel is a small square of
+    side `workspace_size / size`; return the world coordinates of its **centre**.
+    """),
+    solution("""
+    def pixel_to_world(row, col, size=128, workspace_size=0.3, center=(0.5, 0.0)):
+        \"\"\"World (x, y) in metres of the centre of pixel (row, col).\"\"\"
+        ### BEGIN SOLUTION
+        pixel = workspace_size / size
+        x = center[0] - workspace_size / 2 + (row + 0.5) * pixel
+        y = center[1] - workspace_size / 2 + (col + 0.5) * pixel
+        return x, y
+        ### END SOLUTION
+    """, grade_id="pixel_to_world"),
+    check("checks.nb01.check_pixel_to_world(pixel_to_world)", grade_id="check_pixel_to_world", points=2,
+          hidden="""
+          assert abs(pixel_to_world(127, 0)[0] - 0.6488281) < 1e-6
+          assert abs(pixel_to_world(0, 127, size=128)[1] - 0.1488281) < 1e-6
+          """),
+    md("""
+    ## Exercise 2 · world → pixel
+
+    The inverse: which pixel's square contains the world point (x, y)? Return integers.
+    (Use `np.floor`, not `round`: a point in the left half of a pixel belongs to that pixel.)
+    """),
+    solution("""
+    def world_to_pixel(x, y, size=128, workspace_size=0.3, center=(0.5, 0.0)):
+        \"\"\"The pixel (row, col) whose square contains world point (x, y).\"\"\"
+        ### BEGIN SOLUTION
+        pixel = workspace_size / size
+        row = int(np.floor((x - center[0] + workspace_size / 2) / pixel))
+        col = int(np.floor((y - center[1] + workspace_size / 2) / pixel))
+        return row, col
+        ### END SOLUTION
+    """, grade_id="world_to_pixel"),
+    check("checks.nb01.check_world_to_pixel(world_to_pixel)", grade_id="check_world_to_pixel", points=2,
+          hidden="""
+          assert tuple(world_to_pixel(0.5, 0.0)) == (64, 64)
+          assert tuple(world_to_pixel(0.3501, -0.1499)) == (0, 0)
+          """),
+    md("""
+    Your functions agree with the camera's own (`raw.camera.pixel_to_world`), which the library
+    uses everywhere. Next: **02 · Expert observations**.
+    """),
+    code("""
+    print(raw.camera.pixel_to_world(10, 20), pixel_to_world(10, 20))
+    env.close()
+    """),
+]
+
+if __name__ == "__main__":
+    write_notebook(new_notebook(cells), "solutions/01_block_world.ipynb")
