@@ -207,7 +207,7 @@ def test_uninterruptible_loop_is_killed_at_the_notebook_limit(graded, tmp_path):
     _submission(graded["root"] / "notebooks" / "01_basics.ipynb", tmp_path / "subs" / "zed" / "01_basics.ipynb",
                 {**RIGHT, "add": stubborn})
     summary = grade(tmp_path / "subs", tmp_path / "g.csv", solutions_dir=graded["root"] / "solutions",
-                    timeout_per_notebook=8, cell_timeout=2, jobs=1, progress=False)
+                    timeout_per_notebook=8, cell_timeout=1.5, jobs=1, progress=False)
     zed = summary["students"]["zed"]["notebooks"]["01_basics"]
     assert zed["status"].startswith("timeout")
     assert {e["reason"] for e in zed["exercises"].values()} == {"timeout"}

@@ -20,6 +20,7 @@ What this script adds to nbclient:
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -126,7 +127,7 @@ def run(job: dict) -> int:
         kernel_pid_path=Path(job["kernel_pid"]),
         max_output_bytes=int(job["max_output_bytes"]),
         kernel_name=job.get("kernel_name", "python3"),
-        timeout=float(job["cell_timeout"]),
+        timeout=max(1, math.ceil(float(job["cell_timeout"]))),  # nbclient wants whole seconds
         interrupt_on_timeout=True,
         error_on_timeout={"ename": TIMEOUT_ENAME, "evalue": f"cell ran over {job['cell_timeout']} s", "traceback": []},
         allow_errors=True,

@@ -403,7 +403,7 @@ def grade(
     included; past it the notebook's process group and kernel are killed and every graded
     cell not yet finished scores 0 ("timeout"). ``cell_timeout``: seconds for one cell before
     it is interrupted (default: half of ``timeout_per_notebook``, so one endless loop still
-    leaves time for the remaining cells). ``jobs``: notebooks run at the same time.
+    leaves time for the remaining cells; rounded up to whole seconds). ``jobs``: notebooks run at the same time.
     ``max_output_bytes``: output kept per cell. ``feedback_dir``: if given, each executed
     notebook is saved as ``feedback_dir/<student>/NN_name.ipynb``.
 
@@ -508,6 +508,10 @@ def main_cli(args: argparse.Namespace | list[str] | None = None) -> int:
     )
     for student, info in summary["students"].items():
         print(f"{student}: {info['total']}/{info['max_total']}")
+    for student, info in summary["students"].items():
+        for nb, rep in info["notebooks"].items():
+            if rep["status"].startswith("grader error"):
+                print(f"warning: {student}/{nb}: {rep['status']}", file=sys.stderr)
     for item in summary["ignored"]:
         print(f"ignored {item['path']}: {item['why']}", file=sys.stderr)
     print(f"wrote {args.out} and {Path(args.out).with_suffix('.json')}")
