@@ -58,6 +58,12 @@ def _cmd_build_students(args) -> int:
     return 0
 
 
+def _cmd_grade(args) -> int:
+    from leo_tutorial.course.grade import main_cli
+
+    return main_cli(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="leo", description="leo-tutorial: Learning from Expert Observations")
     sub = p.add_subparsers(dest="command", required=True)
@@ -88,6 +94,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--solutions", default="solutions")
     s.add_argument("--out", default="notebooks")
     s.set_defaults(func=_cmd_build_students)
+
+    from leo_tutorial.course.grade import build_parser as grade_args
+
+    g = sub.add_parser("grade", help="grade a folder of student submissions into a CSV")
+    grade_args(g)
+    g.set_defaults(func=_cmd_grade)
+
+    # ---- subcommands added by later pieces go below this line, one block each ----
     return p
 
 
