@@ -73,22 +73,28 @@ def td_train_step(preset, q_xy, q_theta, target_xy, target_theta, optimizer, bat
     return float(loss.detach())
 
 
-def _median_ms(function, repeats: int) -> float:
-    function()  # warm-up (first call allocates, escnn expands filters)
+def _time_ms(function, repeats: int, warm_up: bool = True) -> dict:
+    """Median and minimum wall time of ``function()`` in ms. The minimum is the better
+    estimate on a shared machine (other jobs only ever add time)."""
+    if warm_up:
+        function()  # first call allocates, builds oneDNN kernels, escnn expands filters
     times = []
     for _ in range(repeats):
         start = time.perf_counter()
         function()
         times.append((time.perf_counter() - start) * 1000)
-    return round(statistics.median(times), 2)
+    return {"median": round(statistics.median(times), 2), "min": round(min(times), 2)}
 
 
 def _count(net) -> int:
     return sum(p.numel() for p in net.parameters())
 
 
-def bench_preset(preset: Preset, equivariant: bool = True, train_repeats: int = 3, act_repeats: int = 20) -> dict:
-    """Measure one preset (or its plain twin). ``train_repeats=0`` skips the update."""
+def bench_preset(
+    preset: Preset, equivariant: bool = True, train_repeats: int = 3, act_repeats: int = 20, warm_up: bool = True
+) -> dict:
+    """Measure one preset (or its plain twin). ``train_repeats=0`` skips the update;
+    ``warm_up=False`` skips the untimed first update (for the multi-second paper preset)."""
     torch.manual_seed(0)
     generator = torch.Generator().manual_seed(0)
     start = time.perf_counter()
@@ -110,9 +116,12 @@ def bench_preset(preset: Preset, equivariant: bool = True, train_repeats: int = 
         target_xy, target_theta = make_target(q_xy), make_target(q_theta)
         optimizer = torch.optim.Adam(list(q_xy.parameters()) + list(q_theta.parameters()), lr=preset.lr)
         batch = _random_batch(preset, preset.batch_size, generator)
-        result["train_step_ms"] = _median_ms(
-            lambda: td_train_step(preset, q_xy, q_theta, target_xy, target_theta, optimizer, batch), train_repeats
+        timing = _time_ms(
+            lambda: td_train_step(preset, q_xy, q_theta, target_xy, target_theta, optimizer, batch),
+            train_repeats,
+            warm_up,
         )
+        result["train_step_ms"], result["train_step_ms_min"] = timing["median"], timing["min"]
     acting_xy, acting_theta = export_for_acting(q_xy), export_for_acting(q_theta)
     one = _random_batch(preset, 1, generator)
 
@@ -120,27 +129,30 @@ def bench_preset(preset: Preset, equivariant: bool = True, train_repeats: int = 
         with preset.autocast("cpu"):
             greedy_action(acting_xy, acting_theta, one["heightmap"], one["in_hand"], one["holding"], one["goal"])
 
-    result["act_ms"] = _median_ms(act, act_repeats)
+    timing = _time_ms(act, act_repeats)
+    result["act_ms"], result["act_ms_min"] = timing["median"], timing["min"]
     return result
 
 
-def run(quick: bool = False) -> dict:
-    """Benchmark every preset and the plain twins; returns a JSON-ready dict.
+def run(quick: bool = False, presets=("cpu", "paper")) -> dict:
+    """Benchmark the named presets (``cpu`` first: it is the one that must be fast) and the
+    plain twin of ``cpu``; returns a JSON-ready dict.
 
-    quick=True: fewer repeats, and the ``paper`` preset skips the (multi-second) update.
+    quick=True: fewer repeats, and ``paper`` skips the update (about 1-2 minutes per
+    step on 2 cores). The paper twin (48M parameters) is never trained here.
     Uses 2 torch threads (the course machine's core count)."""
     threads_before = torch.get_num_threads()
     torch.set_num_threads(2)
     try:
         rows = []
-        for name, preset in PRESETS.items():
+        for name in presets:
+            preset = PRESETS[name]
             slow = name == "paper"
             train_repeats = (0 if slow else 3) if quick else (1 if slow else 5)
             act_repeats = 3 if slow or quick else 20
-            for equivariant in (True, False):
-                if slow and quick and not equivariant:
-                    continue
-                rows.append(bench_preset(preset, equivariant, train_repeats, act_repeats))
+            rows.append(bench_preset(preset, True, train_repeats, act_repeats, warm_up=not slow))
+            if not slow:
+                rows.append(bench_preset(preset, False, train_repeats, act_repeats))
         return {"threads": 2, "torch": torch.__version__, "quick": quick, "results": rows}
     finally:
         torch.set_num_threads(threads_before)
