@@ -32,10 +32,15 @@ def _cmd_expert(args) -> int:
         return 0
     if args.out is None:
         raise SystemExit("leo expert: --out FILE is required unless --verify is given")
-    info = planner.write_dataset(
-        args.task, episodes=args.episodes, out=args.out, seed=args.seed,
-        samples_per_class=args.samples_per_class,
-    )
+    spc = args.samples_per_class
+    if spc == "paper":
+        spc = planner.PAPER_SAMPLES_PER_CLASS[args.task.upper()]
+    elif spc is not None:
+        if not spc.isdigit() or int(spc) < 1:
+            raise ValueError(f"--samples-per-class={spc!r}: use a positive integer or 'paper'")
+        spc = int(spc)
+    info = planner.write_dataset(args.task, episodes=args.episodes, out=args.out, seed=args.seed,
+                                 samples_per_class=spc)
     _print_json(info)
     return 0
 
@@ -80,8 +85,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--episodes", type=int, default=10)
     e.add_argument("--seed", type=int, default=0)
     e.add_argument("--out", default=None, help="dataset file (.npz)")
-    e.add_argument("--samples-per-class", type=int, default=None,
-                   help="also write the abstractor's per-class sample set (250/500/1000 in the paper)")
+    e.add_argument("--samples-per-class", default=None, metavar="N|paper",
+                   help="also write the abstractor's per-class sample set; 'paper' = 250 (BS, HB1), "
+                        "500 (HB2, HB3), 1000 (HB4)")
     e.add_argument("--verify", action="store_true", help="replay reversed episodes and print JSON")
     e.set_defaults(func=_cmd_expert)
 

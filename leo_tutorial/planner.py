@@ -54,6 +54,10 @@ class Episode:
         return len(self.actions)
 
 
+#: the paper's samples per class for training the state abstractor
+PAPER_SAMPLES_PER_CLASS = {"BS": 250, "HB1": 250, "HB2": 500, "HB3": 500, "HB4": 1000}
+
+
 class ExpertFailure(RuntimeError):
     """The deconstruction did not go as planned (a missed grasp, a toppled place)."""
 
