@@ -1,0 +1,180 @@
+"""Executed copies of the solution notebooks for the book: ``book/lessons/NN_name.ipynb``.
+
+Why copies: ``solutions/NN_name.ipynb`` is rewritten (without outputs) by the authoring scripts
+in ``solutions/src/`` and is the source of the student versions, so outputs do not belong
+there. The book shows the lessons with their pictures, so this module runs each solution in a
+fresh kernel (quick mode, ``LEO_QUICK=1``, the same short runs as CI) and writes the result
+here; ``jupyter-book build book/`` then only renders (``execute_notebooks: "off"``).
+
+Widgets cannot run in a static page and their saved state is large, so the copies carry no
+widget state: each widget output is replaced by the picture its ``Image`` widgets showed when
+the cell ran (when it had one) and a note to open the notebook in JupyterLab.
+
+Each copy records the SHA-1 of its source's cells in ``metadata.leo_book.source_sha1``, so
+``stale_lessons()`` (and ``tests/test_book.py``) can tell when a lesson must be re-executed.
+
+Run it with ``bash scripts/execute_solutions.sh`` (all lessons) or
+``.venv/bin/python book/lessons.py solutions/01_block_world.ipynb`` (some).
+"""
+from __future__ import annotations
+
+import argparse
+import base64
+import copy
+import hashlib
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import nbformat
+from nbclient import NotebookClient
+
+ROOT = Path(__file__).resolve().parents[1]
+SOLUTIONS = ROOT / "solutions"
+LESSONS = ROOT / "book" / "lessons"
+WIDGET_MIME = "application/vnd.jupyter.widget-view+json"
+WIDGET_STATE_MIME = "application/vnd.jupyter.widget-state+json"
+WIDGET_NOTE = ("*Interactive widget: open this notebook in JupyterLab "
+               "(`notebooks/` or `solutions/`) to use it. Above, what it showed when the lesson ran.*")
+WIDGET_NOTE_NO_PICTURE = ("*Interactive widget: open this notebook in JupyterLab "
+                          "(`notebooks/` or `solutions/`) to use it.*")
+
+
+def solution_paths(solutions_dir: Path = SOLUTIONS) -> list[Path]:
+    """The lesson sources, ``NN_name.ipynb``, in course order."""
+    return sorted(Path(solutions_dir).glob("[0-9][0-9]_*.ipynb"))
+
+
+def source_sha1(nb) -> str:
+    """SHA-1 of a notebook's cell types and sources: what decides whether a copy is stale."""
+    digest = hashlib.sha1()
+    for cell in nb.cells:
+        digest.update(json.dumps([cell.cell_type, cell.source]).encode())
+    return digest.hexdigest()
+
+
+def _widget_images(state: dict, model_id: str) -> list[bytes]:
+    """PNG bytes of every ``Image`` widget reachable from ``model_id`` in a saved widget state."""
+    models = state.get("state", {})
+    seen, stack, pngs = set(), [model_id], []
+    while stack:
+        mid = stack.pop(0)
+        if mid in seen or mid not in models:
+            continue
+        seen.add(mid)
+        model = models[mid]
+        attrs = model.get("state", {})
+        if model.get("model_name") == "ImageModel" and attrs.get("format", "png") == "png":
+            for buf in model.get("buffers", []):
+                if buf.get("path") == ["value"] and buf.get("encoding") == "base64":
+                    pngs.append(base64.b64decode(buf["data"]))
+        for value in attrs.values():
+            refs = value if isinstance(value, list) else [value]
+            stack.extend(r[len("IPY_MODEL_"):] for r in refs if isinstance(r, str) and r.startswith("IPY_MODEL_"))
+    return pngs
+
+
+def strip_widgets(nb) -> None:
+    """Remove widget state from ``nb`` in place; widget outputs become a picture and a note.
+
+    Saved widget state makes notebooks large and goes stale; the course saves none (see
+    ``tests/test_notebooks.py``). A widget output without state renders as nothing (or as a
+    long ``repr``) in a static page, hence the replacement.
+    """
+    state = nb.metadata.pop("widgets", {}).get(WIDGET_STATE_MIME, {})
+    for cell in nb.cells:
+        if cell.cell_type != "code":
+            continue
+        outputs = []
+        for out in cell.get("outputs", []):
+            data = out.get("data", {})
+            if WIDGET_MIME not in data:
+                outputs.append(out)
+                continue
+            pngs = _widget_images(state, data[WIDGET_MIME].get("model_id", ""))
+            for png in pngs:
+                outputs.append(nbformat.v4.new_output(
+                    "display_data", data={"image/png": base64.b64encode(png).decode("ascii"),
+                                          "text/plain": "<widget picture>"}))
+            note = WIDGET_NOTE if pngs else WIDGET_NOTE_NO_PICTURE
+            outputs.append(nbformat.v4.new_output(
+                "display_data", data={"text/markdown": note, "text/plain": note}))
+        cell.outputs = outputs
+
+
+def execute_lesson(source: Path, out_dir: Path = LESSONS, timeout: int = 900) -> Path:
+    """Run one solution notebook in a fresh kernel (quick mode) and write its book copy.
+
+    The kernel starts in a temporary directory, so files a lesson writes go nowhere near the
+    repository. Raises ``nbclient``'s ``CellExecutionError`` when a cell fails: the book must
+    not show a broken lesson.
+    """
+    source = Path(source)
+    if not source.is_file():
+        raise ValueError(f"{source} is not a notebook file")
+    nb = nbformat.read(source, as_version=4)
+    sha = source_sha1(nb)
+    saved = dict(os.environ)
+    os.environ.update(LEO_QUICK="1", MPLBACKEND="module://matplotlib_inline.backend_inline",
+                      PYTHONWARNINGS="ignore")
+    try:
+        with tempfile.TemporaryDirectory(prefix="leo-book-") as work:
+            NotebookClient(nb, timeout=timeout, kernel_name="python3", store_widget_state=True,
+                           resources={"metadata": {"path": work}}).execute()
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
+    strip_widgets(nb)
+    nb.metadata["leo_book"] = {"source": f"solutions/{source.name}", "source_sha1": sha,
+                               "quick_mode": True}
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    dest = out_dir / source.name
+    nbformat.write(nb, dest)
+    return dest
+
+
+def stale_lessons(solutions_dir: Path = SOLUTIONS, lessons_dir: Path = LESSONS) -> list[str]:
+    """Names of solutions whose book copy is missing or was executed from other sources, and
+    of book copies whose solution no longer exists."""
+    stale = []
+    sources = {p.name: p for p in solution_paths(solutions_dir)}
+    for name, path in sources.items():
+        copy_path = Path(lessons_dir) / name
+        if not copy_path.is_file():
+            stale.append(name)
+            continue
+        meta = json.loads(copy_path.read_text()).get("metadata", {}).get("leo_book", {})
+        if meta.get("source_sha1") != source_sha1(nbformat.read(path, as_version=4)):
+            stale.append(name)
+    stale += [p.name for p in sorted(Path(lessons_dir).glob("*.ipynb")) if p.name not in sources]
+    return stale
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("notebooks", nargs="*", type=Path,
+                        help="solution notebooks to execute (default: all of solutions/)")
+    parser.add_argument("--stale", action="store_true", help="only those whose copy is out of date")
+    parser.add_argument("--timeout", type=int, default=900, help="seconds per cell")
+    args = parser.parse_args(argv)
+    paths = args.notebooks or solution_paths()
+    if args.stale:
+        stale = set(stale_lessons())
+        paths = [p for p in paths if Path(p).name in stale]
+    for orphan in sorted(LESSONS.glob("*.ipynb")):
+        if not (SOLUTIONS / orphan.name).exists():
+            orphan.unlink()
+            print(f"[book] removed {orphan.relative_to(ROOT)} (no such solution)")
+    for path in paths:
+        start = time.perf_counter()
+        dest = execute_lesson(Path(path), timeout=args.timeout)
+        print(f"[book] {Path(path).name} -> {dest.relative_to(ROOT)} ({time.perf_counter() - start:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
