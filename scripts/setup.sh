@@ -23,10 +23,11 @@ PY=${PYTHON:-python3}
 stamp=".venv/.leo-installed-$(cat pyproject.toml scripts/setup.sh | sha1sum | cut -c1-12)"
 if [ ! -f "$stamp" ]; then
   echo "[setup] installing into .venv (a few minutes on a fresh machine)"
-  .venv/bin/pip install -q --upgrade pip
+  quiet() { "$@" 2>&1 | { grep -v -e "is ignored: it is neither" -e "^ *$" || true; }; }
+  quiet .venv/bin/pip install -q --upgrade pip
   # Pin torch first: a plain `torch` requirement can pull a multi-GB CUDA build.
-  .venv/bin/pip install -q "torch==2.13.0"
-  .venv/bin/pip install -q -e ".[test,book]"
+  quiet .venv/bin/pip install -q "torch==2.13.0"
+  quiet .venv/bin/pip install -q -e ".[test,book]"
   .venv/bin/python -m ipykernel install --sys-prefix --name python3 >/dev/null
   # escnn caches group data on first use; warm it so the first notebook is quick.
   .venv/bin/python -c "import escnn.gspaces as g; g.flipRot2dOnR2(4); g.rot2dOnR2(32)" 2>/dev/null || true
