@@ -1,0 +1,190 @@
+"""Checks for notebook 03, symmetry."""
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import torch
+
+from leo_tutorial.checks._core import call, check, compare_on_cases, expect, fail, for_all
+from leo_tutorial.networks.symmetry import d4_transform_image, d4_transform_pixel, rotate_rotation_index
+
+
+# ------------------------------------------------------------------ exercise 1
+def _rotate_state_action(heightmap, action, quarter_turns, n_rotations=16):
+    """Reference: the library's group actions (the same ones the networks are tested with)."""
+    k = quarter_turns % 4
+    height, width = heightmap.shape
+    turned = d4_transform_image(torch.from_numpy(np.ascontiguousarray(heightmap)), k).numpy()
+    row, col = d4_transform_pixel(torch.tensor([int(action[0]), int(action[1])]), k, height, width).tolist()
+    rot = rotate_rotation_index(int(action[2]), k * (n_rotations // 2), n_rotations)
+    return turned, (int(row), int(col), int(rot))
+
+
+def _grid(height, width):
+    """A heightmap whose every pixel is different, so any wrong turn shows."""
+    return (np.arange(height * width, dtype=np.float64).reshape(height, width) + 1.0) / 1000.0
+
+
+def _rsa_cases():
+    rng = np.random.default_rng(3)
+    cases = [
+        (_grid(3, 3), (0, 0, 0), 0, 16),
+        (_grid(3, 3), (0, 2, 3), 1, 16),
+        (_grid(3, 3), (1, 2, 15), 2, 16),
+        (_grid(4, 4), (0, 1, 5), 3, 16),
+        (_grid(2, 3), (0, 2, 1), 1, 16),
+        (_grid(4, 6), (1, 5, 7), 1, 8),
+        (_grid(4, 6), (3, 0, 2), 3, 8),
+        (_grid(5, 2), (4, 1, 0), 2, 4),
+        (_grid(4, 4), (2, 1, 12), -1, 16),
+        (_grid(4, 4), (2, 1, 12), 5, 16),
+        (_grid(3, 5), (2, 4, 9), -6, 16),
+    ]
+    big = rng.uniform(0, 0.1, size=(16, 16))
+    for k in range(4):
+        r, c, t = (int(v) for v in rng.integers(0, 16, size=3))
+        cases.append((big, (r, c, t), k, 16))
+    return cases
+
+
+def _as_result(out):
+    """(array, (row, col, rot)) from whatever the student returned, or raise CheckFailure."""
+    expect(isinstance(out, (tuple, list)) and len(out) == 2,
+           "rotate_state_action should return a pair (turned_heightmap, (row, col, rot)); "
+           f"got {type(out).__name__}" + (f" of length {len(out)}" if hasattr(out, "__len__") else ""))
+    turned, action = out
+    expect(hasattr(turned, "shape"), f"the turned heightmap should be an array, got {type(turned).__name__}")
+    expect(hasattr(action, "__len__") and len(action) == 3,
+           f"the turned action should be three numbers (row, col, rot), got {action!r}")
+    return np.asarray(turned), tuple(action)
+
+
+@check(points=3)
+def check_rotate_state_action(rotate_state_action):
+    """rotate_state_action(heightmap, action, quarter_turns, n_rotations) -> (turned map, (row, col, rot))."""
+    # 1. the image: the world's +90 degrees is np.rot90(I, 1)
+    hm = _grid(3, 4)
+    turned, _ = _as_result(call(rotate_state_action, hm, (0, 0, 0), 1, 16))
+    if turned.shape == (4, 3) and np.array_equal(turned, np.rot90(hm, -1)):
+        fail("for quarter_turns=1 you turned the heightmap clockwise (np.rot90(I, -1)); the world's +90° "
+             "(x axis onto y axis) is np.rot90(I, 1), counter-clockwise as imshow draws it")
+    expect(turned.shape == (4, 3) and np.array_equal(turned, np.rot90(hm, 1)),
+           f"for quarter_turns=1 a (3, 4) heightmap should become np.rot90(I, 1), shape (4, 3); got shape "
+           f"{turned.shape}")
+
+    # 2a. any integer number of quarter turns: only k mod 4 matters
+    for k, same in ((-1, 3), (5, 1), (4, 0)):
+        a = _as_result(call(rotate_state_action, _grid(3, 4), (0, 1, 2), k, 16))
+        b = _as_result(call(rotate_state_action, _grid(3, 4), (0, 1, 2), same, 16))
+        expect(a[0].shape == b[0].shape and np.array_equal(a[0], b[0]) and tuple(map(int, a[1])) == tuple(map(int, b[1])),
+               f"quarter_turns={k} should give the same as quarter_turns={same} (four quarter turns are no turn "
+               f"at all; use quarter_turns % 4), but got {tuple(map(int, a[1]))} instead of {tuple(map(int, b[1]))}")
+
+    # 2. the pixel must point at the same spot of the turned map
+    def same_spot(args, out):
+        heightmap, action = args[0], args[1]
+        t, (r, c, _) = _as_result(out)
+        return 0 <= int(r) < t.shape[0] and 0 <= int(c) < t.shape[1] and t[int(r), int(c)] == heightmap[action[0], action[1]]
+
+    for_all(rotate_state_action, [case for case in _rsa_cases() if case[0].shape[0] < 10], same_spot,
+            "move the pixel with the heightmap: turned_heightmap[row', col'] == heightmap[row, col]")
+
+    # 3. the gripper angle turns too
+    _, (_, _, rot) = _as_result(call(rotate_state_action, _grid(4, 4), (1, 2, 3), 1, 16))
+    expect(int(rot) != 3, "for a quarter turn the gripper angle must turn with the scene: rotation index 3 "
+                          "(angle 3·π/16) should become (3 + 16/2) mod 16 = 11, but it stayed 3")
+    _, (_, _, rot) = _as_result(call(rotate_state_action, _grid(4, 4), (1, 2, 0), 2, 16))
+    expect(int(rot) == 0, f"a half turn adds π to the gripper angle, the same grasp: rotation index 0 should stay 0 "
+                          f"(mod R), got {rot}")
+
+    # 4. everything, against the library's group actions
+    def compare(got, expected):
+        try:
+            t, a = _as_result(got)
+        except Exception as exc:  # noqa: BLE001 - a malformed result is a mismatch
+            return str(exc)
+        if t.shape != expected[0].shape:
+            return f"turned heightmap: expected shape {expected[0].shape}, got {t.shape}"
+        if not np.array_equal(t, expected[0]):
+            return "turned heightmap differs"
+        if tuple(int(v) for v in a) != expected[1]:
+            return f"turned action: expected {expected[1]}, got {tuple(int(v) for v in a)}"
+        if not all(isinstance(v, (int, np.integer)) for v in a):
+            return "the turned action should hold integers (row, col, rot)"
+        return None
+
+    n = compare_on_cases(rotate_state_action, _rotate_state_action, _rsa_cases(), compare=compare)
+    return f"{n} turned (state, action) pairs agree with the library's d4_transform_image/pixel and rotate_rotation_index"
+
+
+# ------------------------------------------------------------------ exercise 2
+def _equivariance_error(f, x, transform_in, transform_out):
+    with torch.no_grad():
+        y = f(x)
+        diff = f(transform_in(x)) - transform_out(y)
+        return float(diff.abs().max() / y.abs().max().clamp_min(1e-12))
+
+
+class _Named:
+    """A function with a readable name in check messages."""
+
+    def __init__(self, name, fn):
+        self.name, self.fn = name, fn
+
+    def __call__(self, *args):
+        return self.fn(*args)
+
+    def __repr__(self):
+        return self.name
+
+
+def _turn(k):
+    return _Named(f"rot90 k={k}", lambda t: torch.rot90(t, k, (-2, -1)))
+
+
+def _fixed_conv(scale=1.0):
+    g = torch.Generator().manual_seed(0)
+    kernel = torch.randn(2, 1, 3, 3, generator=g)
+    name = "a plain 3x3 convolution" if scale == 1 else f"{scale:g} x a plain 3x3 convolution"
+    return _Named(name, lambda t: scale * torch.nn.functional.conv2d(t, kernel, padding=1))
+
+
+def _ee_cases():
+    g = torch.Generator().manual_seed(1)
+    x = torch.rand(1, 1, 5, 5, generator=g)
+    x4 = torch.rand(2, 1, 4, 4, generator=g)
+    ident = _Named("identity", lambda t: t)
+    return [
+        (ident, x, _turn(1), _turn(1)),
+        (_Named("square", lambda t: t ** 2), x, _turn(1), _turn(1)),
+        (_Named("transpose", lambda t: t.transpose(-2, -1)), x, _turn(1), _turn(-1)),
+        (_Named("transpose", lambda t: t.transpose(-2, -1)), x, _turn(1), _turn(1)),
+        (_fixed_conv(), x, _turn(1), _turn(1)),
+        (_fixed_conv(1000.0), x, _turn(2), _turn(2)),
+        (_Named("sum over the image", lambda t: t.sum(dim=(-2, -1))), x4, _turn(1), ident),
+        (_Named("top-left pixel", lambda t: t[..., 0, 0]), x4, _turn(1), ident),
+        (_Named("subsample every 2nd pixel", lambda t: t[..., ::2, ::2]), x4, _turn(1), _turn(1)),
+        (_Named("zero", lambda t: 0 * t), x, _turn(1), _turn(1)),
+    ]
+
+
+@check(points=2)
+def check_equivariance_error(equivariance_error):
+    """equivariance_error(f, x, transform_in, transform_out) -> max |f(Tx) - T'f(x)| / max |f(x)|."""
+
+    @functools.wraps(equivariance_error)
+    def as_float(*args):
+        out = equivariance_error(*args)
+        if isinstance(out, torch.Tensor) and out.numel() == 1:
+            out = out.item()
+        return out
+
+    for_all(as_float, _ee_cases()[:1], lambda args, out: isinstance(out, (float, int, np.floating)),
+            "return a Python float (use float(...) on a 0-d tensor)")
+    n = compare_on_cases(as_float, _equivariance_error, _ee_cases(), rtol=1e-5, atol=1e-7)
+    x = torch.rand(1, 1, 4, 4, requires_grad=True)
+    out = call(equivariance_error, _Named("identity", lambda t: t), x, _turn(1), _turn(1))
+    expect(not (isinstance(out, torch.Tensor) and out.requires_grad),
+           "the error should not carry gradients: compute it under torch.no_grad() and return a float")
+    return f"{n} functions measured right: equivariant ones give 0, the others their relative error"
