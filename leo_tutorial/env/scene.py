@@ -26,7 +26,7 @@ from leo_tutorial.env.tasks import BRICK, CUBE, HALF_EXTENTS, ROOF, TRIANGLE, Ob
 OBJECT_MASS = 0.1  # kg
 FINGER_HALF = (0.01, 0.005, 0.02)  # finger half extents (x, jaw axis y, z), m
 MAX_OPENING = 0.06  # m between the finger pads: wider than a cube's diagonal, narrower than a brick
-CLOSE_STEPS = 24  # simulation steps for the fingers to close
+CLOSE_STEPS = 16  # simulation steps for the fingers to close
 SETTLE_STEPS = 150  # at most this many steps after a place (BulletArm: 100)
 PARK = (10.0, 10.0, 1.0)  # where the gripper and a carried object wait, far outside the camera
 
@@ -83,7 +83,7 @@ class Scene:
     def _build_world(self) -> None:
         c = self.client
         pb.resetSimulation(physicsClientId=c)
-        pb.setPhysicsEngineParameter(deterministicOverlappingPairs=1, numSolverIterations=50,
+        pb.setPhysicsEngineParameter(deterministicOverlappingPairs=1, numSolverIterations=20,
                                      physicsClientId=c)
         pb.setGravity(0, 0, -9.8, physicsClientId=c)
         plane = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=c)
