@@ -1,0 +1,193 @@
+"""The agents of the paper, every one built from a name by :func:`make_agent`.
+
+==========  ===================================================================================
+name        what it is
+==========  ===================================================================================
+dqn         DQN on equivariant ASR; expert transitions (``demos``) stored permanently
+sdqfd       dqn + SDQfD's strict margin loss on expert samples (l = 0.1, weight 0.1)
+leo-dqn     goal-conditioned dqn; goal ``g = max(s_bar - 1, 0)`` from the abstractor; LEO's goal
+            reward; a missed goal resets the environment (``demos=0`` is LEO-DQN-0)
+leo-sdqfd   leo-dqn + the strict margin loss
+hdqn        h-DQN: a learned tabular top level picks g; the bottom is the goal-conditioned learner
+hsdqfd      hdqn with the strict margin loss on the bottom
+==========  ===================================================================================
+
+Options: ``demos`` (expert episodes; default 5 / 15 / 25 for LEO by task, 100 for the
+baselines as in the paper), ``abstractor`` (``invariant`` | ``cnn`` | ``true``; ``true`` is the
+perfect classifier, the env's hand-coded label), ``hdqn_reward`` (``original`` | ``modified``).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from leo_tutorial.agent.asr import ASRAgent
+from leo_tutorial.agent.goals import (
+    ABSTRACTOR_KINDS,
+    LearnedAbstractState,
+    TrueAbstractState,
+    goal_reward,
+    goal_vectors,
+    make_abstract_state_source,
+    next_goal,
+)
+from leo_tutorial.agent.hierarchical import HDQN_REWARDS, TabularTopLevel, top_reward
+from leo_tutorial.agent.losses import strict_margin_loss, td_target
+from leo_tutorial.agent.replay import ReplayBuffer, transition_fields
+
+#: name -> (family, uses the margin loss); family: flat (no goals), leo (fixed top), hier (learned top)
+AGENT_KINDS = {
+    "dqn": ("flat", False),
+    "sdqfd": ("flat", True),
+    "leo-dqn": ("leo", False),
+    "leo-sdqfd": ("leo", True),
+    "hdqn": ("hier", False),
+    "hsdqfd": ("hier", True),
+}
+AGENT_NAMES = tuple(AGENT_KINDS)
+
+#: Expert episodes the paper gives LEO per task; every baseline gets 100.
+LEO_DEMOS = {"BS": 5, "HB1": 5, "HB2": 5, "HB3": 15, "HB4": 25}
+BASELINE_DEMOS = 100
+MARGIN, MARGIN_WEIGHT = 0.1, 0.1
+
+
+def default_demos(name: str, task: str) -> int:
+    """The paper's number of demonstration episodes for agent ``name`` on ``task``."""
+    family, _ = _kind(name)
+    return LEO_DEMOS[task.upper()] if family == "leo" else BASELINE_DEMOS
+
+
+def _kind(name: str):
+    if name not in AGENT_KINDS:
+        raise ValueError(f"unknown agent {name!r}; choose one of {list(AGENT_NAMES)}")
+    return AGENT_KINDS[name]
+
+
+class Agent:
+    """One agent: the ASR learner, its abstract-state source and (h-DQN) its top level.
+
+    Attributes: ``name``, ``task``, ``family`` ("flat" | "leo" | "hier"), ``demos``,
+    ``learner`` (:class:`ASRAgent`), ``abstract_state`` (callable
+    ``(heightmaps, in_hands, infos) -> (B,) int``), ``top`` (:class:`TabularTopLevel` or None),
+    ``n_classes``, ``preset``.
+    """
+
+    def __init__(self, name: str, task: str, preset="cpu", demos: int | None = None, abstractor: str = "true",
+                 abstractor_path=None, hdqn_reward: str = "modified", equivariant: bool = True):
+        from leo_tutorial.env import get_task
+
+        self.family, uses_margin = _kind(name)
+        self.name, self.task = name, get_task(task).name
+        self.n_classes = get_task(task).n_classes
+        self.demos = default_demos(name, self.task) if demos is None else demos
+        if isinstance(self.demos, bool) or not isinstance(self.demos, (int, np.integer)) or self.demos < 0:
+            raise ValueError(f"demos={demos!r} must be an int >= 0 (expert episodes)")
+        if uses_margin and self.demos == 0:
+            raise ValueError(f"{name} needs expert actions for its margin loss: use demos >= 1 "
+                             f"(or the {name.replace('sdqfd', 'dqn')} agent)")
+        if hdqn_reward not in HDQN_REWARDS:
+            raise ValueError(f"hdqn_reward={hdqn_reward!r}: choose one of {list(HDQN_REWARDS)}")
+        self.hdqn_reward = hdqn_reward
+        self.abstractor_kind = abstractor
+        self.learner = ASRAgent(preset, self.n_classes, goal_conditioned=self.uses_goals,
+                                margin_weight=MARGIN_WEIGHT if uses_margin else 0.0, margin=MARGIN,
+                                equivariant=equivariant)
+        self.preset = self.learner.preset
+        if self.family == "flat":
+            # No goals to check; the true labels only serve the per-goal statistics of the logs.
+            self.abstract_state = TrueAbstractState()
+        else:
+            self.abstract_state = make_abstract_state_source(abstractor, abstractor_path, self.task, self.preset)
+        self.top = TabularTopLevel(self.n_classes, hdqn_reward) if self.family == "hier" else None
+
+    @property
+    def uses_goals(self) -> bool:
+        """Goal-conditioned networks and goal rewards (LEO and h-DQN)."""
+        return self.family in ("leo", "hier")
+
+    @property
+    def resets_on_miss(self) -> bool:
+        """LEO resets the environment when a goal is missed; h-DQN lets its top choose again."""
+        return self.family == "leo"
+
+    # ------------------------------------------------------------------ goals and rewards
+    def choose_goals(self, abstract_states, epsilon: float = 0.0, rng=None, random_goals: bool = False) -> np.ndarray:
+        """Goals (B,) for abstract states (B,): LEO's ``max(s - 1, 0)``; h-DQN's top level
+        (uniform when ``random_goals``, the bottom's pre-training); flat agents: LEO's rule,
+        used only for the per-goal statistics."""
+        if self.family == "hier":
+            if random_goals:
+                return rng.integers(0, self.n_classes, len(np.atleast_1d(abstract_states))).astype(np.int64)
+            return self.top.choose(abstract_states, epsilon, rng)
+        return next_goal(abstract_states)
+
+    def learning_reward(self, goal: int, next_abstract_state: int, env_reward: float, terminated: bool,
+                        truncated: bool) -> tuple[float, float, bool]:
+        """``(reward, done, achieved)`` of one step as the learner sees it.
+
+        Flat agents: the env reward, done = terminated (a truncated episode bootstraps).
+        Goal agents: :func:`goal_reward` and done = 1 (terminal for the goal)."""
+        reward, achieved = goal_reward(goal, next_abstract_state, env_reward, truncated)
+        if self.uses_goals:
+            return reward, 1.0, achieved
+        return float(env_reward), float(terminated), achieved
+
+    def expert_transitions(self, episodes) -> dict:
+        """The demonstrations as replay transitions (dict of arrays, see ``replay``), labelled
+        with the expert's abstract states; goal = label - 1 (so every expert step reaches it)."""
+        rows = {k: [] for k in transition_fields(1, 1) if k != "is_expert"}
+        for episode in episodes:
+            labels = np.asarray(episode.abstract_states)
+            for t in range(len(episode.actions)):
+                goal = int(next_goal(labels[t]))
+                last = t == len(episode.actions) - 1
+                reward, done, _ = self.learning_reward(goal, int(labels[t + 1]), float(episode.rewards[t]),
+                                                       terminated=last, truncated=False)
+                values = {
+                    "heightmap": episode.heightmaps[t], "in_hand": episode.in_hands[t],
+                    "holding": episode.holding[t], "action": episode.actions[t], "reward": reward,
+                    "next_heightmap": episode.heightmaps[t + 1], "next_in_hand": episode.in_hands[t + 1],
+                    "next_holding": episode.holding[t + 1], "done": done, "abstract_state": labels[t],
+                    "next_abstract_state": labels[t + 1], "goal": goal,
+                }
+                for key, value in values.items():
+                    rows[key].append(value)
+        return {k: np.asarray(v) for k, v in rows.items()}
+
+    # ------------------------------------------------------------------ learner
+    def act(self, heightmaps, in_hands, holding, abstract_states, goals, epsilon: float = 0.0, rng=None) -> np.ndarray:
+        """Actions (B, 3) int64 (row, col, rotation); see :meth:`ASRAgent.act`."""
+        return self.learner.act(heightmaps, in_hands, holding, abstract_states, goals, epsilon, rng)
+
+    def update(self, batch: dict) -> dict:
+        return self.learner.update(batch)
+
+    def sync_target(self) -> None:
+        self.learner.sync_target()
+
+    def state_dict(self) -> dict:
+        state = {"learner": self.learner.state_dict()}
+        if self.top is not None:
+            state["top"] = self.top.state_dict()
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        self.learner.load_state_dict(state["learner"])
+        if self.top is not None:
+            self.top.load_state_dict(state["top"])
+
+
+def make_agent(name: str, task: str, preset="cpu", demos: int | None = None, abstractor: str = "true",
+               abstractor_path=None, hdqn_reward: str = "modified", equivariant: bool = True) -> Agent:
+    """Build the agent called ``name`` (one of ``AGENT_NAMES``) for ``task``; see the module
+    docstring for the options. Unknown names raise ValueError listing the names."""
+    _kind(name)
+    return Agent(name, task, preset, demos, abstractor, abstractor_path, hdqn_reward, equivariant)
+
+
+__all__ = [
+    "ABSTRACTOR_KINDS", "AGENT_NAMES", "ASRAgent", "Agent", "BASELINE_DEMOS", "HDQN_REWARDS", "LEO_DEMOS",
+    "LearnedAbstractState", "ReplayBuffer", "TabularTopLevel", "TrueAbstractState", "default_demos",
+    "goal_reward", "goal_vectors", "make_abstract_state_source", "make_agent", "next_goal",
+    "strict_margin_loss", "td_target", "top_reward", "transition_fields",
+]

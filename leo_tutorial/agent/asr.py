@@ -1,0 +1,167 @@
+"""The learner under every agent: equivariant ASR (Q_xy + Q_theta) trained by DQN, with
+SDQfD's strict margin loss switched on by ``margin_weight > 0``.
+
+One update on a batch (B transitions, see :mod:`leo_tutorial.agent.replay`):
+
+1. TD target from the *target* networks: at the next state pick the map of the next
+   holding flag (pick map if ``next_holding == 0`` else place map), take its argmax pixel,
+   crop the patch there, ``next_value = max_theta Q_theta'(patch)``, and
+   ``y = r + gamma * (1 - done) * next_value`` (:func:`~leo_tutorial.agent.losses.td_target`).
+2. Online values: ``Q_xy`` at the taken pixel on the map of the current holding flag, and
+   ``Q_theta`` at the taken rotation on the patch around the taken pixel.
+3. ``loss = smooth_l1(Q_xy, y) + smooth_l1(Q_theta, y)
+   + margin_weight * (strict_margin(Q_xy map) + strict_margin(Q_theta))``, the margin terms
+   on expert samples only (SDQfD; l = 0.1, weight 0.1 in the paper).
+
+Goal-conditioned (LEO) networks receive ``[one-hot s_bar, one-hot g]``: the current state's
+abstract state for the online values, the next state's for the target (same goal g).
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from leo_tutorial.agent.goals import goal_vectors
+from leo_tutorial.agent.losses import strict_margin_loss, td_target
+from leo_tutorial.networks import build_q_networks, copy_to_target, crop_patch, get_preset, greedy_action, make_target
+from leo_tutorial.networks.presets import Preset
+
+
+class ASRAgent:
+    """Q_xy + Q_theta, their targets and one Adam optimiser.
+
+    Args:
+        preset: a :class:`~leo_tutorial.networks.Preset` or its name (sizes, lr, gamma, batch).
+        n_classes: abstract states of the task (2N - 1); sizes the goal vector.
+        goal_conditioned: LEO / h-DQN bottom (True) or plain DQN / SDQfD (False).
+        margin_weight: weight of the strict margin loss (0 = DQN, 0.1 = SDQfD).
+        margin: the margin l (0.1).
+        equivariant: D4 / C_{2R} networks (True) or their plain twins.
+    """
+
+    def __init__(self, preset: Preset | str, n_classes: int, goal_conditioned: bool, margin_weight: float = 0.0,
+                 margin: float = 0.1, equivariant: bool = True):
+        self.preset = get_preset(preset) if isinstance(preset, str) else preset
+        if margin_weight < 0 or margin < 0:
+            raise ValueError(f"margin_weight={margin_weight!r} and margin={margin!r} must be >= 0")
+        self.n_classes = int(n_classes)
+        self.goal_conditioned = bool(goal_conditioned)
+        self.margin_weight, self.margin = float(margin_weight), float(margin)
+        self.device = self.preset.torch_device()
+        self.q_xy, self.q_theta = build_q_networks(self.preset, self.n_classes, goal_conditioned, equivariant)
+        self.q_xy.to(self.device), self.q_theta.to(self.device)
+        self.target_xy, self.target_theta = make_target(self.q_xy), make_target(self.q_theta)
+        self.optimizer = torch.optim.Adam(list(self.q_xy.parameters()) + list(self.q_theta.parameters()),
+                                          lr=self.preset.lr)
+
+    # ------------------------------------------------------------------ helpers
+    def _goal(self, abstract_states, goals):
+        if not self.goal_conditioned:
+            return None
+        return goal_vectors(abstract_states, goals, self.n_classes, self.device)
+
+    def _images(self, array) -> torch.Tensor:
+        return torch.as_tensor(np.asarray(array), device=self.device).float()
+
+    # ------------------------------------------------------------------ acting
+    @torch.no_grad()
+    def act(self, heightmaps, in_hands, holding, abstract_states=None, goals=None, epsilon: float = 0.0,
+            rng: np.random.Generator | None = None) -> np.ndarray:
+        """Epsilon-greedy actions (B, 3) int64 (row, col, rotation) for a batch of states.
+
+        heightmaps (B, 1, H, W) m; in_hands (B, 1, h, h) m; holding (B,) 0/1; abstract_states,
+        goals (B,) int (needed when goal-conditioned). With probability ``epsilon`` per state
+        the action is uniform over pixels and rotations (drawn from ``rng``).
+        """
+        if epsilon > 0 and rng is None:
+            raise ValueError("epsilon > 0 needs rng= (a numpy Generator) for reproducible exploration")
+        heightmaps, in_hands = self._images(heightmaps), self._images(in_hands)
+        with self.preset.autocast(self.device):
+            row, col, rot = greedy_action(self.q_xy, self.q_theta, heightmaps, in_hands,
+                                          torch.as_tensor(np.asarray(holding), device=self.device),
+                                          self._goal(abstract_states, goals), patch_size=self.preset.patch_size)
+        actions = torch.stack([row, col, rot], dim=1).cpu().numpy().astype(np.int64)
+        if epsilon > 0:
+            batch, _, height, width = heightmaps.shape
+            explore = rng.random(batch) < epsilon
+            random_actions = np.stack([rng.integers(0, height, batch), rng.integers(0, width, batch),
+                                       rng.integers(0, self.preset.n_rotations, batch)], axis=1)
+            actions[explore] = random_actions[explore]
+        return actions
+
+    # ------------------------------------------------------------------ learning
+    def update(self, batch: dict) -> dict:
+        """One gradient step on a replay batch; returns the float losses
+        ``{"loss", "td_loss", "margin_loss"}``."""
+        images = {k: self._images(batch[k]) for k in ("heightmap", "in_hand", "next_heightmap", "next_in_hand")}
+        holding = torch.as_tensor(batch["holding"], device=self.device).long()
+        next_holding = torch.as_tensor(batch["next_holding"], device=self.device).long()
+        action = torch.as_tensor(batch["action"], device=self.device).long()
+        reward = torch.as_tensor(batch["reward"], device=self.device).float()
+        done = torch.as_tensor(batch["done"], device=self.device).float()
+        is_expert = torch.as_tensor(batch["is_expert"], device=self.device).bool()
+        goal = self._goal(batch["abstract_state"], batch["goal"])
+        next_goal = self._goal(batch["next_abstract_state"], batch["goal"])
+        index = torch.arange(len(reward), device=self.device)
+        patch_size, gamma = self.preset.patch_size, self.preset.gamma
+
+        with torch.no_grad(), self.preset.autocast(self.device):
+            next_maps, next_features = self.target_xy(images["next_heightmap"], images["next_in_hand"], next_goal)
+            width = next_maps.shape[-1]
+            next_flat = next_maps[index, next_holding].flatten(1).float().argmax(dim=1)
+            next_pixel = torch.stack([next_flat // width, next_flat % width], dim=1)
+            next_patch = crop_patch(images["next_heightmap"], next_pixel, patch_size)
+            next_value = self.target_theta(next_patch, images["next_in_hand"], next_features, next_goal)
+            target = td_target(reward, done, next_value.float().amax(dim=1), gamma)
+
+        with self.preset.autocast(self.device):
+            maps, features = self.q_xy(images["heightmap"], images["in_hand"], goal)
+            xy_map = maps[index, holding].flatten(1).float()  # (B, H * W) map of the primitive used
+            taken_flat = action[:, 0] * maps.shape[-1] + action[:, 1]
+            patch = crop_patch(images["heightmap"], action[:, :2], patch_size)
+            theta_values = self.q_theta(patch, images["in_hand"], features, goal).float()  # (B, R)
+        xy_value = xy_map[index, taken_flat]
+        theta_value = theta_values[index, action[:, 2]]
+        td_loss = F.smooth_l1_loss(xy_value, target) + F.smooth_l1_loss(theta_value, target)
+        margin_loss = torch.zeros((), device=self.device)
+        if self.margin_weight > 0 and bool(is_expert.any()):
+            margin_loss = (strict_margin_loss(xy_map[is_expert], taken_flat[is_expert], self.margin)
+                           + strict_margin_loss(theta_values[is_expert], action[is_expert, 2], self.margin))
+        loss = td_loss + self.margin_weight * margin_loss
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        self.optimizer.step()
+        return {"loss": float(loss.detach()), "td_loss": float(td_loss.detach()),
+                "margin_loss": float(margin_loss.detach())}
+
+    def sync_target(self) -> None:
+        """Hard target update (every ``target_update`` updates): copy online -> target."""
+        copy_to_target(self.q_xy, self.target_xy)
+        copy_to_target(self.q_theta, self.target_theta)
+
+    # ------------------------------------------------------------------ checkpoints
+    def state_dict(self) -> dict:
+        """Online and target weights (read in train mode: see ``copy_to_target``) + optimiser."""
+        def weights(net):
+            was = net.training
+            net.train()
+            state = {k: v.detach().clone() for k, v in net.state_dict().items()}
+            net.train(was)
+            return state
+
+        return {"q_xy": weights(self.q_xy), "q_theta": weights(self.q_theta),
+                "target_xy": weights(self.target_xy), "target_theta": weights(self.target_theta),
+                "optimizer": self.optimizer.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore :meth:`state_dict`; targets are loaded in train mode, then set to eval
+        (the escnn trap: loading into an eval-mode net leaves stale cached filters)."""
+        for name in ("q_xy", "q_theta", "target_xy", "target_theta"):
+            net = getattr(self, name)
+            was = net.training
+            net.train()
+            net.load_state_dict(state[name])
+            net.train(was)
+        self.target_xy.eval(), self.target_theta.eval()
+        self.optimizer.load_state_dict(state["optimizer"])

@@ -1,0 +1,99 @@
+"""Abstract goals: which goal to pursue, the goal reward, goal vectors, abstract-state sources.
+
+LEO's rule (per environment, per step; ``s_bar`` = abstract state = optimal steps left):
+
+* goal ``g = max(s_bar - 1, 0)`` (:func:`next_goal`): one step closer to done;
+* after the action, with ``s_bar'`` the next abstract state and ``r`` the environment reward
+  (:func:`goal_reward`):
+
+  - ``g == 0``: achieved = ``r > 0`` (the structure is finished);
+  - ``g > 0``: achieved = ``s_bar' == g``;
+  - a goal reached on the last allowed step (the episode is truncated) counts as missed,
+    unless the structure is finished (``r > 0``);
+  - achieved: reward ``r + 0``; missed: reward ``r - 1``. Either way the transition is
+    terminal for the goal (the Q-value of a goal is not bootstrapped past it); after a miss
+    LEO resets the environment, after a success it continues with the next goal.
+
+That is the paper's ``R_g(s, a, s', g) = r`` if achieved, ``r - 1`` otherwise.
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+
+def next_goal(abstract_states) -> np.ndarray:
+    """LEO's fixed top level: ``g = max(s_bar - 1, 0)`` for each abstract state (B,) int."""
+    return np.maximum(np.asarray(abstract_states, dtype=np.int64) - 1, 0)
+
+
+def goal_reward(goal: int, next_abstract_state: int, env_reward: float, truncated: bool = False) -> tuple[float, bool]:
+    """``(reward, achieved)`` of one step taken for ``goal`` (see the module docstring).
+
+    goal, next_abstract_state: ints (abstract states). env_reward: the env's 0/1 reward.
+    truncated: True when this step was the last one the episode allows.
+    """
+    goal, next_abstract_state = int(goal), int(next_abstract_state)
+    if goal < 0:
+        raise ValueError(f"goal={goal} must be >= 0 (an abstract state)")
+    finished = float(env_reward) > 0
+    if goal == 0:
+        achieved = finished
+    else:
+        achieved = next_abstract_state == goal and not truncated
+    return (float(env_reward) if achieved else float(env_reward) - 1.0), bool(achieved)
+
+
+def goal_vectors(abstract_states, goals, n_classes: int, device=None) -> torch.Tensor:
+    """The Q-networks' goal input ``[one-hot(s_bar), one-hot(g)]``: (B, 2 * n_classes) float."""
+    states = torch.as_tensor(np.asarray(abstract_states, dtype=np.int64), device=device).reshape(-1)
+    goals = torch.as_tensor(np.asarray(goals, dtype=np.int64), device=device).reshape(-1)
+    if states.shape != goals.shape:
+        raise ValueError(f"abstract_states {tuple(states.shape)} and goals {tuple(goals.shape)} must match")
+    for name, values in (("abstract_states", states), ("goals", goals)):
+        if len(values) and (values.min() < 0 or values.max() >= n_classes):
+            raise ValueError(f"{name} must lie in [0, {n_classes}); got {values.tolist()}")
+    vector = torch.zeros(len(states), 2 * n_classes, device=device)
+    rows = torch.arange(len(states), device=device)
+    vector[rows, states] = 1.0
+    vector[rows, n_classes + goals] = 1.0
+    return vector
+
+
+class TrueAbstractState:
+    """The perfect classifier: the env's hand-coded ``info["abstract_state"]`` (ablation)."""
+
+    kind = "true"
+
+    def __call__(self, heightmaps, in_hands, infos) -> np.ndarray:
+        return np.array([int(info["abstract_state"]) for info in infos], dtype=np.int64)
+
+
+class LearnedAbstractState:
+    """A frozen state abstractor ``C(s)``: ``model.predict(heightmaps, in_hands) -> (B,) int``."""
+
+    def __init__(self, model, kind: str, path: str):
+        self.model, self.kind, self.path = model, kind, str(path)
+
+    def __call__(self, heightmaps, in_hands, infos) -> np.ndarray:
+        heightmaps = np.asarray(heightmaps, dtype=np.float32)
+        in_hands = np.asarray(in_hands, dtype=np.float32)
+        return np.asarray(self.model.predict(heightmaps, in_hands), dtype=np.int64).reshape(-1)
+
+
+ABSTRACTOR_KINDS = ("invariant", "cnn", "true")
+
+
+def make_abstract_state_source(kind: str, path=None, task: str | None = None, preset=None):
+    """The abstract-state source of an agent: ``true`` (no checkpoint needed) or a frozen
+    classifier loaded from ``path`` with ``leo_tutorial.abstractor.load_abstractor``."""
+    if kind not in ABSTRACTOR_KINDS:
+        raise ValueError(f"abstractor={kind!r}: choose one of {list(ABSTRACTOR_KINDS)}")
+    if kind == "true":
+        return TrueAbstractState()
+    if path is None:
+        raise ValueError(f"abstractor={kind!r} needs abstractor_path= (a trained abstractor checkpoint); "
+                         "or use abstractor='true' for the perfect-classifier ablation")
+    from leo_tutorial.abstractor import load_abstractor  # written by the abstractor piece
+
+    return LearnedAbstractState(load_abstractor(path, task=task, preset=preset), kind, path)

@@ -1,0 +1,101 @@
+"""Greedy evaluation of an agent: success rate, episode length, success per abstract goal.
+
+Episode i of an evaluation starts from ``env.reset(seed=seed + i)``, so the same seed gives
+the same scenes for every agent (and never the training scenes: training seeds come from
+``numpy.random.SeedSequence``, see ``leo_tutorial.train``). Episodes run in lockstep on
+``n_envs`` environments so the networks act on batches.
+
+Evaluation never resets on a missed goal: every agent plays the real task until success, an
+invalid scene or the step limit. LEO agents still choose their goal ``max(s_bar - 1, 0)``
+from their own abstractor at every step; h-DQN agents ask their top level (greedily).
+
+Goal statistics use the env's **true** abstract state: at each step the goal is
+``g = max(s_bar_true - 1, 0)`` and it is reached if ``goal_reward`` says so. Per goal g the
+rate is (steps that reached g) / (steps that wanted g): which step of the construction fails.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from leo_tutorial.agent.goals import goal_reward, next_goal
+
+
+def make_envs(task: str, n_envs: int, preset, max_steps: int | None = None) -> list:
+    """``n_envs`` block-world envs sized for ``preset`` (heightmap, in-hand, rotations)."""
+    from leo_tutorial.env import make_env
+
+    if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
+        raise ValueError(f"n_envs={n_envs!r} must be a positive int")
+    return [make_env(task, heightmap_size=preset.heightmap_size, in_hand_size=preset.in_hand_size,
+                     n_rotations=preset.n_rotations, max_steps=max_steps) for _ in range(n_envs)]
+
+
+def evaluate(agent, task: str | None = None, episodes: int = 100, seed: int = 1_000_000, n_envs: int = 5,
+             envs: list | None = None, max_steps: int | None = None) -> dict:
+    """Run ``episodes`` greedy episodes of ``agent`` (an :class:`~leo_tutorial.agent.Agent`).
+
+    task: defaults to ``agent.task``. envs: reuse these envs (then ``n_envs`` and
+    ``max_steps`` are ignored); otherwise ``n_envs`` are made and closed again.
+
+    Returns a JSON-ready dict: ``success_rate`` (fraction of episodes that built the
+    structure), ``mean_steps`` (mean actions per episode, all episodes),
+    ``mean_steps_success`` (successful ones only; None if none), ``goal_success``
+    ``{g: rate or None}`` for g = 0 .. n_classes - 2, ``episodes``, ``seed``.
+    """
+    task = agent.task if task is None else task
+    if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
+        raise ValueError(f"episodes={episodes!r} must be a positive int")
+    own_envs = envs is None
+    if own_envs:
+        envs = make_envs(task, min(n_envs, episodes), agent.preset, max_steps)
+    n_goals = agent.n_classes - 1
+    goal_tries, goal_hits = np.zeros(n_goals, int), np.zeros(n_goals, int)
+    successes, lengths = [], []
+    try:
+        next_episode = 0
+        current = [None] * len(envs)  # per env: {"obs", "info", "steps"} of the running episode
+        for k, env in enumerate(envs):
+            if next_episode < episodes:
+                obs, info = env.reset(seed=seed + next_episode)
+                current[k] = {"obs": obs, "info": info, "steps": 0}
+                next_episode += 1
+        while any(c is not None for c in current):
+            active = [k for k, c in enumerate(current) if c is not None]
+            heightmaps = np.stack([current[k]["obs"]["heightmap"] for k in active])
+            in_hands = np.stack([current[k]["obs"]["in_hand"] for k in active])
+            holding = np.array([current[k]["obs"]["holding"] for k in active])
+            abstract = agent.abstract_state(heightmaps, in_hands, [current[k]["info"] for k in active])
+            goals = agent.choose_goals(abstract, epsilon=0.0)
+            actions = agent.act(heightmaps, in_hands, holding, abstract, goals, epsilon=0.0)
+            for k, action in zip(active, actions):
+                env, state = envs[k], current[k]
+                true_goal = int(next_goal(state["info"]["abstract_state"]))
+                obs, reward, terminated, truncated, info = env.step(action)
+                state["steps"] += 1
+                _, reached = goal_reward(true_goal, info["abstract_state"], reward, truncated)
+                if true_goal < n_goals:
+                    goal_tries[true_goal] += 1
+                    goal_hits[true_goal] += int(reached)
+                state["obs"], state["info"] = obs, info
+                if terminated or truncated:
+                    successes.append(bool(info["success"]))
+                    lengths.append(state["steps"])
+                    current[k] = None
+                    if next_episode < episodes:
+                        obs, info = env.reset(seed=seed + next_episode)
+                        current[k] = {"obs": obs, "info": info, "steps": 0}
+                        next_episode += 1
+    finally:
+        if own_envs:
+            for env in envs:
+                env.close()
+    successes, lengths = np.array(successes), np.array(lengths)
+    return {
+        "success_rate": float(successes.mean()),
+        "mean_steps": float(lengths.mean()),
+        "mean_steps_success": float(lengths[successes].mean()) if successes.any() else None,
+        "goal_success": {int(g): (float(goal_hits[g] / goal_tries[g]) if goal_tries[g] else None)
+                         for g in range(n_goals)},
+        "episodes": int(episodes),
+        "seed": int(seed),
+    }

@@ -1,0 +1,521 @@
+"""Train one agent on one task: the whole loop in one file, CleanRL-style.
+
+    leo train --task HB1 --agent leo-sdqfd --demos 5 --seed 0 --preset cpu --updates 2000 --out runs/hb1
+    leo train --resume runs/hb1          # after a crash / kill -9: continues where the checkpoint is
+
+The loop (one *update* = one step as the paper counts training steps):
+
+1. every env of ``n_envs`` (stepped in lockstep) gets an epsilon-greedy action for its goal;
+2. each env steps; the learner's reward is the env reward (DQN / SDQfD) or the goal reward
+   (LEO, h-DQN); the transitions go into the replay buffer; LEO resets an env whose goal
+   was missed, every agent resets an env whose episode ended;
+3. one gradient update on a batch that is half expert, half online;
+4. every ``target_update`` updates: hard target update; every ``eval_every``: greedy
+   evaluation on separate seeds and one log row; every ``checkpoint_every``: a checkpoint.
+
+Run directory: ``config.json``, ``log.csv`` + ``log.jsonl`` (one row per evaluation: step,
+env_steps, eval_success, eval_mean_steps, train_return, loss, goal_success_<g>, wall_time),
+``checkpoints/step_<N>/{state.pt, replay.npz}`` and ``checkpoints/latest.json``.
+
+Checkpoints are written to a temporary folder, moved into place with ``os.replace`` and only
+then named in ``latest.json`` (itself replaced atomically), so a kill at any moment leaves the
+previous checkpoint intact. A checkpoint holds the networks, optimiser, replay buffer, the RNG
+states of python / numpy / torch / the exploration generator, the step counters, the log's byte
+offsets and, per env, the seed of its running episode plus the actions taken so far: resuming
+replays them (same seed, same physics) and continues exactly there. Log rows written after the
+checkpoint are cut off on resume, so the log has no duplicate and no missing step.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import json
+import os
+import random
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+
+@dataclasses.dataclass
+class TrainConfig:
+    """Every hyperparameter of a run (defaults: the paper's, at the ``cpu`` network preset)."""
+
+    task: str = "HB1"
+    agent: str = "leo-sdqfd"  # dqn | sdqfd | leo-dqn | leo-sdqfd | hdqn | hsdqfd
+    demos: int | None = None  # expert episodes; None = paper (LEO 5/15/25, baselines 100)
+    abstractor: str = "true"  # invariant | cnn | true (perfect classifier)
+    abstractor_path: str | None = None  # checkpoint for invariant / cnn
+    hdqn_reward: str = "modified"  # original | modified (h-DQN top-level reward)
+    pretrain_updates: int = 1000  # h-DQN: updates of the bottom on random goals first
+    seed: int = 0
+    preset: str = "cpu"  # network preset (sizes, lr 1e-4, gamma 0.95, batch 16)
+    heightmap_size: int | None = None  # overrides of the preset's image sizes (pixels)
+    patch_size: int | None = None
+    in_hand_size: int | None = None
+    equivariant: bool = True
+    updates: int = 10_000  # training steps as the paper counts them (one per vector step)
+    n_envs: int = 5
+    max_steps: int | None = None  # actions per episode; None = the task's (10 or 20)
+    target_update: int = 100
+    eval_every: int = 500
+    eval_episodes: int = 100
+    eval_seed: int = 1_000_000  # eval episode i uses env seed eval_seed + i
+    epsilon_start: float = 0.5  # exploration: linear from start to end ...
+    epsilon_end: float = 0.0
+    epsilon_decay_updates: int | None = None  # ... over this many updates (None: half the run)
+    buffer_size: int = 100_000
+    checkpoint_every: int = 500
+    out: str = "runs/run"
+    progress: bool = True
+
+    def validate(self) -> None:
+        from leo_tutorial.agent import AGENT_NAMES, HDQN_REWARDS
+        from leo_tutorial.agent.goals import ABSTRACTOR_KINDS
+        from leo_tutorial.env import TASK_NAMES
+
+        if self.task.upper() not in TASK_NAMES:
+            raise ValueError(f"task={self.task!r}: choose one of {list(TASK_NAMES)}")
+        if self.agent not in AGENT_NAMES:
+            raise ValueError(f"unknown agent {self.agent!r}; choose one of {list(AGENT_NAMES)}")
+        if self.abstractor not in ABSTRACTOR_KINDS:
+            raise ValueError(f"abstractor={self.abstractor!r}: choose one of {list(ABSTRACTOR_KINDS)}")
+        if self.hdqn_reward not in HDQN_REWARDS:
+            raise ValueError(f"hdqn_reward={self.hdqn_reward!r}: choose one of {list(HDQN_REWARDS)}")
+        for name in ("updates", "n_envs", "target_update", "eval_every", "eval_episodes", "buffer_size",
+                     "checkpoint_every"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name}={value!r} must be a positive int")
+        if not 0.0 <= self.epsilon_end <= self.epsilon_start <= 1.0:
+            raise ValueError(f"need 0 <= epsilon_end ({self.epsilon_end}) <= epsilon_start "
+                             f"({self.epsilon_start}) <= 1")
+
+    def network_preset(self):
+        """The network preset with this config's image-size overrides applied."""
+        from leo_tutorial.networks import get_preset
+
+        preset = get_preset(self.preset)
+        overrides = {k: getattr(self, k) for k in ("heightmap_size", "patch_size", "in_hand_size")
+                     if getattr(self, k) is not None}
+        return dataclasses.replace(preset, **overrides) if overrides else preset
+
+    def epsilon(self, step: int, start_at: int = 0) -> float:
+        """Exploration rate at update ``step``: linear decay beginning at ``start_at``."""
+        decay = self.epsilon_decay_updates or max(self.updates // 2, 1)
+        fraction = min(max(step - start_at, 0) / decay, 1.0)
+        return self.epsilon_start + fraction * (self.epsilon_end - self.epsilon_start)
+
+
+DEMO_SEED_OFFSET = 777  # expert episodes use planner seed = seed + this (never an env seed)
+
+
+def episode_seed(seed: int, env_index: int, episode_index: int) -> int:
+    """Env seed of training episode ``episode_index`` on env ``env_index`` (deterministic)."""
+    return int(np.random.SeedSequence([seed, env_index, episode_index]).generate_state(1)[0])
+
+
+class EnvSlot:
+    """One training env plus what it takes to rebuild its running episode: the episode's
+    seed and the actions taken since the reset (replayed on resume)."""
+
+    def __init__(self, env, seed: int, index: int):
+        self.env, self.seed, self.index = env, seed, index
+        self.episode = -1  # index of the running episode
+        self.actions: list = []
+        self.env_return = 0.0  # env reward collected in the running episode
+
+    def reset(self):
+        self.episode += 1
+        self.actions, self.env_return = [], 0.0
+        return self.env.reset(seed=episode_seed(self.seed, self.index, self.episode))
+
+    def step(self, action):
+        self.actions.append([int(a) for a in action])
+        result = self.env.step(np.asarray(action, dtype=np.int64))
+        self.env_return += float(result[1])
+        return result
+
+    def state(self) -> dict:
+        return {"episode": self.episode, "actions": list(self.actions), "env_return": self.env_return}
+
+    def restore(self, state: dict):
+        """Reset to the saved episode's seed and replay its actions; returns (obs, info)."""
+        self.episode = state["episode"]
+        obs, info = self.env.reset(seed=episode_seed(self.seed, self.index, self.episode))
+        for action in state["actions"]:
+            obs, _, _, _, info = self.env.step(np.asarray(action, dtype=np.int64))
+        self.actions, self.env_return = list(state["actions"]), float(state["env_return"])
+        return obs, info
+
+
+class RunLog:
+    """log.csv + log.jsonl, one row per evaluation; ``offsets()`` / ``truncate()`` give a
+    resume the exact position of the last checkpointed row."""
+
+    def __init__(self, run_dir: Path, columns: list[str]):
+        self.csv_path, self.jsonl_path = run_dir / "log.csv", run_dir / "log.jsonl"
+        self.columns = columns
+        if not self.csv_path.exists():
+            with open(self.csv_path, "w", newline="") as f:
+                csv.writer(f).writerow(columns)
+            self.jsonl_path.write_text("")
+
+    def write(self, row: dict) -> None:
+        with open(self.csv_path, "a", newline="") as f:
+            csv.writer(f).writerow(["" if row.get(c) is None else row.get(c) for c in self.columns])
+        with open(self.jsonl_path, "a") as f:
+            f.write(json.dumps(row) + "\n")
+
+    def offsets(self) -> dict:
+        return {"csv": self.csv_path.stat().st_size, "jsonl": self.jsonl_path.stat().st_size}
+
+    def truncate(self, offsets: dict) -> None:
+        for path, key in ((self.csv_path, "csv"), (self.jsonl_path, "jsonl")):
+            with open(path, "r+b") as f:
+                f.truncate(offsets[key])
+
+
+def read_log(run_dir) -> list[dict]:
+    """The rows of a run's log.jsonl."""
+    path = Path(run_dir) / "log.jsonl"
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+# --------------------------------------------------------------------------- checkpoints
+def latest_checkpoint(run_dir) -> Path | None:
+    """The folder named by ``checkpoints/latest.json``, or None before the first checkpoint."""
+    pointer = Path(run_dir) / "checkpoints" / "latest.json"
+    if not pointer.exists():
+        return None
+    return Path(run_dir) / "checkpoints" / json.loads(pointer.read_text())["name"]
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def save_checkpoint(run_dir: Path, step: int, state: dict, buffer) -> Path:
+    """Write ``checkpoints/step_<step>/`` atomically, point ``latest.json`` at it, drop older ones."""
+    folder = run_dir / "checkpoints"
+    folder.mkdir(exist_ok=True)
+    name = f"step_{step:08d}"
+    tmp = folder / f".tmp_{name}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    torch.save(state, tmp / "state.pt")
+    buffer.save(tmp / "replay.npz")
+    final = folder / name
+    shutil.rmtree(final, ignore_errors=True)
+    os.replace(tmp, final)
+    _atomic_write_text(folder / "latest.json", json.dumps({"name": name, "step": step}))
+    for old in folder.iterdir():
+        if old.is_dir() and old.name != name:
+            shutil.rmtree(old, ignore_errors=True)
+    return final
+
+
+def load_config(run_dir) -> TrainConfig:
+    data = json.loads((Path(run_dir) / "config.json").read_text())
+    return TrainConfig(**data)
+
+
+def _rng_states(rng: np.random.Generator) -> dict:
+    return {"python": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state(),
+            "explore": rng.bit_generator.state}
+
+
+def _set_rng_states(states: dict, rng: np.random.Generator) -> None:
+    random.setstate(states["python"])
+    np.random.set_state(states["numpy"])
+    torch.set_rng_state(states["torch"])
+    rng.bit_generator.state = states["explore"]
+
+
+# --------------------------------------------------------------------------- the loop
+def train(config: TrainConfig) -> Path:
+    """Start a fresh run in ``config.out`` (refuses a folder that already has a run:
+    ``resume`` it instead). Returns the run directory."""
+    config.validate()
+    run_dir = Path(config.out)
+    if (run_dir / "config.json").exists():
+        raise ValueError(f"{run_dir} already holds a run: resume it with `leo train --resume {run_dir}` "
+                         "or choose another --out")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    _atomic_write_text(run_dir / "config.json", json.dumps(dataclasses.asdict(config), indent=2))
+    return _run(config, run_dir, checkpoint=None)
+
+
+def resume(run_dir) -> Path:
+    """Continue the run in ``run_dir`` from its latest checkpoint (from scratch if none)."""
+    run_dir = Path(run_dir)
+    if not (run_dir / "config.json").exists():
+        raise FileNotFoundError(f"{run_dir}/config.json not found: not a run directory")
+    config = load_config(run_dir)
+    checkpoint = latest_checkpoint(run_dir)
+    if checkpoint is None:  # killed before the first checkpoint: start over, same seed
+        for name in ("log.csv", "log.jsonl"):
+            (run_dir / name).unlink(missing_ok=True)
+    return _run(config, run_dir, checkpoint)
+
+
+def _run(config: TrainConfig, run_dir: Path, checkpoint: Path | None) -> Path:
+    from leo_tutorial import planner
+    from leo_tutorial.agent import ReplayBuffer, make_agent
+    from leo_tutorial.evaluate import evaluate, make_envs
+
+    random.seed(config.seed)
+    np.random.seed(config.seed)
+    torch.manual_seed(config.seed)
+    rng = np.random.default_rng(config.seed)  # exploration and replay sampling
+    preset = config.network_preset()
+    preset.apply_threads()
+    agent = make_agent(config.agent, config.task, preset, config.demos, config.abstractor,
+                       config.abstractor_path, config.hdqn_reward, config.equivariant)
+    buffer = ReplayBuffer(preset.heightmap_size, preset.in_hand_size, config.buffer_size)
+    slots = [EnvSlot(env, config.seed, k) for k, env in enumerate(make_envs(config.task, config.n_envs, preset,
+                                                                             config.max_steps))]
+    eval_envs = make_envs(config.task, min(config.n_envs, config.eval_episodes), preset, config.max_steps)
+    n_goals = agent.n_classes - 1
+    log = RunLog(run_dir, ["step", "env_steps", "eval_success", "eval_mean_steps", "train_return", "train_episodes",
+                           "loss"] + [f"goal_success_{g}" for g in range(n_goals)] + ["wall_time"])
+
+    if checkpoint is None:
+        step, env_steps, wall_time = 0, 0, 0.0
+        if agent.demos > 0:
+            episodes = planner.generate(config.task, agent.demos, seed=config.seed + DEMO_SEED_OFFSET,
+                                        progress=False, heightmap_size=preset.heightmap_size,
+                                        in_hand_size=preset.in_hand_size)
+            buffer.add_expert(agent.expert_transitions(episodes))
+        observations = [slot.reset() for slot in slots]
+        returns, losses = [], []  # since the last log row
+    else:
+        state = torch.load(checkpoint / "state.pt", weights_only=False)
+        agent.load_state_dict(state["agent"])
+        buffer = ReplayBuffer.load(checkpoint / "replay.npz")
+        step, env_steps, wall_time = state["step"], state["env_steps"], state["wall_time"]
+        returns, losses = state["returns"], state["losses"]
+        observations = [slot.restore(s) for slot, s in zip(slots, state["slots"])]
+        _set_rng_states(state["rng"], rng)
+        log.truncate(state["log_offsets"])
+    obs = [o for o, _ in observations]
+    infos = [i for _, i in observations]
+
+    def stack(key):
+        return np.stack([o[key] for o in obs])
+
+    abstract = agent.abstract_state(stack("heightmap"), stack("in_hand"), infos)
+    last_eval = {}
+
+    def evaluate_and_log():
+        nonlocal last_eval
+        result = evaluate(agent, config.task, config.eval_episodes, config.eval_seed, envs=eval_envs)
+        row = {"step": step, "env_steps": env_steps, "eval_success": result["success_rate"],
+               "eval_mean_steps": result["mean_steps"],
+               "train_return": float(np.mean(returns)) if returns else None, "train_episodes": len(returns),
+               "loss": float(np.mean(losses)) if losses else None,
+               **{f"goal_success_{g}": v for g, v in result["goal_success"].items()},
+               "wall_time": round(wall_time + time.perf_counter() - started, 2)}
+        log.write(row)
+        returns.clear(), losses.clear()
+        last_eval = row
+
+    started = time.perf_counter()
+    if step == 0 and checkpoint is None:
+        evaluate_and_log()  # the curve starts at the untrained agent
+    bar = tqdm(total=config.updates, initial=step, desc=f"{config.agent} {config.task}", disable=not config.progress)
+    while step < config.updates:
+        pretraining = agent.family == "hier" and step < config.pretrain_updates
+        epsilon = config.epsilon(step)
+        top_epsilon = config.epsilon(step, start_at=config.pretrain_updates)
+        # 1. goals and epsilon-greedy actions for all envs at once
+        goals = agent.choose_goals(abstract, top_epsilon, rng, random_goals=pretraining)
+        actions = agent.act(stack("heightmap"), stack("in_hand"), stack("holding"), abstract, goals, epsilon, rng)
+        # 2. step every env; learning rewards; resets
+        results = [slot.step(action) for slot, action in zip(slots, actions)]
+        env_steps += len(slots)
+        next_obs = [r[0] for r in results]
+        next_infos = [r[4] for r in results]
+        next_abstract = agent.abstract_state(np.stack([o["heightmap"] for o in next_obs]),
+                                             np.stack([o["in_hand"] for o in next_obs]), next_infos)
+        batch = {k: [] for k in ("heightmap", "in_hand", "holding", "action", "reward", "next_heightmap",
+                                 "next_in_hand", "next_holding", "done", "abstract_state", "next_abstract_state",
+                                 "goal")}
+        for k, slot in enumerate(slots):
+            _, env_reward, terminated, truncated, _ = results[k]
+            reward, done, achieved = agent.learning_reward(goals[k], next_abstract[k], env_reward, terminated,
+                                                           truncated)
+            episode_over = terminated or truncated
+            if agent.top is not None and not pretraining:
+                agent.top.learn(abstract[k], goals[k], env_reward, achieved, next_abstract[k], episode_over)
+            for key, value in (("heightmap", obs[k]["heightmap"]), ("in_hand", obs[k]["in_hand"]),
+                               ("holding", obs[k]["holding"]), ("action", actions[k]), ("reward", reward),
+                               ("next_heightmap", next_obs[k]["heightmap"]),
+                               ("next_in_hand", next_obs[k]["in_hand"]), ("next_holding", next_obs[k]["holding"]),
+                               ("done", done), ("abstract_state", abstract[k]),
+                               ("next_abstract_state", next_abstract[k]), ("goal", goals[k])):
+                batch[key].append(value)
+            if episode_over or (agent.resets_on_miss and not achieved):
+                returns.append(slot.env_return)
+                next_obs[k], next_infos[k] = slot.reset()
+                next_abstract[k] = agent.abstract_state(next_obs[k]["heightmap"][None], next_obs[k]["in_hand"][None],
+                                                        [next_infos[k]])[0]
+        buffer.add({k: np.asarray(v) for k, v in batch.items()})
+        obs, infos, abstract = next_obs, next_infos, next_abstract
+        # 3. one update on a half-expert, half-online batch
+        losses.append(agent.update(buffer.sample(preset.batch_size, rng))["loss"])
+        step += 1
+        # 4. target network, evaluation + log row, checkpoint
+        if step % config.target_update == 0:
+            agent.sync_target()
+        if step % config.eval_every == 0 or step == config.updates:
+            evaluate_and_log()
+        if step % config.checkpoint_every == 0 or step == config.updates:
+            save_checkpoint(run_dir, step, {
+                "agent": agent.state_dict(), "step": step, "env_steps": env_steps,
+                "wall_time": wall_time + time.perf_counter() - started, "returns": list(returns),
+                "losses": list(losses), "slots": [slot.state() for slot in slots], "rng": _rng_states(rng),
+                "log_offsets": log.offsets(), "config": dataclasses.asdict(config)}, buffer)
+        bar.update(1)
+        bar.set_postfix(eval=last_eval.get("eval_success"), loss=round(losses[-1], 4) if losses else None,
+                        eps=round(epsilon, 3))
+    bar.close()
+    for env in [slot.env for slot in slots] + eval_envs:
+        env.close()
+    return run_dir
+
+
+# --------------------------------------------------------------------------- command line
+def _flag_type(field: dataclasses.Field):
+    kind = str(field.type)
+    if "bool" in kind:
+        return lambda text: {"1": True, "true": True, "yes": True, "0": False, "false": False,
+                             "no": False}[text.lower()]
+    if "int" in kind:
+        return lambda text: None if text.lower() == "none" else int(text)
+    if "float" in kind:
+        return float
+    return lambda text: None if text.lower() == "none" else text
+
+
+def add_train_parsers(sub) -> None:
+    """Add ``leo train``, ``leo eval`` and ``leo plot`` to the CLI's subparsers."""
+    t = sub.add_parser("train", help="train an agent (every TrainConfig field is a flag), or --resume DIR")
+    t.add_argument("--resume", default=None, metavar="DIR", help="continue the run in DIR from its checkpoint")
+    for field in dataclasses.fields(TrainConfig):
+        t.add_argument("--" + field.name.replace("_", "-"), dest=field.name, type=_flag_type(field),
+                       default=argparse.SUPPRESS, help=f"default {field.default!r}")
+    t.set_defaults(func=_cmd_train)
+
+    e = sub.add_parser("eval", help="evaluate a checkpoint (a run directory or a checkpoints/step_N folder)")
+    e.add_argument("checkpoint")
+    e.add_argument("--episodes", type=int, default=100)
+    e.add_argument("--seed", type=int, default=2_000_000, help="eval episode i uses env seed SEED + i")
+    e.add_argument("--n-envs", type=int, default=5)
+    e.set_defaults(func=_cmd_eval)
+
+    p = sub.add_parser("plot", help="learning curves of runs: mean over seeds +- one standard error")
+    p.add_argument("run_dirs", nargs="+")
+    p.add_argument("--out", default="fig.png")
+    p.set_defaults(func=_cmd_plot)
+
+
+def _cmd_train(args) -> int:
+    options = {f.name: getattr(args, f.name) for f in dataclasses.fields(TrainConfig) if hasattr(args, f.name)}
+    if args.resume:
+        if options:
+            raise ValueError(f"--resume takes the run's own config; drop {sorted(options)}")
+        run_dir = resume(args.resume)
+    else:
+        run_dir = train(TrainConfig(**options))
+    rows = read_log(run_dir)
+    print(json.dumps({"run_dir": str(run_dir), "last": rows[-1] if rows else None}, indent=2))
+    return 0
+
+
+def load_agent(checkpoint):
+    """``(agent, config)`` from a run directory (its latest checkpoint) or a step folder."""
+    from leo_tutorial.agent import make_agent
+
+    path = Path(checkpoint)
+    if (path / "config.json").exists():
+        run_dir, folder = path, latest_checkpoint(path)
+        if folder is None:
+            raise FileNotFoundError(f"{path} has no checkpoint yet")
+    elif (path / "state.pt").exists():
+        folder, run_dir = path, path.parent.parent
+    else:
+        raise FileNotFoundError(f"{path} is neither a run directory nor a checkpoints/step_N folder")
+    config = load_config(run_dir)
+    agent = make_agent(config.agent, config.task, config.network_preset(), config.demos, config.abstractor,
+                       config.abstractor_path, config.hdqn_reward, config.equivariant)
+    agent.load_state_dict(torch.load(folder / "state.pt", weights_only=False)["agent"])
+    return agent, config
+
+
+def _cmd_eval(args) -> int:
+    from leo_tutorial.evaluate import evaluate
+
+    agent, config = load_agent(args.checkpoint)
+    config.network_preset().apply_threads()
+    result = evaluate(agent, config.task, args.episodes, args.seed, n_envs=args.n_envs, max_steps=config.max_steps)
+    print(json.dumps(result, indent=2))
+    return 0
+
+
+def run_label(config: TrainConfig) -> str:
+    """Paper-style curve label: ``LEO-SDQfD-5``, ``DQN-100``, ``h-DQN-100 (original)``, plus the
+    abstractor of LEO / h-DQN agents when it is not the invariant one."""
+    names = {"dqn": "DQN", "sdqfd": "SDQfD", "leo-dqn": "LEO-DQN", "leo-sdqfd": "LEO-SDQfD", "hdqn": "h-DQN",
+             "hsdqfd": "h-SDQfD"}
+    from leo_tutorial.agent import default_demos
+
+    demos = default_demos(config.agent, config.task) if config.demos is None else config.demos
+    label = f"{names[config.agent]}-{demos}"
+    if config.agent in ("hdqn", "hsdqfd"):
+        label += f" ({config.hdqn_reward})"
+    if config.agent not in ("dqn", "sdqfd") and config.abstractor != "invariant":
+        label += f" [{config.abstractor} abstractor]"
+    return label
+
+
+def curves_of(run_dirs) -> dict:
+    """``{label: [(steps, eval_success), ...one per run]}`` for ``plots.learning_curves``."""
+    curves: dict = {}
+    for run_dir in run_dirs:
+        config = load_config(run_dir)
+        rows = read_log(run_dir)
+        steps = np.array([r["step"] for r in rows])
+        success = np.array([r["eval_success"] for r in rows], dtype=float)
+        curves.setdefault(run_label(config), []).append((steps, success))
+    return curves
+
+
+def _cmd_plot(args) -> int:
+    from leo_tutorial.plots import learning_curves
+
+    curves = curves_of(args.run_dirs)
+    tasks = sorted({load_config(d).task for d in args.run_dirs})
+    figure = learning_curves(curves, title=", ".join(tasks))
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(args.out, dpi=150)
+    print(args.out)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    import sys
+
+    from leo_tutorial.cli import main
+
+    sys.exit(main(["train", *sys.argv[1:]]))
