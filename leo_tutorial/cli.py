@@ -108,6 +108,10 @@ def build_parser() -> argparse.ArgumentParser:
     g.set_defaults(func=_cmd_grade)
 
     # ---- subcommands added by later pieces go below this line, one block each ----
+    # learning: leo train / leo train --resume DIR / leo eval CHECKPOINT / leo plot RUN_DIRS
+    from leo_tutorial.train import add_train_parsers
+
+    add_train_parsers(sub)
     return p
 
 
