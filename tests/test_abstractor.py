@@ -1,0 +1,199 @@
+"""Tests of the state abstractor C(s): D4 invariance (and the CNN twin lacking it), a tiny
+training run that learns, checkpoints and their task/preset guards, outliers, bad input.
+
+Models are small (few fields); one tiny HB2 dataset (expert episodes at 64 px) is shared."""
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from leo_tutorial import abstractor as ab
+from leo_tutorial.abstractor import (
+    StateAbstractor,
+    build_abstractor,
+    class_dataset,
+    confusion_matrix,
+    load_abstractor,
+    load_dataset,
+    per_class_accuracy,
+    plot_confusion,
+    save_abstractor,
+    split_by_episode,
+    train_abstractor,
+)
+from leo_tutorial.networks import d4_transform_image
+
+TINY = {"heightmap": (1, 2, 2, 4, 4), "in_hand": (4, 8, 8), "fc": (32, 32)}
+
+
+def scenes(batch=4, size=64, hand=12, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    hm = torch.rand(batch, 1, size, size, generator=g) * 0.12
+    return hm, torch.rand(batch, 1, hand, hand, generator=g) * 0.06
+
+
+@pytest.fixture(scope="module")
+def hb2_data(tmp_path_factory):
+    return class_dataset("HB2", 40, seed=3, heightmap_size=64, in_hand_size=12,
+                         cache_dir=tmp_path_factory.mktemp("data"), progress=False)
+
+
+@pytest.mark.parametrize("size,hand", [(64, 12), (128, 24)])
+def test_invariant_abstractor_is_d4_invariant(size, hand):
+    torch.manual_seed(0)
+    model = StateAbstractor(5, size, hand, invariant=True, widths=TINY).eval()
+    hm, ih = scenes(3, size, hand)
+    with torch.no_grad():
+        ref = model(hm, ih)
+        for g in range(8):
+            out = model(d4_transform_image(hm, g), ih)
+            assert torch.allclose(out, ref, atol=1e-5, rtol=1e-4), f"logits change under D4 element {g}"
+    p0 = model.predict_proba(hm, ih)
+    for g in range(8):
+        np.testing.assert_allclose(model.predict_proba(d4_transform_image(hm, g).numpy(), ih.numpy()), p0, atol=1e-6)
+
+
+def test_cnn_twin_is_not_invariant():
+    torch.manual_seed(0)
+    inv = StateAbstractor(5, 64, 12, invariant=True, widths=TINY).eval()
+    cnn = StateAbstractor(5, 64, 12, invariant=False, widths=TINY).eval()
+    hm, ih = scenes(3)
+    diff = {}
+    with torch.no_grad():
+        for name, model in (("inv", inv), ("cnn", cnn)):
+            ref = model(hm, ih)
+            spread = (model(scenes(3, seed=1)[0], ih) - ref).abs().max()
+            diff[name] = max(float((model(d4_transform_image(hm, g), ih) - ref).abs().max() / spread)
+                             for g in range(1, 8))
+    assert diff["inv"] < 1e-4
+    assert diff["cnn"] > 0.05, f"the CNN twin should change its logits under D4, relative change {diff['cnn']}"
+    # similar cost: same channel counts (the CNN has more free parameters per channel)
+    assert [c.conv.out_type.size for c in inv.heightmap_encoder.convs] == \
+           [c.out_channels for c in cnn.heightmap_encoder.convs]
+
+
+def test_in_hand_branch_sees_the_in_hand_image():
+    torch.manual_seed(0)
+    model = StateAbstractor(5, 64, 12, widths=TINY).eval()
+    hm, ih = scenes(2)
+    with torch.no_grad():
+        assert not torch.allclose(model(hm, ih), model(hm, torch.zeros_like(ih)))
+
+
+def test_same_seed_same_network():
+    a, b = build_abstractor("HB2", seed=7, widths=TINY), build_abstractor("HB2", seed=7, widths=TINY)
+    for (k, x), (_, y) in zip(a.state_dict().items(), b.state_dict().items()):
+        assert torch.equal(x, y), k
+
+
+def test_tiny_training_learns_and_checkpoints(hb2_data, tmp_path):
+    out = tmp_path / "hb2.pt"
+    model, report = train_abstractor("HB2", data=hb2_data, steps=120, seed=0, out=out, progress=False,
+                                     widths=TINY, val_fraction=0.25, eval_every=30, test_data=hb2_data)
+    chance = 1 / 5
+    assert report["val"]["accuracy"] > 2.5 * chance, report["val"]
+    assert report["n_train"] + report["n_val"] == len(hb2_data["labels"])
+    assert report["best_step"] in [h["step"] for h in report["history"]]
+    assert np.array(report["val"]["confusion"]).sum() == report["n_val"]
+    json.dumps({k: v for k, v in report.items()})  # JSON-able
+    # the checkpoint holds the best weights and the metadata
+    loaded = load_abstractor(out, task="HB2", preset="cpu")
+    assert loaded.meta["task"] == "HB2" and loaded.meta["preset"] == "cpu" and loaded.meta["invariant"]
+    assert loaded.meta["n_classes"] == 5 and loaded.meta["heightmap_size"] == 64
+    assert abs(loaded.meta["val_accuracy"] - report["val"]["accuracy"]) < 1e-9
+    hm, ih = hb2_data["heightmaps"][:16].astype(np.float32), hb2_data["in_hands"][:16].astype(np.float32)
+    np.testing.assert_allclose(loaded.predict_proba(hm, ih), model.predict_proba(hm, ih), atol=1e-6)
+    pred = loaded.predict(hm, ih)
+    assert pred.shape == (16,) and pred.dtype == np.int64
+    with pytest.raises(ValueError, match="HB2.*HB4|HB4.*HB2"):
+        load_abstractor(out, task="HB4")
+    with pytest.raises(ValueError, match="cpu.*paper|paper.*cpu"):
+        load_abstractor(out, preset="paper")
+    with pytest.raises(FileNotFoundError):
+        load_abstractor(tmp_path / "nope.pt")
+
+
+def test_save_is_atomic_and_round_trips(tmp_path):
+    model = build_abstractor("BS", widths=TINY).eval()
+    path = save_abstractor(model, tmp_path / "bs.pt", task="BS", preset="cpu")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bs.pt"]  # no temp file left
+    hm, ih = scenes(2)
+    np.testing.assert_allclose(load_abstractor(path).predict_proba(hm, ih), model.predict_proba(hm, ih), atol=1e-6)
+
+
+def test_outliers_map_to_the_furthest_class():
+    model = build_abstractor("HB1", widths=TINY)  # 7 classes
+    last = model.head[-1]
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.zero_()  # uniform: max probability 1/7 < 0.5
+    hm, ih = scenes(3)
+    assert model.predict(hm, ih).tolist() == [6, 6, 6]
+    assert model.outlier_class == 6
+    assert model.predict(hm, ih, outlier_threshold=None).tolist() == [0, 0, 0]
+    with torch.no_grad():
+        last.bias[2] = 10.0  # confident class 2
+    assert model.predict(hm, ih).tolist() == [2, 2, 2]
+    assert model.predict(hm, ih, outlier_threshold=1.0).tolist() == [6, 6, 6]
+    with pytest.raises(ValueError, match="outlier_threshold"):
+        model.predict(hm, ih, outlier_threshold=2.0)
+
+
+def test_bad_input():
+    model = build_abstractor("HB2", widths=TINY)
+    hm, ih = scenes(2)
+    with pytest.raises(ValueError, match="batch axis"):
+        model.predict(hm[0], ih[0])
+    with pytest.raises(ValueError, match="64"):
+        model.predict(torch.zeros(2, 1, 32, 32), ih)
+    with pytest.raises(TypeError, match="floating"):
+        model.predict(torch.zeros(2, 1, 64, 64, dtype=torch.int64), ih)
+    with pytest.raises(TypeError, match="numpy"):
+        model.predict(hm.tolist(), ih)
+    with pytest.raises(ValueError, match="batch"):
+        model.predict(hm, ih[:1])
+    with pytest.raises(ValueError, match="divisible by 32"):
+        StateAbstractor(5, 90, 12)
+    with pytest.raises(ValueError, match="n_classes"):
+        StateAbstractor(1, 64, 12)
+    with pytest.raises(ValueError, match="unknown keys"):
+        StateAbstractor(5, 64, 12, widths={"heightmp": (1, 1, 1, 1, 1)})
+    with pytest.raises(ValueError, match="exactly 5"):
+        StateAbstractor(5, 64, 12, widths={"heightmap": (1, 2)})
+    with pytest.raises(ValueError, match="unknown task"):
+        build_abstractor("HB9")
+    with pytest.raises(ValueError, match="unknown preset"):
+        build_abstractor("HB2", preset="gpu")
+
+
+def test_dataset_helpers(hb2_data):
+    with pytest.raises(ValueError, match="another task"):
+        load_dataset(hb2_data, n_classes=3)
+    with pytest.raises(ValueError, match="lacks"):
+        load_dataset({"labels": np.zeros(3)}, 5)
+    no_ep = {k: v for k, v in hb2_data.items() if k != "episode"}
+    assert np.array_equal(load_dataset(no_ep, 5)["episode"], hb2_data["episode"])
+    train, val = split_by_episode(load_dataset(hb2_data, 5), 0.25, seed=0)
+    assert not set(train["episode"]) & set(val["episode"])
+    assert len(np.unique(val["episode"])) == 10
+    with pytest.raises(ValueError, match="val_fraction"):
+        split_by_episode(train, 1.5)
+    with pytest.raises(ValueError, match="another preset|px"):
+        train_abstractor("HB2", preset="paper", data=hb2_data, steps=1, progress=False, widths=TINY)
+
+
+def test_confusion_matrix_and_plot():
+    m = confusion_matrix([0, 0, 1, 2, 2], [0, 1, 1, 2, 0], 4)
+    assert m.tolist() == [[1, 1, 0, 0], [0, 1, 0, 0], [1, 0, 1, 0], [0, 0, 0, 0]]
+    acc = per_class_accuracy(m)
+    assert acc[:3].tolist() == [0.5, 1.0, 0.5] and np.isnan(acc[3])
+    assert plot_confusion(m, title="t") is not None
+    with pytest.raises(ValueError):
+        confusion_matrix([0, 5], [0, 1], 3)
+    with pytest.raises(ValueError, match="square"):
+        plot_confusion(np.zeros((2, 3)))
+
+
+def test_paper_samples_per_class():
+    assert ab.PAPER_SAMPLES_PER_CLASS == {"BS": 250, "HB1": 250, "HB2": 500, "HB3": 500, "HB4": 1000}
