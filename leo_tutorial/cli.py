@@ -108,6 +108,11 @@ def build_parser() -> argparse.ArgumentParser:
     g.set_defaults(func=_cmd_grade)
 
     # ---- subcommands added by later pieces go below this line, one block each ----
+    # state abstractor: leo abstractor train --task T [--preset cpu] [--cnn] ...
+    from leo_tutorial.abstractor import add_abstractor_parser
+
+    add_abstractor_parser(sub)
+
     # learning: leo train / leo train --resume DIR / leo eval CHECKPOINT / leo plot RUN_DIRS
     from leo_tutorial.train import add_train_parsers
 
