@@ -180,3 +180,28 @@ def test_bad_reset_options(hb4):
         hb4.reset(options={"poses": _far_poses("HB4")[:2]})
     with pytest.raises(ValueError, match="unknown reset options"):
         hb4.reset(options={"colour": "red"})
+
+
+@pytest.mark.parametrize("size", [128, 64])
+def test_each_pixel_shows_the_world_at_its_centre(size):
+    """A box edge a quarter pixel before a pixel centre covers that pixel; three quarters
+    past it does not (catches the rasteriser's half-pixel offset)."""
+    import pybullet as pb
+
+    from leo_tutorial.env.camera import HeightmapCamera
+
+    client = pb.connect(pb.DIRECT)
+    cam = HeightmapCamera(client, size, 0.3)
+    ps, mid, h = cam.pixel_size, size // 2, 0.1
+    col = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=[h, h, 0.01], physicsClientId=client)
+    vis = pb.createVisualShape(pb.GEOM_BOX, halfExtents=[h, h, 0.01], physicsClientId=client)
+    try:
+        for frac, covered in [(0.25, 1), (0.75, 0)]:
+            body = pb.createMultiBody(0, col, vis, basePosition=[0.5 + frac * ps + h, frac * ps + h, 0.01],
+                                      physicsClientId=client)
+            hm = cam.render()
+            assert int(hm[mid, size - 5] > 0.005) == covered, f"row {mid}, edge {frac} px"
+            assert int(hm[size - 5, mid] > 0.005) == covered, f"col {mid}, edge {frac} px"
+            pb.removeBody(body, physicsClientId=client)
+    finally:
+        pb.disconnect(client)

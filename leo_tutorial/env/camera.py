@@ -40,7 +40,11 @@ class HeightmapCamera:
         cz = CAMERA_HEIGHT
         self._near, self._far = cz - 0.5, cz + 0.1
         fov = 2.0 * math.degrees(math.atan(self.workspace_size / 2.0 / cz))
-        self._view = pb.computeViewMatrix([*self.center, cz], [*self.center, 0.0], [-1.0, 0.0, 0.0])
+        # pybullet's rasteriser samples each pixel half a pixel off its centre (measured: pixel
+        # (r, c) would show pixel_to_world(r + 0.5, c - 0.5)); moving the camera by the opposite
+        # half pixel makes pixel (r, c) show the world at its own centre.
+        eye = (self.center[0] - 0.5 * self.pixel_size, self.center[1] + 0.5 * self.pixel_size)
+        self._view = pb.computeViewMatrix([*eye, cz], [*eye, 0.0], [-1.0, 0.0, 0.0])
         self._proj = pb.computeProjectionMatrixFOV(fov, 1.0, self._near, self._far)
 
     # ------------------------------------------------------------------ conversions
