@@ -1,0 +1,85 @@
+"""Training: a kill -9 mid-run then resume gives a continuous log; h-DQN path; config checks.
+
+Tiny configs: 32 x 32 heightmaps, 8 x 8 patches and in-hand images, 4-step episodes."""
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from leo_tutorial.train import TrainConfig, latest_checkpoint, read_log, resume, train
+
+TINY = dict(task="HB1", preset="cpu", heightmap_size=32, patch_size=8, in_hand_size=8, n_envs=2, max_steps=4,
+            eval_episodes=2, progress=False)
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _flags(options: dict) -> list[str]:
+    return [item for key, value in options.items() for item in ("--" + key.replace("_", "-"), str(value))]
+
+
+def test_kill_9_then_resume_gives_continuous_log(tmp_path):
+    run_dir = tmp_path / "run"
+    options = dict(TINY, agent="leo-sdqfd", demos=1, updates=10, eval_every=2, checkpoint_every=4,
+                   target_update=3, out=run_dir)
+    command = [sys.executable, "-m", "leo_tutorial.cli", "train", *_flags(options)]
+    process = subprocess.Popen(command, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        deadline = time.time() + 150
+        while latest_checkpoint(run_dir) is None:
+            assert process.poll() is None, process.stderr.read().decode()[-2000:]
+            assert time.time() < deadline, "no checkpoint within 150 s"
+            time.sleep(0.2)
+        time.sleep(1.0)  # let it run past the checkpoint, so the log has rows to cut off
+        os.kill(process.pid, signal.SIGKILL)
+        process.wait()
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == -signal.SIGKILL, "the run finished before it could be killed"
+    killed_at = json.loads((run_dir / "checkpoints" / "latest.json").read_text())["step"]
+    assert 4 <= killed_at < 10
+
+    resume(run_dir)
+    rows = read_log(run_dir)
+    steps = [row["step"] for row in rows]
+    assert steps == [0, 2, 4, 6, 8, 10]  # continuous, unique, to the same final step
+    assert [r["env_steps"] for r in rows] == [2 * s for s in steps]
+    with open(run_dir / "log.csv") as f:
+        assert [int(r["step"]) for r in csv.DictReader(f)] == steps
+    assert json.loads((run_dir / "checkpoints" / "latest.json").read_text())["step"] == 10
+    assert rows[-1]["wall_time"] >= rows[1]["wall_time"]
+    with pytest.raises(ValueError, match="resume"):
+        train(TrainConfig(**dict(options, out=str(run_dir))))
+
+
+def test_hierarchical_agent_trains_and_evaluates(tmp_path):
+    from leo_tutorial.train import load_agent
+
+    run_dir = train(TrainConfig(**dict(TINY, agent="hsdqfd", demos=1, hdqn_reward="original", updates=3,
+                                       pretrain_updates=1, eval_every=3, checkpoint_every=3, target_update=2,
+                                       eval_episodes=1, out=str(tmp_path / "h"))))
+    rows = read_log(run_dir)
+    assert [r["step"] for r in rows] == [0, 3]
+    assert set(rows[-1]) >= {"eval_success", "loss", "train_return", "goal_success_5", "wall_time"}
+    agent, config = load_agent(run_dir)
+    assert config.agent == "hsdqfd" and agent.top.q.shape == (7, 7)
+
+
+def test_config_checks_and_epsilon():
+    with pytest.raises(ValueError, match="leo-sdqfd"):
+        TrainConfig(agent="leo").validate()
+    with pytest.raises(ValueError, match="updates"):
+        TrainConfig(updates=0).validate()
+    with pytest.raises(ValueError, match="abstractor"):
+        TrainConfig(abstractor="oracle").validate()
+    config = TrainConfig(updates=100, epsilon_start=0.5, epsilon_end=0.1)
+    assert [round(config.epsilon(s), 3) for s in (0, 25, 50, 90)] == [0.5, 0.3, 0.1, 0.1]
+    assert config.epsilon(10, start_at=20) == 0.5
+    preset = TrainConfig(**TINY).network_preset()
+    assert (preset.heightmap_size, preset.patch_size, preset.in_hand_size) == (32, 8, 8)
