@@ -1,0 +1,240 @@
+"""Source of solutions/04_state_abstractor.ipynb (run: python solutions/src/nb04_abstractor.py)."""
+from leo_tutorial.course.authoring import check, code, md, new_notebook, solution, write_notebook
+
+cells = [
+    md("""
+    # 04 · The state abstractor C(s)
+
+    LEO's agent is told *what* to reach next, not *how*: an abstract goal ḡ, "be one step
+    closer". Whether it got there is decided by a classifier, the **state abstractor**
+
+    C(s): scene s = (I, H, k) → abstract state s̄ ∈ {0, …, 2N − 2},
+
+    trained on the expert's labelled states from notebook 02 (s̄ = optimal steps still needed).
+    The goal is reached when C(s') = ḡ. If C is wrong, the agent is rewarded for the wrong
+    things, so it must be very accurate: we aim for ≥ 98 % on held-out scenes.
+
+    **Why invariant?** Turning the whole scene does not change how far the house is from
+    finished: C(αs) = C(s) for every rotation α. The heightmap I turns with the scene, the in-hand
+    image H (seen in the gripper's frame) does not. The paper builds C with a D4-equivariant CNN
+    on I ending in **group pooling**, which makes it exactly invariant to the 8 quarter-turns and
+    mirrorings of the pixel grid, and an ordinary CNN on H.
+
+    Architecture (`leo_tutorial.abstractor.StateAbstractor`):
+    five [conv + ReLU + max-pool] stages on I (escnn, D4 regular fields) → group pooling →
+    global max; three [conv + ReLU + max-pool] stages on H; concatenate; three fully connected
+    layers; softmax over the 2N − 1 classes.
+    """),
+    code("""
+    import time
+    import numpy as np
+    import matplotlib.pyplot as plt
+    import torch
+    from escnn import gspaces
+    from escnn import nn as enn
+    from leo_tutorial import abstractor, checks, plots, quick
+    from leo_tutorial.env import get_task
+    from leo_tutorial.networks import d4_transform_image
+
+    torch.set_num_threads(1)  # steadier than 2 on a small shared CPU
+    TASK = "HB2"
+    n_classes = get_task(TASK).n_classes
+    # each expert episode gives one scene of every class (64 x 64 heightmaps: the cpu preset)
+    data = abstractor.class_dataset(TASK, quick.pick(full=100, quick=10), seed=0, cache=False, progress=False)
+    held_out = abstractor.class_dataset(TASK, quick.pick(full=60, quick=6), seed=abstractor.HELD_OUT_SEED_OFFSET,
+                                        cache=False, progress=False)
+    print(TASK, n_classes, "classes |", {k: v.shape for k, v in data.items()})
+    """),
+    md("One expert episode's scenes, one per class (the number is s̄):"),
+    code("""
+    first = data["episode"] == 0
+    fig, axes = plt.subplots(2, n_classes, figsize=(2 * n_classes, 4))
+    for j, k in enumerate(np.flatnonzero(first)):
+        plots.show_heightmap(data["heightmaps"][k].astype(np.float32), ax=axes[0, j], vmax=0.08,
+                             title=f"s̄ = {data['labels'][k]}")
+        plots.show_heightmap(data["in_hands"][k].astype(np.float32), ax=axes[1, j], vmax=0.08, title="in hand")
+    fig.tight_layout()
+    """),
+    md("""
+    ## Exercise 1 · group pooling
+
+    A D4 **regular field** is 8 channels that the group *permutes*: turning the input by g moves
+    every map in space *and* shuffles the 8 channels of each field. The maximum over a field's 8
+    channels does not care about the shuffle: it is a scalar map that only moves in space.
+    After a final global max over space it does not move at all: invariant features.
+
+    Write `group_pool(x, n_fields)`: x is a tensor (B, n_fields · 8, H, W) of regular fields, field
+    k being channels 8k … 8k + 7; return (B, n_fields, H, W), the max over each field's channels.
+    """),
+    solution("""
+    def group_pool(x, n_fields):
+        \"\"\"(B, n_fields * 8, H, W) regular fields -> (B, n_fields, H, W) invariant scalar maps.\"\"\"
+        ### BEGIN SOLUTION
+        b, _, h, w = x.shape
+        return x.reshape(b, n_fields, 8, h, w).amax(dim=2)
+        ### END SOLUTION
+    """, grade_id="group_pool"),
+    check("checks.nb04.check_group_pool(group_pool)", grade_id="check_group_pool", points=2, hidden="""
+          x = torch.arange(16.0).reshape(1, 16, 1, 1)
+          assert group_pool(x, 2).flatten().tolist() == [7.0, 15.0]
+          """),
+    md("""
+    ## Exercise 2 · one equivariant [conv + max-pool] stage
+
+    Build one stage of the heightmap encoder with escnn: given an input `FieldType` and a number
+    of output regular fields, return an `enn.SequentialModule` of
+
+    1. `enn.R2Conv(in_type, out_type, kernel_size=3, padding=1)` (the steerable convolution),
+    2. `enn.ReLU(out_type)` (pointwise: commutes with permuting channels),
+    3. `enn.PointwiseMaxPool2D(out_type, 2)` (2 × 2 max pooling, channel by channel),
+
+    where `out_type` is `out_fields` regular fields of the same gspace
+    (`in_type.gspace.regular_repr`). Max pooling is fine for regular fields because the group only
+    permutes their channels; for other representations one would pool norms instead.
+    """),
+    solution("""
+    def conv_pool_block(in_type, out_fields):
+        \"\"\"One D4 stage: 3x3 R2Conv -> ReLU -> 2x2 max pool; out: out_fields regular fields.\"\"\"
+        ### BEGIN SOLUTION
+        out_type = enn.FieldType(in_type.gspace, out_fields * [in_type.gspace.regular_repr])
+        return enn.SequentialModule(
+            enn.R2Conv(in_type, out_type, kernel_size=3, padding=1),
+            enn.ReLU(out_type),
+            enn.PointwiseMaxPool2D(out_type, 2),
+        )
+        ### END SOLUTION
+    """, grade_id="conv_pool_block"),
+    check("checks.nb04.check_conv_pool_block(conv_pool_block)", grade_id="check_conv_pool_block", points=3,
+          hidden="""
+          _gs = gspaces.flipRot2dOnR2(4)
+          _b = conv_pool_block(enn.FieldType(_gs, [_gs.trivial_repr]), 2)
+          assert _b.out_type.size == 16
+          """),
+    md("""
+    ### Where the grid centre bites
+
+    A quarter turn of an image turns it about its centre. A 2 × 2 pooling grid over an **even**
+    side is mapped onto itself by that turn; over an **odd** side the last row and column are
+    dropped, on one side only, and the symmetry breaks. Two of your stages, then group pooling and
+    a global max, on a 12 × 12 input (12 → 6 → 3) and on a 10 × 10 one (10 → 5 → 2, the 5 is odd):
+    """),
+    code("""
+    gs = gspaces.flipRot2dOnR2(4)
+    torch.manual_seed(0)
+    stage1 = conv_pool_block(enn.FieldType(gs, [gs.trivial_repr]), 2)
+    stage2 = conv_pool_block(stage1.out_type, 2)
+    encoder = enn.SequentialModule(stage1, stage2).eval()
+
+    def features(img):
+        out = encoder(enn.GeometricTensor(img, encoder.in_type)).tensor
+        return group_pool(out, 2).amax(dim=(-2, -1))
+
+    for side in (12, 10):
+        img = torch.rand(1, 1, side, side)
+        with torch.no_grad():
+            err = max(float((features(d4_transform_image(img, g)) - features(img)).abs().max()) for g in range(8))
+        print(f"{side} x {side}: largest change of the features over the 8 elements = {err:.2e}")
+    """),
+    md("""
+    That is why the abstractor needs sides divisible by 2⁵ = 32 (64 for the cpu preset, 128 for
+    the paper's): every stage's side stays even. It checks this when you build it.
+
+    ## The whole abstractor, invariant and not
+
+    `StateAbstractor(n_classes, heightmap_size, in_hand_size, invariant=...)`; the plain-CNN twin
+    has the same stages and channel counts with ordinary convolutions. Random weights, the same
+    scene under the 8 elements of D4:
+    """),
+    code("""
+    torch.manual_seed(0)
+    nets = {"invariant": abstractor.build_abstractor(TASK, "cpu", invariant=True),
+            "CNN": abstractor.build_abstractor(TASK, "cpu", invariant=False)}
+    hm = torch.from_numpy(data["heightmaps"][:4].astype(np.float32))
+    ih = torch.from_numpy(data["in_hands"][:4].astype(np.float32))
+    for name, net in nets.items():
+        net.eval()
+        with torch.no_grad():
+            ref = net(hm, ih)
+            change = max(float((net(d4_transform_image(hm, g), ih) - ref).abs().max()) for g in range(8))
+        print(f"{name:9s}: largest logit change under D4 {change:.2e}   "
+              f"({sum(p.numel() for p in net.parameters())} parameters)")
+    """),
+    md("""
+    ## Training both on the same small data
+
+    `abstractor.train_abstractor` holds back 10 % of the expert *episodes* for validation (no
+    scene of a validation episode is trained on), trains with Adam (lr 1e-3, batch 32) and keeps
+    the weights of the best validation loss. The paper trains 12,000 steps on 500 samples per class
+    for HB2; here a few hundred steps on fewer samples show the difference.
+    """),
+    code("""
+    steps = quick.pick(full=600, quick=30)
+    results = {}
+    for name, invariant in (("invariant", True), ("CNN", False)):
+        t = time.perf_counter()
+        model, report = abstractor.train_abstractor(TASK, invariant=invariant, data=data, test_data=held_out,
+                                                    steps=steps, seed=0, progress=False)
+        results[name] = (model, report)
+        print(f"{name:9s}: val {report['val']['accuracy']:.3f}, held-out {report['test']['accuracy']:.3f} "
+              f"(best step {report['best_step']}, {time.perf_counter() - t:.0f} s)")
+    """),
+    md("Rows are the true abstract states, columns the predictions (numbers: counts, colour: row fraction):"),
+    code("""
+    fig, axes = plt.subplots(1, 2, figsize=(9, 4))
+    for ax, (name, (model, report)) in zip(axes, results.items()):
+        abstractor.plot_confusion(np.array(report["test"]["confusion"]), ax=ax,
+                                  title=f"{name}: held-out {report['test']['accuracy']:.1%}")
+    fig.tight_layout()
+    """),
+    md("""
+    ## Turned scenes
+
+    The real test of invariance: the held-out scenes turned by a quarter turn. The CNN has only
+    seen the scenes the expert happened to produce (random yaws, but not *these* images); the
+    invariant abstractor gives exactly the same answer as for the unturned scene.
+    """),
+    code("""
+    hm_test = torch.from_numpy(held_out["heightmaps"].astype(np.float32))
+    for name, (model, report) in results.items():
+        accs = [float((model.predict(d4_transform_image(hm_test, g), held_out["in_hands"].astype(np.float32),
+                                     outlier_threshold=None) == held_out["labels"]).mean()) for g in range(8)]
+        print(f"{name:9s}: held-out accuracy per D4 element", " ".join(f"{a:.3f}" for a in accs))
+    """),
+    md("""
+    ## Scenes that are no class: outliers
+
+    The expert only shows tidy scenes. A toppled house or a block at the edge is none of them,
+    and a classifier still has to answer. `predict` maps a scene whose largest class probability
+    is below `outlier_threshold` (default 0.5, no clear majority) to the **furthest** class 2N − 2,
+    "nothing built", so an unrecognised scene never counts as progress.
+    """),
+    code("""
+    model = results["invariant"][0]
+    odd = torch.rand(3, 1, 64, 64) * 0.1          # noise: nothing like a block scene
+    proba = model.predict_proba(odd, torch.zeros(3, 1, 12, 12))
+    print("max probabilities:", proba.max(axis=1).round(2))
+    print("argmax:", model.predict(odd, torch.zeros(3, 1, 12, 12), outlier_threshold=None),
+          "| with outliers:", model.predict(odd, torch.zeros(3, 1, 12, 12)), f"(2N - 2 = {model.outlier_class})")
+    """),
+    md("""
+    ## The full-size abstractors
+
+    `leo abstractor train --task T` trains with the paper's samples per class (250 BS/HB1, 500
+    HB2/HB3, 1000 HB4) and writes `results/abstractors/<T>_cpu_invariant.pt`; the later notebooks
+    load them with `abstractor.load_abstractor(path, task=T, preset="cpu")`, which refuses a
+    checkpoint of another task or preset. Their measured accuracies:
+    """),
+    code("""
+    import json, pathlib, leo_tutorial
+    results_dir = pathlib.Path(leo_tutorial.__file__).resolve().parents[1] / "results" / "abstractors"
+    for path in sorted(results_dir.glob("*_cpu_invariant.json")):
+        r = json.loads(path.read_text())
+        print(f"{r['task']:4s} held-out {r.get('held_out_accuracy', float('nan')):.4f}  "
+              f"worst class {min(r.get('held_out_per_class', [float('nan')])):.4f}  "
+              f"({r['steps']} steps, best {r['best_step']}, {r['train_seconds']:.0f} s)")
+    """),
+    md("Next: **05 · ASR Q-networks**, where C(s) decides which goals the agent reached."),
+]
+
+if __name__ == "__main__":
+    write_notebook(new_notebook(cells), "solutions/04_state_abstractor.ipynb")
