@@ -19,9 +19,6 @@ html:
   use_edit_page_button: false
   home_page_in_navbar: true
 
-launch_buttons:
-  notebook_interface: jupyterlab
-
 sphinx:
   # Rewrites results.md from results/ before every build (see make_results_page.py).
   local_extensions:

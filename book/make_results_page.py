@@ -11,7 +11,11 @@ So the page is rebuilt from the files themselves, one section per folder of ``re
   another), shown as a table with one row per record.
 
 Nested objects become dotted columns (``env.seed``), long lists are summarised as their length
-and last value. Files it cannot read are listed with the reason instead of failing the build.
+and last value; a few wide records are shown transposed, long tables by their last rows. Records
+with a ``step`` (or ``steps``/``env_steps``) and ``*success*`` columns -- training logs -- are
+also drawn as learning curves (``leo_tutorial.plots.learning_curves``) into ``book/_generated/``.
+Files git ignores (``runs/`` scratch output) are left out, so the page is the same on every
+checkout. Files it cannot read are listed with the reason instead of failing the build.
 
 It runs by itself at every ``jupyter-book build book/`` (it is a Sphinx local extension in
 ``_config.yml``, hooked on ``builder-inited``) and can be run by hand:
@@ -31,6 +35,10 @@ PAGE = BOOK / "results.md"
 FIGURE_SUFFIXES = (".png", ".svg", ".jpg", ".jpeg")
 TABLE_SUFFIXES = (".json", ".jsonl")
 MAX_LIST = 6  #: lists longer than this are summarised in a table cell
+MAX_ROWS = 20  #: longer tables show their last MAX_ROWS records
+WIDE = 8  #: a few records with more columns than this are shown transposed (one column each)
+STEP_KEYS = ("step", "steps", "env_steps")  #: x axis of a learning curve
+GENERATED = BOOK / "_generated"  #: learning-curve figures drawn at build time (git-ignored)
 
 INTRO = """\
 # Results
@@ -99,14 +107,71 @@ def cell(value) -> str:
 
 
 def table(records: list[dict]) -> str:
-    """A Markdown table, one row per record, columns in order of first appearance."""
+    """A Markdown table, one row per record, columns in order of first appearance; a few wide
+    records are transposed (one column per record), and only the last MAX_ROWS rows shown."""
     rows = [flatten(r) for r in records]
     columns: list[str] = []
     for row in rows:
         columns += [k for k in row if k not in columns]
+    note = ""
+    if len(rows) > MAX_ROWS:
+        note = f"\n\n*{len(rows)} records; the last {MAX_ROWS} are shown.*"
+        rows = rows[-MAX_ROWS:]
+    if len(columns) > WIDE and len(rows) <= 4:
+        heads = ["field"] + [f"record {i + 1}" for i in range(len(rows))] if len(rows) > 1 else ["field", "value"]
+        lines = ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
+        lines += ["| " + " | ".join([cell(c)] + [cell(row.get(c, "")) for row in rows]) + " |" for c in columns]
+        return "\n".join(lines) + note
     lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     lines += ["| " + " | ".join(cell(row.get(c, "")) for c in columns) + " |" for row in rows]
-    return "\n".join(lines)
+    return "\n".join(lines) + note
+
+
+def learning_curve(records: list[dict], out: Path, title: str) -> bool:
+    """Draw the ``*success*`` columns of training-log records against their step into ``out``
+    (PNG); False (and nothing written) when the records are not such a log."""
+    rows = [flatten(r) for r in records]
+    step_key = next((k for k in STEP_KEYS if all(isinstance(r.get(k), (int, float)) for r in rows)), None)
+    if step_key is None or len(rows) < 2:
+        return False
+    names = sorted({k for r in rows for k, v in r.items() if "success" in k and isinstance(v, (int, float))
+                    and not isinstance(v, bool)})
+    curves = {}
+    for name in names:
+        points = [(r[step_key], r[name]) for r in rows if isinstance(r.get(name), (int, float))]
+        if len(points) >= 2:
+            steps, values = zip(*points)
+            curves[name] = [(list(steps), list(values))]
+    if not curves:
+        return False
+    import matplotlib
+
+    matplotlib.use("agg")
+    import matplotlib.pyplot as plt
+
+    from leo_tutorial.plots import learning_curves
+
+    fig = learning_curves(curves, xlabel=step_key, ylabel="success rate", title=title)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=90)
+    plt.close(fig)
+    return True
+
+
+def git_ignored(paths: list[Path], root: Path = ROOT) -> set[Path]:
+    """The paths git ignores in ``root``'s checkout (none when it is not a checkout)."""
+    import subprocess
+
+    if not paths:
+        return set()
+    try:
+        res = subprocess.run(["git", "-C", str(root), "check-ignore", "--stdin"], capture_output=True, text=True,
+                             input="\n".join(str(p) for p in paths), timeout=30)
+    except (OSError, subprocess.TimeoutExpired):
+        return set()
+    if res.returncode not in (0, 1):  # 128: not a git checkout
+        return set()
+    return {Path(line) for line in res.stdout.splitlines() if line}
 
 
 def section_title(folder: Path, results: Path) -> str:
@@ -120,6 +185,7 @@ def render(results: Path = RESULTS, page: Path = PAGE) -> str:
     parts = [INTRO]
     files = sorted(p for p in results.rglob("*") if p.is_file() and not p.name.startswith(".")
                    and p.suffix.lower() in FIGURE_SUFFIXES + TABLE_SUFFIXES) if results.is_dir() else []
+    files = [p for p in files if p not in git_ignored(files, results)]
     if not files:
         parts.append("No results yet: `results/` holds no figures or JSON records.\n")
         return "\n".join(parts)
@@ -136,9 +202,16 @@ def render(results: Path = RESULTS, page: Path = PAGE) -> str:
                 continue
             parts.append(f"### `results/{rel}`\n")
             try:
-                parts.append(table(read_records(path)) + "\n")
+                records = read_records(path)
             except (ValueError, OSError, UnicodeDecodeError) as err:
                 parts.append(f"*Could not read this file: {err}*\n")
+                continue
+            figure = GENERATED / "results" / (rel + ".png")
+            if page.parent == BOOK and learning_curve(records, figure, f"results/{rel}"):
+                flink = Path(os.path.relpath(figure, page.parent)).as_posix()
+                parts.append(f"```{{figure}} {flink}\n:alt: learning curve of {rel}\n:width: 70%\n\n"
+                             f"Learning curve drawn from `results/{rel}`\n```\n")
+            parts.append(table(records) + "\n")
     return "\n".join(parts)
 
 

@@ -84,6 +84,10 @@ def test_results_page_reads_every_record(tmp_path):
     assert "Could not read this file: broken.json" in text
     assert "```{figure} c.png" in text
     assert text.index("## Top level") < text.index("## `sub/`")
+    wide = make_results_page.table([{f"k{i}": i for i in range(12)}])
+    assert wide.splitlines()[0] == "| field | value |" and "| k11 | 11 |" in wide
+    long = make_results_page.table([{"step": i} for i in range(50)])
+    assert "50 records; the last 20" in long and "| 49 |" in long and "| 0 |" not in long
     with pytest.raises(ValueError, match="expected JSON objects"):
         (tmp_path / "list.json").write_text("[1, 2]")
         make_results_page.read_records(tmp_path / "list.json")
@@ -103,6 +107,8 @@ def built_book(tmp_path_factory):
     extra.mkdir(parents=True)
     (extra / "learning_curve.png").write_bytes(TINY_PNG)
     (extra / "summary.json").write_text(json.dumps({"agent": "book-test", "success_rate": 0.5}))
+    (extra / "log.jsonl").write_text("".join(json.dumps({"step": 100 * k, "eval_success": k / 4, "loss": None}) + "\n"
+                                             for k in range(5)))
     out = work / "out"
     res = subprocess.run([str(JUPYTER_BOOK), "build", str(work / "book"), "--path-output", str(out), "-W", "-q"],
                          cwd=work, capture_output=True, text=True, timeout=300)
@@ -155,6 +161,7 @@ def test_results_page_shows_every_result(built_book):
     for src in imgs:
         assert (page.parent / unquote(urlsplit(src).path)).resolve().is_file(), f"results figure {src} missing"
     assert "book-test" in text and "success_rate" in text
+    assert "Learning curve drawn from" in text and "results/zz_book_test/log.jsonl" in text
 
 
 def test_internal_links_resolve(built_book):
