@@ -228,3 +228,26 @@ def test_state_dict_roundtrip_keeps_target_outputs(expert_episodes):
         out_b = b.learner.target_xy(hm, ih, goal)[0]
     assert out_b.abs().max() > 0  # not the escnn "zeros after eval-mode load" trap
     torch.testing.assert_close(out_a, out_b)
+
+
+def test_learned_abstractor_source(monkeypatch):
+    from leo_tutorial.agent import make_abstract_state_source
+
+    class FakeAbstractor:
+        meta = {"invariant": True}
+
+        def predict(self, heightmaps, in_hands):
+            return np.full(len(heightmaps), 3)
+
+    seen = {}
+
+    def fake_load(path, task=None, preset=None):
+        seen.update(path=path, task=task, preset=preset)
+        return FakeAbstractor()
+
+    monkeypatch.setattr("leo_tutorial.abstractor.load_abstractor", fake_load)
+    source = make_abstract_state_source("invariant", "c.pt", "HB1", TINY)
+    assert source(np.zeros((2, 1, 32, 32)), np.zeros((2, 1, 8, 8)), None).tolist() == [3, 3]
+    assert seen == {"path": "c.pt", "task": "HB1", "preset": "tiny"}
+    with pytest.raises(ValueError, match="cnn"):
+        make_abstract_state_source("cnn", "c.pt", "HB1", TINY)

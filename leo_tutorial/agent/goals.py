@@ -96,4 +96,10 @@ def make_abstract_state_source(kind: str, path=None, task: str | None = None, pr
                          "or use abstractor='true' for the perfect-classifier ablation")
     from leo_tutorial.abstractor import load_abstractor  # written by the abstractor piece
 
-    return LearnedAbstractState(load_abstractor(path, task=task, preset=preset), kind, path)
+    preset_name = getattr(preset, "name", preset)  # load_abstractor checks the preset by name
+    model = load_abstractor(path, task=task, preset=preset_name)
+    invariant = getattr(model, "meta", {}).get("invariant")
+    if invariant is not None and bool(invariant) != (kind == "invariant"):
+        raise ValueError(f"abstractor={kind!r} but {str(path)!r} holds an "
+                         f"{'invariant' if invariant else 'cnn'} abstractor; pass the matching kind")
+    return LearnedAbstractState(model, kind, path)
