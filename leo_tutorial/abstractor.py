@@ -622,8 +622,6 @@ def cmd_abstractor(args) -> int:
     (val/held-out accuracy per class, best step, seconds, checkpoint path)."""
     if args.action != "train":  # pragma: no cover - argparse restricts the choices
         raise ValueError(f"unknown abstractor action {args.action!r}")
-    import sys
-
     if args.threads:
         torch.set_num_threads(args.threads)
     kind = "cnn" if args.cnn else "invariant"
@@ -634,7 +632,7 @@ def cmd_abstractor(args) -> int:
         progress=not args.no_progress, test_data=args.held_out or None)
     summary = {k: report[k] for k in ("task", "preset", "invariant", "steps", "best_step", "n_train", "n_val",
                                       "seconds", "train_seconds", "data_seconds", "checkpoint")}
-    summary["command"] = "leo " + " ".join(sys.argv[1:])
+    summary["command"] = _command_line(args)
     summary["torch_threads"] = torch.get_num_threads()
     summary["val_accuracy"] = report["val"]["accuracy"]
     summary["val_per_class"] = report["val"]["per_class"]
@@ -649,6 +647,19 @@ def cmd_abstractor(args) -> int:
             {**summary, "history": report["history"]}, indent=2, sort_keys=True)), ".tmp.json")
     print(json.dumps(summary, indent=2, sort_keys=True))
     return 0
+
+
+def _command_line(args) -> str:
+    """The ``leo abstractor train`` command that reproduces this run (all options spelled out)."""
+    parts = ["leo abstractor train", f"--task {args.task}", f"--preset {args.preset}"]
+    parts += ["--cnn"] if args.cnn else []
+    if args.samples_per_class is not None:
+        parts.append(f"--samples-per-class {args.samples_per_class}")
+    parts += [f"--steps {args.steps}", f"--batch-size {args.batch_size}", f"--lr {args.lr:g}",
+              f"--seed {args.seed}", f"--held-out {args.held_out}"]
+    parts += [f"--threads {args.threads}"] if args.threads else []
+    parts += [f"--out {args.out}"] if args.out else []
+    return " ".join(parts)
 
 
 def add_abstractor_parser(sub) -> None:

@@ -33,6 +33,15 @@ def scenes(batch=4, size=64, hand=12, seed=0):
     return hm, torch.rand(batch, 1, hand, hand, generator=g) * 0.06
 
 
+@pytest.fixture(autouse=True, scope="module")
+def one_thread():
+    """One torch thread: on a busy 2-core machine two threads per process oversubscribe."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 @pytest.fixture(scope="module")
 def hb2_data(tmp_path_factory):
     return class_dataset("HB2", 40, seed=3, heightmap_size=64, in_hand_size=12,
@@ -197,3 +206,21 @@ def test_confusion_matrix_and_plot():
 
 def test_paper_samples_per_class():
     assert ab.PAPER_SAMPLES_PER_CLASS == {"BS": 250, "HB1": 250, "HB2": 500, "HB3": 500, "HB4": 1000}
+
+
+def test_cli_trains_and_prints_json(tmp_path, monkeypatch, capsys):
+    from leo_tutorial.cli import main
+
+    monkeypatch.chdir(tmp_path)  # the data cache data/abstractor/ lands here
+    out = tmp_path / "ckpt.pt"
+    rc = main(["abstractor", "train", "--task", "HB2", "--samples-per-class", "4", "--steps", "3",
+               "--held-out", "2", "--out", str(out), "--report", str(tmp_path / "r.json"), "--no-progress"])
+    assert rc == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["checkpoint"] == str(out) and out.exists()
+    assert len(printed["held_out_per_class"]) == 5 and printed["held_out_n"] == 10
+    assert printed["command"].startswith("leo ") and "best_step" in printed
+    assert "history" in json.loads((tmp_path / "r.json").read_text())
+    assert sorted(p.name for p in (tmp_path / "data" / "abstractor").iterdir()) == [
+        "HB2_hm64_ih12_n2_seed10000.npz", "HB2_hm64_ih12_n4_seed0.npz"]
+    assert main(["abstractor", "train", "--task", "HB9", "--steps", "1"]) == 2
