@@ -62,9 +62,10 @@ class BlockWorldPlayer:
 
     def step(self):
         """Do the chosen action; returns (obs, reward, terminated, truncated, info)."""
+        was_holding = bool(self.obs["holding"])
         out = self.env.step(self.action)
         self.obs, reward, term, trunc, self.info = out
-        verb = "grasped" if self.info.get("grasped") else ("placed" if not self.obs["holding"] else "")
+        verb = "placed" if was_holding else ("grasped" if self.info.get("grasped") else "missed: nothing grasped")
         self.status.value = (f"step {self.info['steps']}: reward {reward}, {verb} "
                              f"{'— episode over, press reset' if term or trunc else ''}")
         self.redraw()
