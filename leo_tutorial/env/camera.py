@@ -74,7 +74,9 @@ class HeightmapCamera:
         depth = np.asarray(depth, dtype=np.float64).reshape(self.size, self.size)
         near, far = self._near, self._far
         dist = far * near / (far - (far - near) * depth)
-        return np.clip(CAMERA_HEIGHT - dist, 0.0, None).astype(np.float32)
+        height = CAMERA_HEIGHT - dist
+        height[height < 1e-4] = 0.0  # below the depth buffer's resolution (0.1 mm): bare table
+        return height.astype(np.float32)
 
 
 def rotated_crop(image: np.ndarray, row: int, col: int, size: int, angle: float) -> np.ndarray:
