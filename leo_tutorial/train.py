@@ -59,6 +59,8 @@ class TrainConfig:
     patch_size: int | None = None
     in_hand_size: int | None = None
     equivariant: bool = True
+    threads: int | None = None  # torch threads; None = the preset's (cpu: 2). Use 1 per run when
+    #                             several runs share the cores: oversubscribed threads spin and crawl
     updates: int = 10_000  # training steps as the paper counts them (one per vector step)
     n_envs: int = 5
     max_steps: int | None = None  # actions per episode; None = the task's (10 or 20)
@@ -103,6 +105,8 @@ class TrainConfig:
         preset = get_preset(self.preset)
         overrides = {k: getattr(self, k) for k in ("heightmap_size", "patch_size", "in_hand_size")
                      if getattr(self, k) is not None}
+        if self.threads is not None:
+            overrides["torch_threads"] = self.threads
         return dataclasses.replace(preset, **overrides) if overrides else preset
 
     def epsilon(self, step: int, start_at: int = 0) -> float:
