@@ -19,8 +19,13 @@ def _print_json(obj) -> None:
 def _cmd_demo(args) -> int:
     from leo_tutorial.demo import run_demo
 
-    result = run_demo(task=args.task, episodes=args.episodes, out=args.out, seed=args.seed)
+    result = run_demo(task=args.task, episodes=args.episodes, out=args.out, seed=args.seed,
+                      updates=args.updates, eval_every=args.eval_every, eval_episodes=args.eval_episodes,
+                      threads=args.threads)
     _print_json(result)
+    if "final_eval_success" in result:
+        print(f"final eval success of {args.task} after {args.updates} updates: {result['final_eval_success']:.2f} "
+              f"(learning curve: {result['learning_curve']})")
     return 0
 
 
@@ -73,11 +78,15 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="leo", description="leo-tutorial: Learning from Expert Observations")
     sub = p.add_subparsers(dest="command", required=True)
 
-    d = sub.add_parser("demo", help="generate expert episodes and draw the structure being built")
+    d = sub.add_parser("demo", help="the main job: expert pictures, a short LEO training run, its learning curve")
     d.add_argument("--task", default="HB1")
     d.add_argument("--episodes", type=int, default=3)
     d.add_argument("--seed", type=int, default=0)
     d.add_argument("--out", default="out/demo")
+    d.add_argument("--updates", type=int, default=300, help="LEO-SDQfD updates of the short run (0: none)")
+    d.add_argument("--eval-every", type=int, default=100)
+    d.add_argument("--eval-episodes", type=int, default=20)
+    d.add_argument("--threads", type=int, default=None, help="torch threads (default: the preset's)")
     d.set_defaults(func=_cmd_demo)
 
     e = sub.add_parser("expert", help="write expert datasets, or --verify the expert")
