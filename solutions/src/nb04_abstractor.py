@@ -233,6 +233,21 @@ cells = [
               f"worst class {min(r.get('held_out_per_class', [float('nan')])):.4f}  "
               f"({r['steps']} steps, best {r['best_step']}, {r['train_seconds']:.0f} s)")
     """),
+    md("""
+    And the comparison at a quarter of the paper's data (`results/abstractors/compare_*.json`: both
+    nets on the same episodes, same seed, same steps, the same held-out set):
+    """),
+    code("""
+    for path in sorted(results_dir.glob("compare_*_invariant.json")):
+        for kind in ("invariant", "cnn"):
+            other = path.with_name(path.name.replace("_invariant", f"_{kind}"))
+            if not other.exists():
+                continue
+            r = json.loads(other.read_text())
+            n = (r["n_train"] + r["n_val"]) // len(r["val_per_class"])
+            print(f"{r['task']:4s} {n:4d} samples/class {kind:9s} held-out {r['held_out_accuracy']:.4f}  "
+                  f"worst class {min(r['held_out_per_class']):.3f}")
+    """),
     md("Next: **05 · ASR Q-networks**, where C(s) decides which goals the agent reached."),
 ]
 
