@@ -217,6 +217,11 @@ cells = [
           "| with outliers:", model.predict(odd, torch.zeros(3, 1, 12, 12)), f"(2N - 2 = {model.outlier_class})")
     """),
     md("""
+    Look at the probabilities before trusting this: a *trained* network can be confidently wrong
+    on noise it has never seen (on the full-size run here, two of the three noise scenes get more
+    than 0.7). Thresholding the softmax is the simplest outlier detector, not a reliable one; the
+    paper lists proper outlier handling as future work.
+
     ## The full-size abstractors
 
     `leo abstractor train --task T` trains with the paper's samples per class (250 BS/HB1, 500
