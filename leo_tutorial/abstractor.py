@@ -30,7 +30,9 @@ like no expert state: a toppled house, a block off the table). :meth:`StateAbstr
 uses the simplest remedy: when the largest softmax probability is below ``outlier_threshold``
 (:data:`OUTLIER_THRESHOLD` = 0.5: no class has a clear majority) the scene is mapped to the
 furthest class 2N - 2 ("nothing built"), so a scene the abstractor does not recognise never
-counts as progress towards a goal.
+counts as progress towards a goal. It is a weak detector: a trained network can be confidently
+wrong on scenes it never saw (the notebook-04 HB2 abstractor gives 0.56-0.88 to uniform-noise
+heightmaps), so it catches ambiguous scenes, not every outlier.
 """
 from __future__ import annotations
 
@@ -50,7 +52,9 @@ from torch import nn
 PAPER_SAMPLES_PER_CLASS = {"BS": 250, "HB1": 250, "HB2": 500, "HB3": 500, "HB4": 1000}
 
 #: Regular-field widths of the five heightmap stages and channels of the three in-hand stages,
-#: per preset. ``cpu`` was chosen by measurement (see ``results/abstractors/``).
+#: per preset. ``cpu``: about 0.1 s per batch-32 training step on one CPU thread, and >= 98 %
+#: held-out accuracy on every class of every task (``results/abstractors/README.md``); no other
+#: widths were compared. ``paper``: larger, for a GPU; not measured.
 ABSTRACTOR_WIDTHS = {
     "cpu": {"heightmap": (2, 4, 8, 8, 8), "in_hand": (8, 16, 16), "fc": (128, 64)},
     "paper": {"heightmap": (4, 8, 16, 16, 16), "in_hand": (16, 32, 32), "fc": (256, 128)},
