@@ -169,8 +169,9 @@ cells = [
     """),
     code("""
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.8))
+    scale = max(1.0, max(np.abs(top.q).max() for top, _ in runs.values()))
     for ax, (scheme, (top, stats)) in zip(axes, runs.items()):
-        im = ax.imshow(top.q, cmap="coolwarm", vmin=-1.5, vmax=1.5)
+        im = ax.imshow(top.q, cmap="coolwarm", vmin=-scale, vmax=scale)
         ax.scatter(np.arange(6), np.arange(1, 7), s=12, c="k")
         ax.set_xlabel("goal ḡ"); ax.set_ylabel("abstract state s̄")
         ax.set_title(f"{scheme}: Q_top after 2000 episodes", fontsize=9)

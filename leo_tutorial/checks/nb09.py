@@ -1,0 +1,58 @@
+"""Checks for notebook 09 (the full HB4 training run): the configs are valid, the runs finished."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from leo_tutorial.checks._core import check, expect, fail
+
+
+@check(points=1)
+def check_config(configs):
+    """configs: a list of TrainConfig, one per seed, ready for chunked training."""
+    from leo_tutorial.train import TrainConfig
+
+    expect(isinstance(configs, (list, tuple)) and len(configs) > 0, "configs should be a non-empty list of TrainConfig")
+    for config in configs:
+        expect(isinstance(config, TrainConfig), f"every config should be a TrainConfig, got {type(config).__name__}")
+        try:
+            config.validate()
+        except ValueError as exc:
+            fail(f"config for seed {config.seed} is not valid: {exc}")
+        expect(config.updates % config.eval_every == 0,
+               f"updates ({config.updates}) should be a multiple of eval_every ({config.eval_every}): training goes "
+               "chunk by chunk, one evaluation per chunk")
+        expect(config.eval_every % config.checkpoint_every == 0,
+               f"eval_every ({config.eval_every}) should be a multiple of checkpoint_every ({config.checkpoint_every}) "
+               "so that every chunk ends on a checkpoint")
+        expect(config.epsilon_decay_updates is not None,
+               "set epsilon_decay_updates (e.g. updates // 2): otherwise the exploration schedule would follow each "
+               "chunk's target instead of the whole run's")
+    seeds = [c.seed for c in configs]
+    expect(len(set(seeds)) == len(seeds), f"seeds should differ, got {seeds}")
+    outs = [str(c.out) for c in configs]
+    expect(len(set(outs)) == len(outs), f"every seed needs its own out folder, got {outs}")
+    return f"{len(configs)} valid config(s): {configs[0].task}, {configs[0].agent}, {configs[0].updates} updates"
+
+
+@check(points=1)
+def check_run_complete(run_dirs, updates):
+    """Every run in run_dirs reached ``updates`` with a continuous log and a final checkpoint."""
+    from leo_tutorial.train import latest_checkpoint, read_log
+
+    expect(len(run_dirs) > 0, "no runs given")
+    for run_dir in map(Path, run_dirs):
+        expect((run_dir / "config.json").exists(), f"{run_dir}: no config.json -- has this run been started?")
+        target = json.loads((run_dir / "config.json").read_text())["updates"]
+        rows = read_log(run_dir) if (run_dir / "log.jsonl").exists() else []
+        expect(rows, f"{run_dir}: the log is empty -- run the training cell")
+        steps = [r["step"] for r in rows]
+        expect(steps == sorted(set(steps)), f"{run_dir}: the log's steps are not increasing and unique: {steps[:12]}")
+        expect(steps[-1] >= updates,
+               f"{run_dir}: reached update {steps[-1]} of {updates} -- run the training cell again, it resumes")
+        checkpoint = latest_checkpoint(run_dir)
+        expect(checkpoint is not None, f"{run_dir}: no checkpoint")
+        step = json.loads((run_dir / "checkpoints" / "latest.json").read_text())["step"]
+        expect(step == steps[-1] == target, f"{run_dir}: last checkpoint at {step}, log at {steps[-1]}, "
+               f"config.json's target {target}: they should all be {updates}")
+    return f"{len(run_dirs)} run(s) complete at {updates} updates"

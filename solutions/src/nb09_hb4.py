@@ -1,0 +1,247 @@
+"""Source of solutions/09_full_hb4_training.ipynb (run: python solutions/src/nb09_hb4.py)."""
+from leo_tutorial.course.authoring import check, code, md, new_notebook, write_notebook
+
+cells = [
+    md("""
+    # 09 · The full HB4 training run
+
+    Everything comes together: LEO-SDQfD-25 on **HB4** (the hardest task: 11 abstract states, 10
+    actions for the expert, 20 allowed), with the invariant state abstractor of notebook 04
+    choosing the goals and 25 expert episodes, for the paper's 25 000 updates. This notebook
+    *is* the run: set the parameters in the next cell, run everything, and come back later.
+
+    * **resumable**: every run writes atomic checkpoints; if the out folder already holds a run,
+      the training cell resumes it (after a crash, a closed laptop, a killed kernel) instead of
+      starting over;
+    * **live**: training goes in chunks of `EVAL_EVERY` updates, and after each chunk a progress
+      line and the learning curve are updated in place;
+    * at the end your curve is drawn beside the runs recorded in `results/runs/` (SDQfD and LEO),
+      on the same budget.
+
+    In quick mode (`LEO_QUICK=1`, as in CI) the same cells run a toy version in seconds.
+    """),
+    md("""
+    ## Parameters
+
+    Change them here and only here. `SEEDS`: one run per seed (the paper averages 4 or more;
+    on a laptop start with one). `OUT`: the folder of the runs, one sub-folder per seed,
+    relative to this notebook's folder.
+    """),
+    code("""
+    TASK = "HB4"
+    AGENT = "leo-sdqfd"
+    DEMOS = 25                      # expert episodes (the paper: 25 for LEO on HB4, 100 for the baselines)
+    SEEDS = [0]
+    PRESET = "cpu"                  # network preset (notebook 05)
+    UPDATES = 25_000                # training steps, as the paper counts them
+    EVAL_EVERY = 500                # updates between evaluations = one chunk
+    EVAL_EPISODES = 20              # greedy episodes per evaluation
+    ABSTRACTOR = "invariant"        # "invariant" (notebook 04's), "cnn", or "true" (perfect labels)
+    OUT = "runs/hb4"
+
+    from leo_tutorial import quick
+    if quick.is_quick():            # CI: a toy run of the same cells, in seconds
+        import tempfile
+        UPDATES, EVAL_EVERY, EVAL_EPISODES, ABSTRACTOR = 4, 2, 1, "true"
+        OUT = tempfile.mkdtemp(prefix="hb4_")
+    TINY = quick.pick(full={}, quick=dict(heightmap_size=32, patch_size=8, in_hand_size=8, n_envs=2,
+                                          max_steps=4, target_update=2, threads=1))
+    DEMOS = quick.pick(full=DEMOS, quick=1)
+    """),
+    code("""
+    import json, os, time
+    from pathlib import Path
+    import numpy as np
+    import matplotlib.pyplot as plt
+    from IPython.display import Markdown, display
+    import leo_tutorial
+    from leo_tutorial import checks, plots
+    from leo_tutorial.train import (TrainConfig, curves_of, latest_checkpoint, load_config, read_log, resume,
+                                    run_label, train)
+
+    REPO = Path(leo_tutorial.__file__).resolve().parents[1]
+    abstractor_path = REPO / "results" / "abstractors" / f"{TASK}_{PRESET}_invariant.pt"
+    if ABSTRACTOR == "invariant" and not abstractor_path.exists():
+        print(f"{abstractor_path} not found (train it in notebook 04): using the perfect labels instead")
+        ABSTRACTOR = "true"
+
+    def make_config(seed):
+        return TrainConfig(task=TASK, agent=AGENT, demos=DEMOS, seed=seed, preset=PRESET, updates=UPDATES,
+                           eval_every=EVAL_EVERY, eval_episodes=EVAL_EPISODES, checkpoint_every=EVAL_EVERY,
+                           epsilon_decay_updates=max(UPDATES // 2, 1), abstractor=ABSTRACTOR,
+                           abstractor_path=str(abstractor_path) if ABSTRACTOR != "true" else None,
+                           progress=False, out=str(Path(OUT) / f"seed{seed}"), **TINY)
+
+    configs = [make_config(seed) for seed in SEEDS]
+    print(f"{len(configs)} run(s): {run_label(configs[0])} on {TASK}, {UPDATES} updates, abstractor {ABSTRACTOR}, "
+          f"out {OUT}")
+    """),
+    check("checks.nb09.check_config(configs)", grade_id="check_config", points=1),
+    md("""
+    Two fields matter for training in chunks. `checkpoint_every = EVAL_EVERY`, so every chunk
+    ends with an evaluation row and a checkpoint. And `epsilon_decay_updates = UPDATES // 2`:
+    by default ε decays over half of `config.updates`, and we raise `updates` chunk by chunk
+    (below), so the schedule must be pinned to the whole run.
+
+    ## How long will it take?
+
+    Before committing to hours, measure: a short run of the same configuration in a scratch
+    folder, timed. The log's `wall_time` column separates the evaluation at step 0 from the
+    updates; setup (planning the expert episodes, building the networks) is the rest.
+    """),
+    code("""
+    import dataclasses, tempfile
+    bench_updates = quick.pick(full=10, quick=2)
+    bench = dataclasses.replace(configs[0], updates=bench_updates, eval_every=bench_updates,
+                                checkpoint_every=bench_updates, out=tempfile.mkdtemp(prefix="bench_"))
+    started = time.perf_counter()
+    train(bench)
+    total = time.perf_counter() - started
+    rows = read_log(bench.out)
+    eval_s = rows[0]["wall_time"]                                  # one evaluation of EVAL_EPISODES episodes
+    update_s = max(rows[-1]["wall_time"] - 2 * eval_s, 1e-6) / bench_updates
+    setup_s = total - rows[-1]["wall_time"]                        # planning the demos, building nets and envs
+    n_evals = UPDATES // EVAL_EVERY + 1
+    estimate = UPDATES * update_s + n_evals * eval_s + (UPDATES // EVAL_EVERY) * setup_s
+    print(f"measured on this machine ({os.cpu_count()} cores): {update_s:.2f} s per update, "
+          f"{eval_s:.1f} s per evaluation ({EVAL_EPISODES} episodes), {setup_s:.1f} s setup (at most that per chunk)")
+    print(f"estimate for {len(SEEDS)} x {UPDATES} updates with {n_evals} evaluations: "
+          f"{len(SEEDS) * estimate / 3600:.1f} h ({len(SEEDS) * estimate:.0f} s)")
+    """),
+    md("""
+    On a 2-core laptop CPU at the `cpu` preset, an update (5 environment steps, physics
+    included, plus one gradient step on a batch of 16) takes on the order of a second or more,
+    and much longer when other programs share the cores: 25 000 updates are **many hours to
+    days** per seed. The estimate above is for *this* machine as it is now (the evaluations
+    at step 0 are slow: an untrained agent uses all 20 steps of every episode). A GPU or more
+    cores shortens it a lot; so does a smaller `UPDATES` (the curve is still informative after
+    a few thousand), or fewer `EVAL_EPISODES` (noisier points).
+
+    ## Train: in chunks, resumable, live
+
+    There is no callback in `train`, but there does not need to be one: `resume(run_dir)`
+    continues a run from its checkpoint up to the `updates` of its `config.json`, exactly where
+    it stopped (same RNG states, same episodes). So each chunk raises `updates` in
+    `config.json` by `EVAL_EVERY` and resumes; between chunks we read the log and redraw.
+    Interrupt the cell whenever you like (or lose the kernel): running it again picks up from
+    the last checkpoint.
+    """),
+    code("""
+    def set_target(run_dir, updates):
+        \"\"\"Raise the run's target in config.json (atomically: write a copy, then replace).\"\"\"
+        path = Path(run_dir) / "config.json"
+        data = json.loads(path.read_text())
+        data["updates"] = updates
+        tmp = path.with_name(".config.json.tmp")
+        tmp.write_text(json.dumps(data, indent=2))
+        os.replace(tmp, path)
+
+    def steps_done(run_dir):
+        pointer = Path(run_dir) / "checkpoints" / "latest.json"
+        return json.loads(pointer.read_text())["step"] if pointer.exists() else 0
+
+    def same_run(config, run_dir):
+        \"\"\"The folder's run has this notebook's settings (all but the moving target `updates`).\"\"\"
+        old = dataclasses.asdict(load_config(run_dir))
+        new = dataclasses.asdict(config)
+        return [k for k in new if k not in ("updates", "progress") and old[k] != new[k]]
+
+    def figure_of(run_dirs):
+        fig = plots.learning_curves({f"yours: {k}": v for k, v in curves_of(run_dirs).items()},
+                                    title=f"{TASK}: your run(s), live")
+        fig.axes[0].set_xlim(0, UPDATES)
+        return fig
+    """),
+    code("""
+    run_dirs = [Path(c.out) for c in configs]
+    progress = display(Markdown("starting..."), display_id=True)
+    curve = None
+    for config, run_dir in zip(configs, run_dirs):
+        if (run_dir / "config.json").exists():
+            changed = same_run(config, run_dir)
+            if changed:
+                raise ValueError(f"{run_dir} holds a run with other settings ({changed}): choose another OUT")
+    while min(steps_done(d) for d in run_dirs) < UPDATES:
+        for config, run_dir in zip(configs, run_dirs):
+            done = steps_done(run_dir)
+            if done >= UPDATES:
+                continue
+            target = min((done // EVAL_EVERY + 1) * EVAL_EVERY, UPDATES)
+            started = time.perf_counter()
+            if not (run_dir / "config.json").exists():
+                train(dataclasses.replace(config, updates=target))
+            else:
+                set_target(run_dir, target)
+                resume(run_dir)
+            chunk_s = time.perf_counter() - started
+            last = read_log(run_dir)[-1]
+            left = sum(UPDATES - steps_done(d) for d in run_dirs)
+            progress.update(Markdown(f"seed {config.seed}: update {last['step']}/{UPDATES} "
+                            f"({100 * last['step'] / UPDATES:.0f}%), eval success {last['eval_success']:.2f}, "
+                            f"{chunk_s / max(target - done, 1):.2f} s/update in the last chunk, "
+                            f"about {left * chunk_s / max(target - done, 1) / 3600:.1f} h left"))
+            fig = figure_of(run_dirs)
+            if curve is None:
+                curve = display(fig, display_id=True)
+            else:
+                curve.update(fig)
+            plt.close(fig)
+    print("all runs at", UPDATES, "updates:", [str(d) for d in run_dirs])
+    """),
+    check("checks.nb09.check_run_complete(run_dirs, UPDATES)", grade_id="check_run_complete", points=1),
+    md("""
+    ## Your curve beside the recorded runs
+
+    `results/runs/<name>/run/` holds the logs of the runs recorded for this course (SDQfD and
+    LEO on HB1 and HB4, some still running or stopped early: each is drawn as far as its log
+    goes, and a folder without a readable log is skipped). Your runs are drawn on the same axes,
+    each recorded run cut at your budget of `UPDATES` updates. Recorded runs are drawn one curve
+    per seed, since they stopped at different steps; your seeds are averaged on the steps they
+    share (shaded: one standard error).
+    """),
+    code("""
+    def recorded_curves(task, budget=None):
+        \"\"\"{label: [(steps, success), ...]} of the recorded runs of `task` under results/runs/.\"\"\"
+        curves = {}
+        for run_dir in sorted((REPO / "results" / "runs").glob(f"{task.lower()}-*/run")):
+            try:
+                config = load_config(run_dir)
+                (label, runs), = curves_of([run_dir]).items()
+            except Exception as exc:                       # partial or missing log: skip it, say so
+                print(f"skipped {run_dir.parent.name}: {type(exc).__name__}")
+                continue
+            steps, success = runs[0]
+            if budget is not None:
+                steps, success = steps[steps <= budget], success[steps <= budget]
+            if len(steps):
+                print(f"{run_dir.parent.name}: {label}, {len(steps)} evaluations up to update {steps[-1]}")
+                curves[f"recorded: {label}, seed {config.seed}"] = [(steps, success)]
+        return curves
+
+    budget = quick.pick(full=UPDATES, quick=None)          # quick mode: the toy run is too short to cut at
+    tasks = [TASK] + (["HB1"] if TASK != "HB1" else [])
+    fig, axes = plt.subplots(1, len(tasks), figsize=(5.5 * len(tasks), 3.6), squeeze=False)
+    for ax, task in zip(axes[0], tasks):
+        curves = recorded_curves(task, budget)
+        if task == TASK:
+            curves.update({f"yours: {k}": v for k, v in curves_of(run_dirs).items()})
+        if not any(k.startswith("recorded: SDQfD") for k in curves):
+            print(f"{task}: no recorded SDQfD run yet (results/runs/{task.lower()}-sdqfd-*)")
+        if curves:
+            plots.learning_curves(curves, ax=ax, title=task)
+        else:
+            ax.set_title(f"{task}: no runs recorded yet", fontsize=10)
+    fig.tight_layout()
+    """),
+    md("""
+    What to look for (the paper's Fig. 5): on HB4 LEO-SDQfD-25 climbs well before SDQfD-100,
+    which on the same budget stays near zero for a long time — one expert episode gives LEO ten
+    reachable goals, while SDQfD waits for the sparse reward of a finished structure. To record
+    your run next to the others for the course, copy its folder (without `checkpoints/`) into
+    `results/runs/<task>-<agent>-<demos>-s<seed>/run/`; `results/runs/launch.sh` starts such
+    recorded runs in the background from a terminal.
+    """),
+]
+
+if __name__ == "__main__":
+    write_notebook(new_notebook(cells), "solutions/09_full_hb4_training.ipynb")
