@@ -59,6 +59,7 @@ class TrainConfig:
     patch_size: int | None = None
     in_hand_size: int | None = None
     equivariant: bool = True
+    autocast: str | None = None  # "bfloat16" | "none" (fp32); None = the preset's (cpu: bfloat16)
     threads: int | None = None  # torch threads; None = the preset's (cpu: 2). Use 1 per run when
     #                             several runs share the cores: oversubscribed threads spin and crawl
     updates: int = 10_000  # training steps as the paper counts them (one per vector step)
@@ -107,6 +108,10 @@ class TrainConfig:
                      if getattr(self, k) is not None}
         if self.threads is not None:
             overrides["torch_threads"] = self.threads
+        if self.autocast is not None:
+            if self.autocast not in ("bfloat16", "none"):
+                raise ValueError(f"autocast={self.autocast!r}: use 'bfloat16' or 'none' (fp32)")
+            overrides["autocast_dtype"] = None if self.autocast == "none" else self.autocast
         return dataclasses.replace(preset, **overrides) if overrides else preset
 
     def epsilon(self, step: int, start_at: int = 0) -> float:
