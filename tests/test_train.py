@@ -25,17 +25,17 @@ def _flags(options: dict) -> list[str]:
 
 def test_kill_9_then_resume_gives_continuous_log(tmp_path):
     run_dir = tmp_path / "run"
-    options = dict(TINY, agent="leo-sdqfd", demos=1, updates=10, eval_every=2, checkpoint_every=4,
+    options = dict(TINY, agent="leo-sdqfd", demos=1, updates=16, eval_every=2, checkpoint_every=4,
                    target_update=3, out=run_dir)
     command = [sys.executable, "-m", "leo_tutorial.cli", "train", *_flags(options)]
     process = subprocess.Popen(command, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
-        deadline = time.time() + 150
+        deadline = time.time() + 400  # a loaded 2-core machine starts escnn and pybullet slowly
         while latest_checkpoint(run_dir) is None:
             assert process.poll() is None, process.stderr.read().decode()[-2000:]
-            assert time.time() < deadline, "no checkpoint within 150 s"
-            time.sleep(0.2)
-        time.sleep(1.0)  # let it run past the checkpoint, so the log has rows to cut off
+            assert time.time() < deadline, "no checkpoint within 400 s"
+            time.sleep(0.05)
+        time.sleep(0.3)  # run a little past the checkpoint, so the log may have rows to cut off
         os.kill(process.pid, signal.SIGKILL)
         process.wait()
     finally:
@@ -43,16 +43,16 @@ def test_kill_9_then_resume_gives_continuous_log(tmp_path):
             process.kill()
     assert process.returncode == -signal.SIGKILL, "the run finished before it could be killed"
     killed_at = json.loads((run_dir / "checkpoints" / "latest.json").read_text())["step"]
-    assert 4 <= killed_at < 10
+    assert 4 <= killed_at < 16
 
     resume(run_dir)
     rows = read_log(run_dir)
     steps = [row["step"] for row in rows]
-    assert steps == [0, 2, 4, 6, 8, 10]  # continuous, unique, to the same final step
+    assert steps == list(range(0, 17, 2))  # continuous, unique, to the same final step
     assert [r["env_steps"] for r in rows] == [2 * s for s in steps]
     with open(run_dir / "log.csv") as f:
         assert [int(r["step"]) for r in csv.DictReader(f)] == steps
-    assert json.loads((run_dir / "checkpoints" / "latest.json").read_text())["step"] == 10
+    assert json.loads((run_dir / "checkpoints" / "latest.json").read_text())["step"] == 16
     assert rows[-1]["wall_time"] >= rows[1]["wall_time"]
     with pytest.raises(ValueError, match="resume"):
         train(TrainConfig(**dict(options, out=str(run_dir))))
