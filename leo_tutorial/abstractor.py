@@ -48,8 +48,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-#: Samples per class of the LEO paper (each expert episode gives one sample of every class).
-PAPER_SAMPLES_PER_CLASS = {"BS": 250, "HB1": 250, "HB2": 500, "HB3": 500, "HB4": 1000}
+#: Samples per class of the LEO paper (each expert episode gives one sample of every class);
+#: one table for the whole library, kept with the expert that makes the samples.
+from leo_tutorial.planner import PAPER_SAMPLES_PER_CLASS  # noqa: E402
 
 #: Regular-field widths of the five heightmap stages and channels of the three in-hand stages,
 #: per preset. ``cpu``: about 0.1 s per batch-32 training step on one CPU thread, and >= 98 %
