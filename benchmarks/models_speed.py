@@ -7,6 +7,6 @@ from leo_tutorial.networks.bench import run
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--quick", action="store_true", help="fewer repeats; paper preset: no update")
-    parser.add_argument("--presets", nargs="+", default=["cpu", "paper"], choices=["cpu", "paper"])
+    parser.add_argument("--presets", nargs="+", default=["cpu", "paper"], choices=["cpu", "cpu-wide", "cpu-128", "paper"])
     args = parser.parse_args()
     print(json.dumps(run(quick=args.quick, presets=tuple(args.presets)), indent=2))

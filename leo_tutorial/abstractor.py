@@ -39,7 +39,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 import time
 from pathlib import Path
 
@@ -50,6 +49,7 @@ from torch import nn
 
 #: Samples per class of the LEO paper (each expert episode gives one sample of every class);
 #: one table for the whole library, kept with the expert that makes the samples.
+from leo_tutorial.atomic import atomic_write  # noqa: E402
 from leo_tutorial.planner import PAPER_SAMPLES_PER_CLASS  # noqa: E402
 
 #: Regular-field widths of the five heightmap stages and channels of the three in-hand stages,
@@ -314,7 +314,7 @@ def class_dataset(task, samples_per_class, seed=0, heightmap_size=64, in_hand_si
     data = planner.class_samples(episodes, samples_per_class)
     data["episode"] = np.repeat(np.arange(samples_per_class), n_classes)
     if cache:
-        _atomic_write(path, lambda tmp: np.savez_compressed(tmp, **data), ".tmp.npz")
+        atomic_write(path, lambda tmp: np.savez_compressed(tmp, **data), ".tmp.npz")
     return data
 
 
@@ -330,24 +330,6 @@ def _larger_cached(path: Path, samples_per_class: int):
         if n > samples_per_class and (best is None or n < best[0]):
             best = (n, other)
     return None if best is None else best[1]
-
-
-def _atomic_write(path: Path, write, suffix: str) -> None:
-    """Write through ``write(tmp_path)`` to a temp file in the same folder, then os.replace."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=suffix)
-    os.close(fd)
-    try:
-        write(tmp)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600 files; give the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
 
 
 def load_dataset(data, n_classes: int) -> dict:
@@ -480,7 +462,7 @@ def save_abstractor(abstractor: StateAbstractor, path, **meta) -> Path:
     network's :meth:`~StateAbstractor.metadata` plus ``meta`` (task, preset, accuracies)."""
     path = Path(path)
     payload = {"state_dict": _train_mode_state(abstractor), "meta": {**abstractor.metadata(), **meta}}
-    _atomic_write(path, lambda tmp: torch.save(payload, tmp), ".tmp.pt")
+    atomic_write(path, lambda tmp: torch.save(payload, tmp), ".tmp.pt")
     return path
 
 
@@ -651,7 +633,7 @@ def cmd_abstractor(args) -> int:
         summary["held_out_confusion"] = report["test"]["confusion"]
         summary["held_out_with_outliers_accuracy"] = report["test_with_outliers"]["accuracy"]
     if args.report:
-        _atomic_write(Path(args.report), lambda tmp: Path(tmp).write_text(json.dumps(
+        atomic_write(Path(args.report), lambda tmp: Path(tmp).write_text(json.dumps(
             {**summary, "history": report["history"]}, indent=2, sort_keys=True)), ".tmp.json")
     print(json.dumps(summary, indent=2, sort_keys=True))
     return 0

@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,6 +24,7 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
+from leo_tutorial.atomic import atomic_write
 from leo_tutorial.env import BlockConstructionEnv, make_env, rotated_crop
 from leo_tutorial.env.scene import quaternion_from_yaw
 from leo_tutorial.env.tasks import CUBE, HALF_EXTENTS, SIDE_BY_SIDE
@@ -234,14 +233,6 @@ def verify(task: str, episodes: int = 200, seed: int = 0, progress: bool = True,
 
 
 # --------------------------------------------------------------------------- datasets
-def _atomic_savez(path: Path, **arrays) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp.npz")
-    os.close(fd)
-    np.savez_compressed(tmp, **arrays)
-    os.replace(tmp, path)
-
-
 def episodes_to_arrays(episodes: list[Episode]) -> dict[str, np.ndarray]:
     """Stack episodes into flat arrays: states (M = sum T+1) and transitions (sum T)."""
     T = len(episodes[0])
@@ -263,7 +254,7 @@ def save_episodes(episodes: list[Episode], path, **meta) -> Path:
     path = Path(path)
     arrays = episodes_to_arrays(episodes)
     arrays["meta"] = np.array(json.dumps({"task": episodes[0].task, **meta}))
-    _atomic_savez(path, **arrays)
+    atomic_write(path, lambda tmp: np.savez_compressed(tmp, **arrays), ".tmp.npz")
     return path
 
 
@@ -307,8 +298,9 @@ def write_dataset(task: str, episodes: int, out, seed: int = 0, samples_per_clas
     info = {"task": task, "episodes": episodes, "out": str(out), "seconds": round(elapsed, 2)}
     if samples_per_class:
         cls_path = out.with_name(out.stem + "_classes.npz")
-        _atomic_savez(cls_path, **class_samples(eps, samples_per_class),
+        arrays = dict(class_samples(eps, samples_per_class),
                       meta=np.array(json.dumps({"task": task, "seed": seed, "env": env_kwargs})))
+        atomic_write(cls_path, lambda tmp: np.savez_compressed(tmp, **arrays), ".tmp.npz")
         info["classes_out"] = str(cls_path)
         info["samples_per_class"] = samples_per_class
     return info

@@ -41,6 +41,8 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from leo_tutorial.atomic import atomic_write_text
+
 
 @dataclasses.dataclass
 class TrainConfig:
@@ -205,15 +207,6 @@ def latest_checkpoint(run_dir) -> Path | None:
     return Path(run_dir) / "checkpoints" / json.loads(pointer.read_text())["name"]
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
 def save_checkpoint(run_dir: Path, step: int, state: dict, buffer) -> Path:
     """Write ``checkpoints/step_<step>/`` atomically, point ``latest.json`` at it, drop older ones."""
     folder = run_dir / "checkpoints"
@@ -227,7 +220,7 @@ def save_checkpoint(run_dir: Path, step: int, state: dict, buffer) -> Path:
     final = folder / name
     shutil.rmtree(final, ignore_errors=True)
     os.replace(tmp, final)
-    _atomic_write_text(folder / "latest.json", json.dumps({"name": name, "step": step}))
+    atomic_write_text(folder / "latest.json", json.dumps({"name": name, "step": step}))
     for old in folder.iterdir():
         if old.is_dir() and old.name != name:
             shutil.rmtree(old, ignore_errors=True)
@@ -261,7 +254,7 @@ def train(config: TrainConfig) -> Path:
         raise ValueError(f"{run_dir} already holds a run: resume it with `leo train --resume {run_dir}` "
                          "or choose another --out")
     run_dir.mkdir(parents=True, exist_ok=True)
-    _atomic_write_text(run_dir / "config.json", json.dumps(dataclasses.asdict(config), indent=2))
+    atomic_write_text(run_dir / "config.json", json.dumps(dataclasses.asdict(config), indent=2))
     return _run(config, run_dir, checkpoint=None)
 
 

@@ -90,6 +90,12 @@ PRESETS = {
         torch_threads=2,
     ),
 }
+# Two larger CPU presets for the preset study (results/preset_study/): does the cheap ``cpu``
+# preset lose sample efficiency against a wider or a finer network of the same design?
+PRESETS["cpu-wide"] = dataclasses.replace(  # twice the regular fields everywhere
+    PRESETS["cpu"], name="cpu-wide", q_xy_widths=(4, 8, 16, 16), q_theta_widths=(8, 16))
+PRESETS["cpu-128"] = dataclasses.replace(  # the paper's resolution: 128 x 128 heightmap, 24 x 24 patch
+    PRESETS["cpu"], name="cpu-128", heightmap_size=128, patch_size=24, in_hand_size=24)
 
 
 def get_preset(name: str) -> Preset:

@@ -109,10 +109,12 @@ cells = [
           f"{len(SEEDS) * estimate / 3600:.1f} h ({len(SEEDS) * estimate:.0f} s)")
     """),
     md("""
-    On a 2-core laptop CPU at the `cpu` preset, an update (5 environment steps, physics
-    included, plus one gradient step on a batch of 16) takes on the order of a second or more,
-    and much longer when other programs share the cores: 25 000 updates are **many hours to
-    days** per seed. The estimate above is for *this* machine as it is now (the evaluations
+    On the course's 2-core CPU at the `cpu` preset, an HB4 update (5 environment steps,
+    physics and the abstractor included, plus one gradient step on a batch of 16) took about
+    0.3 s with one torch thread, evaluations included: the recorded run of 25 000 updates in
+    `results/runs/hb4-leo-sdqfd-25-inv-s0/` took about two and a half hours of run time. Other
+    programs sharing the cores make it several times slower, and so does oversubscribing them
+    (two runs with two torch threads each on two cores). The estimate above is for *this* machine as it is now (the evaluations
     at step 0 are slow: an untrained agent uses all 20 steps of every episode). A GPU or more
     cores shortens it a lot; so does a smaller `UPDATES` (the curve is still informative after
     a few thousand), or fewer `EVAL_EPISODES` (noisier points).
@@ -127,14 +129,14 @@ cells = [
     the last checkpoint.
     """),
     code("""
+    from leo_tutorial.atomic import atomic_write_text
+
     def set_target(run_dir, updates):
-        \"\"\"Raise the run's target in config.json (atomically: write a copy, then replace).\"\"\"
+        \"\"\"Raise the run's target in config.json (atomically: a killed kernel never leaves half a file).\"\"\"
         path = Path(run_dir) / "config.json"
         data = json.loads(path.read_text())
         data["updates"] = updates
-        tmp = path.with_name(".config.json.tmp")
-        tmp.write_text(json.dumps(data, indent=2))
-        os.replace(tmp, path)
+        atomic_write_text(path, json.dumps(data, indent=2))
 
     def steps_done(run_dir):
         pointer = Path(run_dir) / "checkpoints" / "latest.json"

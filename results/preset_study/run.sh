@@ -1,0 +1,17 @@
+#!/usr/bin/env bash
+# The preset study: HB1 LEO-SDQfD-5 with the perfect abstractor (so that only the Q-networks
+# change), seed 0, 1000 updates, 50 eval episodes every 250, one torch thread per run, run one
+# after another. Usage: bash results/preset_study/run.sh [PRESET...]   (default: all four)
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+export LEO_RUNS_DIR=results/preset_study
+common=(--task HB1 --agent leo-sdqfd --demos 5 --abstractor true --seed 0 --updates 1000
+        --eval-every 250 --eval-episodes 50 --checkpoint-every 250 --threads 1)
+for variant in "${@:-cpu cpu-plain cpu-wide cpu-128}"; do
+  for v in $variant; do
+    case $v in
+      cpu-plain) bash results/runs/launch.sh --wait hb1-$v "${common[@]}" --preset cpu --equivariant false ;;
+      *)         bash results/runs/launch.sh --wait hb1-$v "${common[@]}" --preset $v ;;
+    esac
+  done
+done
