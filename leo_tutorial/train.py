@@ -431,6 +431,11 @@ def add_train_parsers(sub) -> None:
     p.add_argument("--out", default="fig.png")
     p.set_defaults(func=_cmd_plot)
 
+    s = sub.add_parser("summary", help="one JSON record per run: final/best success, updates, wall time")
+    s.add_argument("run_dirs", nargs="+")
+    s.add_argument("--out", default=None, help="also write the records to this JSON file")
+    s.set_defaults(func=_cmd_summary)
+
 
 def _cmd_train(args) -> int:
     options = {f.name: getattr(args, f.name) for f in dataclasses.fields(TrainConfig) if hasattr(args, f.name)}
@@ -501,6 +506,39 @@ def curves_of(run_dirs) -> dict:
         success = np.array([r["eval_success"] for r in rows], dtype=float)
         curves.setdefault(run_label(config), []).append((steps, success))
     return curves
+
+
+def run_summary(run_dir, threshold: float = 0.9) -> dict:
+    """One record of a run for a table of runs: label, task, preset, how far it got, its
+    final and best eval success, the first update at which success reached ``threshold``,
+    and the run's wall time in seconds (the log's ``wall_time``: time in the training loop,
+    summed over resumes; setup, time between resumes and work lost to a kill are left out)."""
+    run_dir = Path(run_dir)
+    config = load_config(run_dir)
+    rows = read_log(run_dir)
+    if not rows:
+        raise ValueError(f"{run_dir}: the log has no rows yet")
+    success = [float(r["eval_success"]) for r in rows]
+    reached = [r["step"] for r in rows if float(r["eval_success"]) >= threshold]
+    best = max(range(len(rows)), key=lambda i: success[i])
+    return {
+        "run": str(run_dir), "label": run_label(config), "task": config.task, "agent": config.agent,
+        "abstractor": config.abstractor, "preset": config.preset, "equivariant": config.equivariant,
+        "autocast": config.autocast or "preset", "seed": config.seed, "eval_episodes": config.eval_episodes,
+        "updates_done": rows[-1]["step"], "updates_planned": config.updates, "env_steps": rows[-1]["env_steps"],
+        "final_success": success[-1], "best_success": success[best], "best_at": rows[best]["step"],
+        f"first_at_{threshold:g}": reached[0] if reached else None,
+        "wall_time_s": round(float(rows[-1]["wall_time"]), 1),
+    }
+
+
+def _cmd_summary(args) -> int:
+    records = [run_summary(d) for d in args.run_dirs]
+    text = json.dumps(records, indent=2)
+    if args.out:
+        atomic_write_text(Path(args.out), text + "\n")
+    print(text)
+    return 0
 
 
 def _cmd_plot(args) -> int:

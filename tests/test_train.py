@@ -83,3 +83,24 @@ def test_config_checks_and_epsilon():
     assert config.epsilon(10, start_at=20) == 0.5
     preset = TrainConfig(**TINY).network_preset()
     assert (preset.heightmap_size, preset.patch_size, preset.in_hand_size) == (32, 8, 8)
+
+
+def test_run_summary_reads_a_log(tmp_path):
+    import dataclasses
+
+    from leo_tutorial.train import run_summary
+
+    config = TrainConfig(task="HB4", agent="sdqfd", demos=100, updates=1500, out=str(tmp_path))
+    (tmp_path / "config.json").write_text(json.dumps(dataclasses.asdict(config)))
+    with pytest.raises(ValueError, match="no rows"):
+        (tmp_path / "log.jsonl").write_text("")
+        run_summary(tmp_path)
+    rows = [dict(step=s, env_steps=5 * s, eval_success=v, wall_time=10.0 * s)
+            for s, v in ((0, 0.0), (500, 0.95), (1000, 0.5))]
+    (tmp_path / "log.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    summary = run_summary(tmp_path)
+    assert summary["label"] == "SDQfD-100" and summary["task"] == "HB4"
+    assert (summary["updates_done"], summary["updates_planned"], summary["env_steps"]) == (1000, 1500, 5000)
+    assert (summary["final_success"], summary["best_success"], summary["best_at"]) == (0.5, 0.95, 500)
+    assert summary["first_at_0.9"] == 500 and summary["wall_time_s"] == 10000.0
+    assert run_summary(tmp_path, threshold=0.99)["first_at_0.99"] is None
