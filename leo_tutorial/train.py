@@ -61,7 +61,7 @@ class TrainConfig:
     patch_size: int | None = None
     in_hand_size: int | None = None
     equivariant: bool = True
-    autocast: str | None = None  # "bfloat16" | "none" (fp32); None = the preset's (cpu: bfloat16)
+    autocast: str | None = None  # "bfloat16" | "fp32" (or "none"); None = the preset's (cpu: bfloat16)
     threads: int | None = None  # torch threads; None = the preset's (cpu: 2). Use 1 per run when
     #                             several runs share the cores: oversubscribed threads spin and crawl
     updates: int = 10_000  # training steps as the paper counts them (one per vector step)
@@ -111,9 +111,10 @@ class TrainConfig:
         if self.threads is not None:
             overrides["torch_threads"] = self.threads
         if self.autocast is not None:
-            if self.autocast not in ("bfloat16", "none"):
-                raise ValueError(f"autocast={self.autocast!r}: use 'bfloat16' or 'none' (fp32)")
-            overrides["autocast_dtype"] = None if self.autocast == "none" else self.autocast
+            if self.autocast not in ("bfloat16", "fp32", "none"):
+                raise ValueError(f"autocast={self.autocast!r}: use 'bfloat16', or 'fp32' (also 'none': no "
+                                 "autocast), or leave it None for the preset's")
+            overrides["autocast_dtype"] = None if self.autocast in ("fp32", "none") else self.autocast
         return dataclasses.replace(preset, **overrides) if overrides else preset
 
     def epsilon(self, step: int, start_at: int = 0) -> float:
@@ -399,6 +400,8 @@ def _run(config: TrainConfig, run_dir: Path, checkpoint: Path | None) -> Path:
 
 # --------------------------------------------------------------------------- command line
 def _flag_type(field: dataclasses.Field):
+    if field.name == "autocast":  # "none" here means no autocast (fp32), not "the preset's"
+        return str
     kind = str(field.type)
     if "bool" in kind:
         return lambda text: {"1": True, "true": True, "yes": True, "0": False, "false": False,
@@ -482,7 +485,9 @@ def _cmd_eval(args) -> int:
 
 def run_label(config: TrainConfig) -> str:
     """Paper-style curve label: ``LEO-SDQfD-5``, ``DQN-100``, ``h-DQN-100 (original)``, plus the
-    abstractor of LEO / h-DQN agents when it is not the invariant one."""
+    abstractor of LEO / h-DQN agents when it is not the invariant one, and the networks when
+    they are not the ``cpu`` preset's defaults (``{cpu-wide}``, ``{cpu, plain CNN, fp32}``), so
+    that runs differing in any of these are never averaged into one curve."""
     names = {"dqn": "DQN", "sdqfd": "SDQfD", "leo-dqn": "LEO-DQN", "leo-sdqfd": "LEO-SDQfD", "hdqn": "h-DQN",
              "hsdqfd": "h-SDQfD"}
     from leo_tutorial.agent import default_demos
@@ -493,6 +498,17 @@ def run_label(config: TrainConfig) -> str:
         label += f" ({config.hdqn_reward})"
     if config.agent not in ("dqn", "sdqfd") and config.abstractor != "invariant":
         label += f" [{config.abstractor} abstractor]"
+    networks = [] if config.preset == "cpu" else [config.preset]
+    if config.heightmap_size is not None:
+        networks.append(f"{config.heightmap_size} px")
+    if not config.equivariant:
+        networks.append("plain CNN")
+    if config.autocast in ("fp32", "none"):
+        networks.append("fp32")
+    if networks and networks[0] != config.preset:
+        networks.insert(0, config.preset)
+    if networks:
+        label += " {" + ", ".join(networks) + "}"
     return label
 
 

@@ -104,3 +104,28 @@ def test_run_summary_reads_a_log(tmp_path):
     assert (summary["final_success"], summary["best_success"], summary["best_at"]) == (0.5, 0.95, 500)
     assert summary["first_at_0.9"] == 500 and summary["wall_time_s"] == 10000.0
     assert run_summary(tmp_path, threshold=0.99)["first_at_0.99"] is None
+
+
+def test_cli_autocast_none_means_fp32_and_labels_say_so():
+    """`leo train --autocast none` once parsed to None (= the preset's bf16): it must mean fp32."""
+    import dataclasses
+
+    from leo_tutorial.cli import build_parser
+    from leo_tutorial.train import run_label
+
+    fields = {f.name for f in dataclasses.fields(TrainConfig)}
+
+    def config_of(*flags):
+        args = build_parser().parse_args(["train", *flags])
+        return TrainConfig(**{k: v for k, v in vars(args).items() if k in fields})
+
+    for word in ("none", "fp32"):
+        config = config_of("--autocast", word)
+        assert config.network_preset().autocast_dtype is None
+        assert run_label(config) == "LEO-SDQfD-5 [true abstractor] {cpu, fp32}"
+    assert config_of().network_preset().autocast_dtype == "bfloat16"
+    assert config_of("--autocast", "bfloat16").network_preset().autocast_dtype == "bfloat16"
+    assert run_label(config_of("--preset", "cpu-wide", "--equivariant", "false")) == \
+        "LEO-SDQfD-5 [true abstractor] {cpu-wide, plain CNN}"
+    with pytest.raises(ValueError, match="fp32"):
+        config_of("--autocast", "half").network_preset()
