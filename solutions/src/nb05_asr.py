@@ -39,6 +39,13 @@ cells = [
     fields, so that it trains on a laptop: a 64 × 64 heightmap (4.7 mm per pixel), a 12 × 12
     patch and in-hand image, R = 16 angles over [0, π). An expert episode of HB1 (7 abstract
     states) at that resolution gives us real states to look at.
+
+    Is that too small to learn as fast as the paper's network? The course measured it
+    (`results/preset_study/`: HB1, LEO-SDQfD-5, one seed each, the same 1000 updates): the `cpu`
+    preset, a copy with twice the feature fields (`cpu-wide`) and a copy at the paper's 128 × 128
+    resolution (`cpu-128`) all passed 0.9 eval success by update 500, and fp32 learned no faster
+    than bf16. The plain-CNN twin of the `cpu` preset stayed at 0.00 for all 1000 updates: at this
+    size, the symmetry is what makes the small network work.
     """),
     code("""
     (episode,) = planner.generate("HB1", episodes=1, seed=0, progress=False,

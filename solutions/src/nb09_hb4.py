@@ -111,8 +111,9 @@ cells = [
     md("""
     On the course's 2-core CPU at the `cpu` preset, an HB4 update (5 environment steps,
     physics and the abstractor included, plus one gradient step on a batch of 16) took about
-    0.3 s with one torch thread, evaluations included: the recorded run of 25 000 updates in
-    `results/runs/hb4-leo-sdqfd-25-inv-s0/` took about two and a half hours of run time. Other
+    0.35 s with one torch thread, evaluations of 20 episodes every 500 updates included: the
+    recorded run of 25 000 updates in `results/runs/hb4-leo-sdqfd-25-inv-s0/` took 8732 s
+    (2 h 26 min) of run time, spread over two resumes. Other
     programs sharing the cores make it several times slower, and so does oversubscribing them
     (two runs with two torch threads each on two cores). The estimate above is for *this* machine as it is now (the evaluations
     at step 0 are slow: an untrained agent uses all 20 steps of every episode). A GPU or more
@@ -238,7 +239,14 @@ cells = [
     md("""
     What to look for (the paper's Fig. 5): on HB4 LEO-SDQfD-25 climbs well before SDQfD-100,
     which on the same budget stays near zero for a long time — one expert episode gives LEO ten
-    reachable goals, while SDQfD waits for the sparse reward of a finished structure. To record
+    reachable goals, while SDQfD waits for the sparse reward of a finished structure. The
+    course's own recorded HB4 runs at the `cpu` preset (one seed each) are less clear-cut:
+    LEO-SDQfD-25 first succeeded at update 3000 and SDQfD-100 at update 6000; LEO's eval
+    success (20 episodes) never passed 0.35, and a 100-episode evaluation of the finished run
+    gave 0.13. Look at the
+    goal-success columns of the log (`goal_success_<g>`): the upper goals (roof, top cubes) are
+    reached most of the time, the base (goals 9 to 7: the first pick, the second cube at the
+    right gap, the brick) rarely. That is where a better student run must improve. To record
     your run next to the others for the course, copy its folder (without `checkpoints/`) into
     `results/runs/<task>-<agent>-<demos>-s<seed>/run/`; `results/runs/launch.sh` starts such
     recorded runs in the background from a terminal.
