@@ -246,7 +246,11 @@ cells = [
     gave 0.13. Look at the
     goal-success columns of the log (`goal_success_<g>`): the upper goals (roof, top cubes) are
     reached most of the time, the base (goals 9 to 7: the first pick, the second cube at the
-    right gap, the brick) rarely. That is where a better student run must improve. To record
+    right gap, the brick) rarely. The reason is notebook 04's warning come true: the abstractor
+    was trained on expert states only, and on the scenes a learning agent makes (stray stacks,
+    blocks in odd places) it was right only 31 % of the time
+    (`results/runs/hb4-leo-sdqfd-25-inv-s0/diagnosis/`), so the base goals were rewarded on
+    wrong labels. Try `ABSTRACTOR = "true"` to see how much of the gap that explains. To record
     your run next to the others for the course, copy its folder (without `checkpoints/`) into
     `results/runs/<task>-<agent>-<demos>-s<seed>/run/`; `results/runs/launch.sh` starts such
     recorded runs in the background from a terminal.
