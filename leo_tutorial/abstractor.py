@@ -47,10 +47,10 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from leo_tutorial.atomic import atomic_write
 #: Samples per class of the LEO paper (each expert episode gives one sample of every class);
 #: one table for the whole library, kept with the expert that makes the samples.
-from leo_tutorial.atomic import atomic_write  # noqa: E402
-from leo_tutorial.planner import PAPER_SAMPLES_PER_CLASS  # noqa: E402
+from leo_tutorial.planner import PAPER_SAMPLES_PER_CLASS
 
 #: Regular-field widths of the five heightmap stages and channels of the three in-hand stages,
 #: per preset. ``cpu``: about 0.1 s per batch-32 training step on one CPU thread, and >= 98 %

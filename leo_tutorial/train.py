@@ -44,6 +44,9 @@ from tqdm.auto import tqdm
 from leo_tutorial.atomic import atomic_write_text
 
 
+FP32_WORDS = ("fp32", "none")  #: values of ``TrainConfig.autocast`` that mean no autocast (fp32)
+
+
 @dataclasses.dataclass
 class TrainConfig:
     """Every hyperparameter of a run (defaults: the paper's, at the ``cpu`` network preset)."""
@@ -61,7 +64,8 @@ class TrainConfig:
     patch_size: int | None = None
     in_hand_size: int | None = None
     equivariant: bool = True
-    autocast: str | None = None  # "bfloat16" | "fp32" (or "none"); None = the preset's (cpu: bfloat16)
+    autocast: str | None = dataclasses.field(  # "bfloat16" | "fp32" (or "none"); None = the preset's
+        default=None, metadata={"flag_type": str})  # on the CLI "none" means fp32, not "the preset's"
     threads: int | None = None  # torch threads; None = the preset's (cpu: 2). Use 1 per run when
     #                             several runs share the cores: oversubscribed threads spin and crawl
     updates: int = 10_000  # training steps as the paper counts them (one per vector step)
@@ -111,10 +115,10 @@ class TrainConfig:
         if self.threads is not None:
             overrides["torch_threads"] = self.threads
         if self.autocast is not None:
-            if self.autocast not in ("bfloat16", "fp32", "none"):
+            if self.autocast not in ("bfloat16", *FP32_WORDS):
                 raise ValueError(f"autocast={self.autocast!r}: use 'bfloat16', or 'fp32' (also 'none': no "
                                  "autocast), or leave it None for the preset's")
-            overrides["autocast_dtype"] = None if self.autocast in ("fp32", "none") else self.autocast
+            overrides["autocast_dtype"] = None if self.autocast in FP32_WORDS else self.autocast
         return dataclasses.replace(preset, **overrides) if overrides else preset
 
     def epsilon(self, step: int, start_at: int = 0) -> float:
@@ -400,8 +404,8 @@ def _run(config: TrainConfig, run_dir: Path, checkpoint: Path | None) -> Path:
 
 # --------------------------------------------------------------------------- command line
 def _flag_type(field: dataclasses.Field):
-    if field.name == "autocast":  # "none" here means no autocast (fp32), not "the preset's"
-        return str
+    if "flag_type" in field.metadata:  # a field that parses its own words (autocast: "none" = fp32)
+        return field.metadata["flag_type"]
     kind = str(field.type)
     if "bool" in kind:
         return lambda text: {"1": True, "true": True, "yes": True, "0": False, "false": False,
@@ -498,17 +502,11 @@ def run_label(config: TrainConfig) -> str:
         label += f" ({config.hdqn_reward})"
     if config.agent not in ("dqn", "sdqfd") and config.abstractor != "invariant":
         label += f" [{config.abstractor} abstractor]"
-    networks = [] if config.preset == "cpu" else [config.preset]
-    if config.heightmap_size is not None:
-        networks.append(f"{config.heightmap_size} px")
-    if not config.equivariant:
-        networks.append("plain CNN")
-    if config.autocast in ("fp32", "none"):
-        networks.append("fp32")
-    if networks and networks[0] != config.preset:
-        networks.insert(0, config.preset)
-    if networks:
-        label += " {" + ", ".join(networks) + "}"
+    changes = [f"{config.heightmap_size} px"] if config.heightmap_size is not None else []
+    changes += ["plain CNN"] if not config.equivariant else []
+    changes += ["fp32"] if config.autocast in FP32_WORDS else []
+    if config.preset != "cpu" or changes:
+        label += " {" + ", ".join([config.preset, *changes]) + "}"
     return label
 
 
@@ -535,7 +533,7 @@ def run_summary(run_dir, threshold: float = 0.9) -> dict:
     if not rows:
         raise ValueError(f"{run_dir}: the log has no rows yet")
     success = [float(r["eval_success"]) for r in rows]
-    reached = [r["step"] for r in rows if float(r["eval_success"]) >= threshold]
+    reached = [r["step"] for r, value in zip(rows, success) if value >= threshold]
     best = max(range(len(rows)), key=lambda i: success[i])
     return {
         "run": str(run_dir), "label": run_label(config), "task": config.task, "agent": config.agent,

@@ -7,11 +7,11 @@ cd "$(dirname "$0")/../.."
 export LEO_RUNS_DIR=results/preset_study
 common=(--task HB1 --agent leo-sdqfd --demos 5 --abstractor true --seed 0 --updates 1000
         --eval-every 250 --eval-episodes 50 --checkpoint-every 250 --threads 1)
-for variant in "${@:-cpu cpu-plain cpu-wide cpu-128}"; do
-  for v in $variant; do
-    case $v in
-      cpu-plain) bash results/runs/launch.sh --wait hb1-$v "${common[@]}" --preset cpu --equivariant false ;;
-      *)         bash results/runs/launch.sh --wait hb1-$v "${common[@]}" --preset $v ;;
-    esac
-  done
+variants=("$@")
+[ ${#variants[@]} -gt 0 ] || variants=(cpu cpu-plain cpu-wide cpu-128)
+for v in "${variants[@]}"; do
+  case $v in
+    cpu-plain) bash results/runs/launch.sh --wait hb1-$v "${common[@]}" --preset cpu --equivariant false ;;
+    *)         bash results/runs/launch.sh --wait hb1-$v "${common[@]}" --preset "$v" ;;
+  esac
 done
