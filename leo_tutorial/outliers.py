@@ -25,6 +25,17 @@ Two pieces:
 
 No expert label of an off-path scene is used to fit anything: the detector sees expert states
 only, and the true labels of perturbed scenes only grade it.
+
+A third piece goes beyond the paper and is marked as such wherever it is used:
+
+* :func:`near_miss_scenes`: training scenes *next to* the expert's path. The expert's own
+  action with a small error (a few pixels, a rotation step or two), as a nearly trained agent
+  makes them, then the expert's next action; each scene labelled by the task's success checks
+  (the same hand-coded checks that define the expert's demonstrations). On HB4 most of the
+  abstractor's errors on a trained agent's states are such near misses: a brick resting on the
+  two cubes but off centre reads as "brick on", which the task does not count
+  (``results/hb4/README.md``). The paper's classifier sees expert states only; training on
+  these labels gives the abstractor the task's tolerance, which expert states cannot show.
 """
 from __future__ import annotations
 
@@ -48,16 +59,10 @@ def perturbed_scenes(task: str, episodes: int = 100, seed: int = 0, actions_per_
     """
     from tqdm.auto import tqdm
 
-    from leo_tutorial import planner
-    from leo_tutorial.env import make_env
-
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes={episodes!r} must be a positive int")
     rng = np.random.default_rng(seed)
-    expert = planner.generate(task, episodes, seed=seed, progress=progress, heightmap_size=heightmap_size,
-                              in_hand_size=in_hand_size)
-    env = make_env(task, heightmap_size=heightmap_size, in_hand_size=in_hand_size, n_rotations=n_rotations)
-    rows = {k: [] for k in ("heightmaps", "in_hands", "holding", "true_states", "expert_state", "episode")}
+    expert, env, rows = _expert_and_env(task, episodes, seed, heightmap_size, in_hand_size, n_rotations, progress)
     try:
         for e, episode in enumerate(tqdm(expert, desc=f"perturbed {task}", disable=not progress)):
             t = int(rng.integers(0, len(episode.actions)))
@@ -75,17 +80,94 @@ def perturbed_scenes(task: str, episodes: int = 100, seed: int = 0, actions_per_
                     row, col = rows_on[k], cols_on[k]
                 action = np.array([row, col, rng.integers(0, n_rotations)], dtype=np.int64)
                 obs, _, terminated, truncated, info = env.step(action)
-                for key, value in (("heightmaps", obs["heightmap"]), ("in_hands", obs["in_hand"]),
-                                   ("holding", obs["holding"]), ("true_states", info["abstract_state"]),
-                                   ("expert_state", episode.abstract_states[t]), ("episode", e)):
-                    rows[key].append(value)
+                _record(rows, obs, info, episode.abstract_states[t], e)
                 if terminated or truncated:
                     break
     finally:
         env.close()
+    return _scene_arrays(rows, np.float32)
+
+
+def _expert_and_env(task, episodes, seed, heightmap_size, in_hand_size, n_rotations, progress):
+    """(expert episodes, an env of the same sizes, empty scene rows) for the scene makers."""
+    from leo_tutorial import planner
+    from leo_tutorial.env import make_env
+
+    expert = planner.generate(task, episodes, seed=seed, progress=progress, heightmap_size=heightmap_size,
+                              in_hand_size=in_hand_size)
+    env = make_env(task, heightmap_size=heightmap_size, in_hand_size=in_hand_size, n_rotations=n_rotations)
+    return expert, env, {k: [] for k in ("heightmaps", "in_hands", "holding", "true_states", "expert_state",
+                                         "episode")}
+
+
+def _record(rows: dict, obs: dict, info: dict, expert_state: int, episode: int) -> None:
+    """Append one scene to ``rows`` (keys as :func:`perturbed_scenes` returns them)."""
+    for key, value in (("heightmaps", obs["heightmap"]), ("in_hands", obs["in_hand"]),
+                       ("holding", obs["holding"]), ("true_states", info["abstract_state"]),
+                       ("expert_state", expert_state), ("episode", episode)):
+        rows[key].append(value)
+
+
+def _scene_arrays(rows: dict, image_dtype) -> dict:
     out = {k: np.asarray(v) for k, v in rows.items()}
-    out["heightmaps"] = out["heightmaps"].astype(np.float32)
-    out["in_hands"] = out["in_hands"].astype(np.float32)
+    out["heightmaps"] = out["heightmaps"].astype(image_dtype)
+    out["in_hands"] = out["in_hands"].astype(image_dtype)
+    out["true_states"] = out["true_states"].astype(np.int64)
+    return out
+
+
+def near_miss_scenes(task: str, episodes: int = 500, seed: int = 0, branches: int = 2,
+                     follow: int = 1, max_offset_px: int = 4, max_rotation_steps: int = 2,
+                     heightmap_size: int = 64, in_hand_size: int = 12, n_rotations: int = 16,
+                     progress: bool = False) -> dict:
+    """Near-miss scenes of ``task``, labelled by the env's true abstract state (a course
+    extension, see the module docstring).
+
+    For each of ``episodes`` expert episodes (``planner.generate(task, episodes, seed)``) and
+    each of ``branches`` random steps t: restore the scene before step t, take the expert's
+    action t with an error (row and column offsets uniform in [-max_offset_px, max_offset_px],
+    rotation offset uniform in [-max_rotation_steps, max_rotation_steps], not all zero; clipped
+    to the image), then ``follow`` more expert actions as recorded (now possibly aimed at the
+    wrong place), recording every scene reached until the episode ends.
+
+    Returns dict of arrays: heightmaps (M, 1, S, S) float16 m, in_hands (M, 1, h, h) float16,
+    holding (M,), labels (M,) int (true abstract state), expert_state (M,) (the label the
+    expert's exact action would have reached), episode (M,) int (expert episode index, for
+    splits). Same arguments, same scenes.
+    """
+    from tqdm.auto import tqdm
+
+    for name, value, low in (("episodes", episodes, 1), ("branches", branches, 1), ("follow", follow, 0),
+                             ("max_offset_px", max_offset_px, 0), ("max_rotation_steps", max_rotation_steps, 0)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise ValueError(f"{name}={value!r} must be an int >= {low}")
+    if max_offset_px == 0 and max_rotation_steps == 0:
+        raise ValueError("max_offset_px=0 and max_rotation_steps=0 leave no error to make; raise one of them")
+    rng = np.random.default_rng(seed)
+    expert, env, rows = _expert_and_env(task, episodes, seed, heightmap_size, in_hand_size, n_rotations, progress)
+    try:
+        for e, episode in enumerate(tqdm(expert, desc=f"near misses {task}", disable=not progress)):
+            for t in rng.choice(len(episode.actions), min(branches, len(episode.actions)), replace=False):
+                obs, info = env.reset(options={"poses": episode.start_poses})
+                for action in episode.actions[:t]:
+                    obs, _, _, _, info = env.step(np.asarray(action))
+                while True:
+                    dr, dc = rng.integers(-max_offset_px, max_offset_px + 1, 2)
+                    dk = int(rng.integers(-max_rotation_steps, max_rotation_steps + 1))
+                    if dr or dc or dk:
+                        break
+                row, col, rot = (int(v) for v in episode.actions[t])
+                noisy = np.array([np.clip(row + dr, 0, heightmap_size - 1), np.clip(col + dc, 0, heightmap_size - 1),
+                                  (rot + dk) % n_rotations], dtype=np.int64)
+                for k, action in enumerate([noisy, *episode.actions[t + 1:t + 1 + follow]]):
+                    obs, _, terminated, truncated, info = env.step(np.asarray(action, dtype=np.int64))
+                    _record(rows, obs, info, episode.abstract_states[t + 1 + k], e)
+                    if terminated or truncated:
+                        break
+    finally:
+        env.close()
+    out = _scene_arrays(rows, np.float16)
+    out["labels"] = out.pop("true_states")
     return out
 
 

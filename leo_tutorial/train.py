@@ -415,15 +415,24 @@ def extend(run_dir, updates: int) -> TrainConfig:
     return config
 
 
-def resume(run_dir, updates: int | None = None, report=None) -> Path:
+def resume(run_dir, updates: int | None = None, report=None, threads: int | None = None) -> Path:
     """Continue the run in ``run_dir`` from its newest readable checkpoint (from scratch if it
     has none) to its planned ``updates``; with ``updates``, first :func:`extend` the run to that
-    total (a finished run trains on). ``report`` as in :func:`train`."""
+    total (a finished run trains on). ``report`` as in :func:`train`.
+
+    ``threads``: torch CPU threads for this process only (config.json keeps the run's own
+    value): 2 threads on an otherwise idle 2-core machine are about 2x faster than 1. The
+    updates are the same computation; only float summation order inside torch may differ, so
+    a resumed run is not bit-identical to one that kept its thread count."""
     run_dir = Path(run_dir)
     if not (run_dir / "config.json").exists():
         raise FileNotFoundError(f"{run_dir}/config.json not found: not a run directory")
+    if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
+        raise ValueError(f"threads={threads!r}: use a positive int (torch CPU threads), e.g. 1 or 2")
     with _RunLock(run_dir):
         config = extend(run_dir, updates) if updates is not None else load_config(run_dir)
+        if threads is not None:
+            config = dataclasses.replace(config, threads=threads)
         loaded = load_checkpoint(run_dir)
         if loaded is None:  # killed before the first checkpoint: start over, same seed
             for name in ("log.csv", "log.jsonl"):
@@ -622,11 +631,12 @@ def add_train_parsers(sub) -> None:
 def _cmd_train(args) -> int:
     options = {f.name: getattr(args, f.name) for f in dataclasses.fields(TrainConfig) if hasattr(args, f.name)}
     if args.resume:
-        refused = sorted(set(options) - {"updates"})
+        refused = sorted(set(options) - {"updates", "threads"})
         if refused:
-            raise ValueError(f"--resume takes the run's own config (only --updates N, a new total, may go with "
-                             f"it); drop {', '.join('--' + k.replace('_', '-') for k in refused)}")
-        run_dir = resume(args.resume, updates=options.get("updates"))
+            raise ValueError(f"--resume takes the run's own config (only --updates N, a new total, and "
+                             f"--threads N, for this process, may go with it); drop "
+                             f"{', '.join('--' + k.replace('_', '-') for k in refused)}")
+        run_dir = resume(args.resume, updates=options.get("updates"), threads=options.get("threads"))
     else:
         run_dir = train(TrainConfig(**options))
     rows = read_log(run_dir)

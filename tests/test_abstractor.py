@@ -224,3 +224,32 @@ def test_cli_trains_and_prints_json(tmp_path, monkeypatch, capsys):
     assert sorted(p.name for p in (tmp_path / "data" / "abstractor").iterdir()) == [
         "HB2_hm64_ih12_n2_seed10000.npz", "HB2_hm64_ih12_n4_seed0.npz"]
     assert main(["abstractor", "train", "--task", "HB9", "--steps", "1"]) == 2
+
+
+def test_near_miss_scenes_are_seeded_labelled_and_train(tmp_path):
+    """Near misses (a course extension, not in the paper): the expert's action with a small
+    error, labelled by the task's checks; same seed, same scenes; some miss the expert's label;
+    ``train_abstractor(near_miss=n)`` adds them to its data and scores a held-out set of them."""
+    from leo_tutorial.outliers import near_miss_scenes
+
+    a = near_miss_scenes("HB2", 4, seed=7)
+    b = near_miss_scenes("HB2", 4, seed=7)
+    assert a["heightmaps"].shape[1:] == (1, 64, 64) and a["in_hands"].shape[1:] == (1, 12, 12)
+    assert len(a["labels"]) >= 4 and all(np.array_equal(a[k], b[k]) for k in a)
+    assert set(np.unique(a["episode"])) <= set(range(4)) and a["labels"].max() <= 4
+    c = near_miss_scenes("HB2", 4, seed=8)
+    assert not np.array_equal(a["heightmaps"][:1], c["heightmaps"][:1])
+    many = near_miss_scenes("HB2", 12, seed=1, max_offset_px=6)
+    assert (many["labels"] != many["expert_state"]).any(), "no near miss ever missed: the errors are too small"
+    with pytest.raises(ValueError, match="max_offset_px=0 and max_rotation_steps=0"):
+        near_miss_scenes("HB2", 1, max_offset_px=0, max_rotation_steps=0)
+    with pytest.raises(ValueError, match="episodes=0"):
+        near_miss_scenes("HB2", 0)
+
+    data = class_dataset("HB2", 6, seed=3, heightmap_size=64, in_hand_size=12, cache_dir=tmp_path, progress=False)
+    _, report = train_abstractor("HB2", data=data, steps=2, widths=TINY, near_miss=3, test_data=2,
+                                 progress=False, cache_dir=tmp_path)
+    assert report["n_train"] + report["n_val"] > len(data["labels"])
+    assert report["near_miss_episodes"] == 3 and report["test_near_miss"]["n"] >= 2
+    with pytest.raises(ValueError, match="near_miss=-1"):
+        train_abstractor("HB2", data=data, steps=2, widths=TINY, near_miss=-1, progress=False)

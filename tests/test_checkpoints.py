@@ -104,14 +104,16 @@ def test_resume_with_updates_extends_a_finished_run(finished, tmp_path):
 
     run_dir = Path(shutil.copytree(finished[0], tmp_path / "r"))
     for flags, message in ((["--updates", "6"], "done 8 updates already"), (["--seed", "3"], "drop --seed"),
-                           (["--updates", "12", "--eval-every", "3"], "drop --eval-every")):
+                           (["--updates", "12", "--eval-every", "3"], "drop --eval-every"),
+                           (["--updates", "12", "--threads", "0"], "threads=0")):
         result = _leo("train", "--resume", run_dir, *flags)
         assert result.returncode == 2 and message in result.stderr, result.stderr[-1000:]
     assert json.loads((run_dir / "config.json").read_text())["updates"] == 8  # refused: unchanged
 
-    result = _leo("train", "--resume", run_dir, "--updates", "12")
+    result = _leo("train", "--resume", run_dir, "--updates", "12", "--threads", "1")  # threads: this process only
     assert result.returncode == 0, result.stderr[-2000:]
     config = json.loads((run_dir / "config.json").read_text())
+    assert config["threads"] == TINY["threads"]
     assert (config["updates"], config["epsilon_decay_updates"]) == (12, 4)  # the schedule it was trained with
     # the same as one run of 12 updates with that schedule
     straight = train(TrainConfig(**TINY, updates=12, epsilon_decay_updates=4, out=str(tmp_path / "straight")))
