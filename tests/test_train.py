@@ -136,3 +136,17 @@ def test_cli_autocast_none_means_fp32_and_labels_say_so():
     assert TrainConfig.preset == DEFAULT_PRESET
     with pytest.raises(ValueError, match="fp32"):
         config_of("--autocast", "half").network_preset()
+
+
+def test_run_label_names_a_near_miss_abstractor(tmp_path):
+    """Runs with an abstractor trained on near-miss scenes are never averaged with the paper's."""
+    from leo_tutorial.abstractor import build_abstractor, save_abstractor
+    from leo_tutorial.train import run_label
+
+    tiny = {"heightmap": (1, 1, 1, 1, 1), "in_hand": (2, 2, 2), "fc": (4, 4)}
+    model = build_abstractor("HB1", "cpu", True, tiny, 0)
+    plain = save_abstractor(model, tmp_path / "plain.pt", task="HB1", preset="cpu", near_miss_episodes=0)
+    near = save_abstractor(model, tmp_path / "near.pt", task="HB1", preset="cpu", near_miss_episodes=50)
+    base = dict(task="HB1", abstractor="invariant", demos=5)
+    assert run_label(TrainConfig(**base, abstractor_path=str(plain))) == "LEO-SDQfD-5"
+    assert run_label(TrainConfig(**base, abstractor_path=str(near))) == "LEO-SDQfD-5 {cpu-film, near-miss abstractor}"
