@@ -521,7 +521,7 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
                      steps: int = 12000, batch_size: int = 32, lr: float = 1e-3, val_fraction: float = 0.1,
                      seed: int = 0, out=None, progress: bool = True, data=None, test_data=None,
                      widths: dict | None = None, eval_every: int | None = None, cache_dir=None,
-                     near_miss: int = 0):
+                     near_miss: int = 0, perturbed: int = 0):
     """Train C(s) for ``task``; returns ``(abstractor, report)``, the abstractor at its best
     validation loss, in eval mode.
 
@@ -537,6 +537,9 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
     the rest; with a held-out ``test_data`` of n episodes, n near-miss episodes of another seed
     are scored too (``report["test_near_miss"]``). **Not in the paper**: its classifier sees
     expert states only; these scenes teach the task's tolerance (``results/hb4/README.md``).
+    ``perturbed`` (default 0): likewise, the scenes :func:`leo_tutorial.outliers.perturbed_scenes`
+    makes from that many more expert episodes (random picks and places, the wild states of an
+    exploring agent), labelled by the task's checks; also not in the paper.
 
     Training: Adam(lr), cross-entropy, ``steps`` batches of ``batch_size`` drawn by shuffled
     epochs; validation every ``eval_every`` steps (default steps // 40, at least 25); the best
@@ -561,18 +564,23 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
         n = samples_per_class if samples_per_class is not None else PAPER_SAMPLES_PER_CLASS[spec.name]
         data = class_dataset(spec.name, n, seed, p.heightmap_size, p.in_hand_size, cache_dir, progress)
     data = load_dataset(data, spec.n_classes)
-    if isinstance(near_miss, bool) or not isinstance(near_miss, int) or near_miss < 0:
-        raise ValueError(f"near_miss={near_miss!r}: use an int >= 0 (expert episodes to branch near misses from)")
+    for name, value in (("near_miss", near_miss), ("perturbed", perturbed)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise ValueError(f"{name}={value!r}: use an int >= 0 (expert episodes to make such scenes from)")
     test_near_miss = None
+    sizes = dict(heightmap_size=p.heightmap_size, in_hand_size=p.in_hand_size, n_rotations=p.n_rotations,
+                 progress=progress)
+    if perturbed:
+        from leo_tutorial.outliers import perturbed_scenes
+
+        wild = perturbed_scenes(spec.name, perturbed, seed + 4 * HELD_OUT_SEED_OFFSET, **sizes)
+        wild["labels"] = wild.pop("true_states")
+        data = _with_scenes(data, load_dataset(wild, spec.n_classes))
     if near_miss:
         from leo_tutorial.outliers import near_miss_scenes
 
-        sizes = dict(heightmap_size=p.heightmap_size, in_hand_size=p.in_hand_size, n_rotations=p.n_rotations,
-                     progress=progress)
-        extra = load_dataset(near_miss_scenes(spec.name, near_miss, seed + 2 * HELD_OUT_SEED_OFFSET, **sizes),
-                             spec.n_classes)
-        extra["episode"] = extra["episode"] + int(data["episode"].max()) + 1
-        data = {k: np.concatenate([data[k], extra[k].astype(data[k].dtype)]) for k in data}
+        data = _with_scenes(data, load_dataset(
+            near_miss_scenes(spec.name, near_miss, seed + 2 * HELD_OUT_SEED_OFFSET, **sizes), spec.n_classes))
         if isinstance(test_data, int) and not isinstance(test_data, bool) and test_data > 0:
             test_near_miss = near_miss_scenes(spec.name, test_data, seed + 3 * HELD_OUT_SEED_OFFSET, **sizes)
     if isinstance(test_data, int) and not isinstance(test_data, bool):
@@ -588,7 +596,7 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
     opt = torch.optim.Adam(model.parameters(), lr=lr)
     rng = np.random.default_rng(seed)
     eval_every = eval_every or max(25, steps // 40)
-    meta = {"task": spec.name, "preset": preset, "near_miss_episodes": near_miss}
+    meta = {"task": spec.name, "preset": preset, "near_miss_episodes": near_miss, "perturbed_episodes": perturbed}
     best = {"loss": math.inf, "step": 0, "state": None}
     history = []
     order, pos = rng.permutation(len(train["labels"])), 0
@@ -632,7 +640,7 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
             k: evaluate(model, test_data, OUTLIER_THRESHOLD)[k] for k in ("accuracy", "per_class")}
     if test_near_miss is not None:
         report["test_near_miss"] = evaluate(model, test_near_miss)
-    report["near_miss_episodes"] = near_miss
+    report["near_miss_episodes"], report["perturbed_episodes"] = near_miss, perturbed
     report["seconds"] = round(time.perf_counter() - t0, 1)
     if out is not None:
         extra = {"test_accuracy": report["test"]["accuracy"]} if "test" in report else {}
@@ -641,6 +649,12 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
         report["checkpoint"] = str(out)
     model.meta = {**model.metadata(), **meta, "best_step": best["step"], "val_accuracy": val_eval["accuracy"]}
     return model, report
+
+
+def _with_scenes(data: dict, extra: dict) -> dict:
+    """``data`` with ``extra``'s samples appended, their episodes numbered after data's."""
+    extra = dict(extra, episode=extra["episode"] + int(data["episode"].max()) + 1)
+    return {k: np.concatenate([data[k], extra[k].astype(data[k].dtype)]) for k in data}
 
 
 # --------------------------------------------------------------------------- CLI
@@ -656,10 +670,11 @@ def cmd_abstractor(args) -> int:
     _, report = train_abstractor(
         args.task, preset=args.preset, invariant=not args.cnn, samples_per_class=args.samples_per_class,
         steps=args.steps, batch_size=args.batch_size, lr=args.lr, seed=args.seed, out=out,
-        progress=not args.no_progress, test_data=args.held_out or None, near_miss=args.near_miss)
+        progress=not args.no_progress, test_data=args.held_out or None, near_miss=args.near_miss,
+        perturbed=args.perturbed)
     summary = {k: report[k] for k in ("task", "preset", "invariant", "steps", "best_step", "n_train", "n_val",
                                       "seconds", "train_seconds", "data_seconds", "checkpoint",
-                                      "near_miss_episodes")}
+                                      "near_miss_episodes", "perturbed_episodes")}
     if "test_near_miss" in report:
         summary["held_out_near_miss_accuracy"] = report["test_near_miss"]["accuracy"]
         summary["held_out_near_miss_n"] = report["test_near_miss"]["n"]
@@ -690,6 +705,7 @@ def _command_line(args) -> str:
     parts += [f"--steps {args.steps}", f"--batch-size {args.batch_size}", f"--lr {args.lr:g}",
               f"--seed {args.seed}", f"--held-out {args.held_out}"]
     parts += [f"--near-miss {args.near_miss}"] if args.near_miss else []
+    parts += [f"--perturbed {args.perturbed}"] if args.perturbed else []
     parts += [f"--threads {args.threads}"] if args.threads else []
     parts += [f"--out {args.out}"] if args.out else []
     return " ".join(parts)
@@ -713,6 +729,9 @@ def add_abstractor_parser(sub) -> None:
     a.add_argument("--near-miss", type=int, default=0, metavar="EPISODES",
                    help="also train on near-miss scenes branched from this many more expert episodes, labelled "
                         "by the task's checks (not in the paper; leo_tutorial.outliers.near_miss_scenes); default 0")
+    a.add_argument("--perturbed", type=int, default=0, metavar="EPISODES",
+                   help="also train on perturbed scenes (random picks and places) from this many more expert "
+                        "episodes, labelled by the task's checks (not in the paper); default 0")
     a.add_argument("--out", default=None, help="checkpoint (default results/abstractors/<TASK>_<preset>_<kind>.pt)")
     a.add_argument("--report", default=None, help="also write the JSON report (with history) here")
     a.add_argument("--threads", type=int, default=0,

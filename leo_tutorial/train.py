@@ -694,23 +694,26 @@ def run_label(config: TrainConfig) -> str:
     changes += ["plain CNN"] if not config.equivariant else []
     changes += ["fp32"] if config.autocast in FP32_WORDS else []
     changes += ["outlier detector"] if config.outlier_detector else []
-    changes += ["near-miss abstractor"] if _near_miss_episodes(config.abstractor_path) else []
+    changes += [kind for kind in [_off_path_kind(config.abstractor_path)] if kind]
     if config.preset != TrainConfig.preset or changes:
         label += " {" + ", ".join([config.preset, *changes]) + "}"
     return label
 
 
-def _near_miss_episodes(abstractor_path) -> int:
-    """How many expert episodes of near-miss scenes the abstractor at ``abstractor_path`` was
-    trained with (its checkpoint's meta; 0 for the paper's expert-states-only abstractor or
-    when there is no readable checkpoint)."""
+def _off_path_kind(abstractor_path) -> str | None:
+    """"near-miss abstractor" / "off-path abstractor" when the abstractor at ``abstractor_path``
+    was trained on near-miss scenes only / also on perturbed ones (its checkpoint's meta,
+    ``leo abstractor train --near-miss/--perturbed``); None for the paper's expert-states-only
+    abstractor or when there is no readable checkpoint."""
     if not abstractor_path or not Path(abstractor_path).exists():
-        return 0
+        return None
     try:
         meta = torch.load(abstractor_path, map_location="cpu", weights_only=False).get("meta", {})
     except Exception:  # a label must not fail on a damaged file; training would say why
-        return 0
-    return int(meta.get("near_miss_episodes") or 0)
+        return None
+    if meta.get("perturbed_episodes"):
+        return "off-path abstractor"
+    return "near-miss abstractor" if meta.get("near_miss_episodes") else None
 
 
 def curves_of(run_dirs) -> dict:

@@ -251,5 +251,7 @@ def test_near_miss_scenes_are_seeded_labelled_and_train(tmp_path):
                                  progress=False, cache_dir=tmp_path)
     assert report["n_train"] + report["n_val"] > len(data["labels"])
     assert report["near_miss_episodes"] == 3 and report["test_near_miss"]["n"] >= 2
+    _, both = train_abstractor("HB2", data=data, steps=2, widths=TINY, near_miss=3, perturbed=2, progress=False)
+    assert both["n_train"] + both["n_val"] > report["n_train"] + report["n_val"] and both["perturbed_episodes"] == 2
     with pytest.raises(ValueError, match="near_miss=-1"):
         train_abstractor("HB2", data=data, steps=2, widths=TINY, near_miss=-1, progress=False)

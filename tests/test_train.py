@@ -150,3 +150,6 @@ def test_run_label_names_a_near_miss_abstractor(tmp_path):
     base = dict(task="HB1", abstractor="invariant", demos=5)
     assert run_label(TrainConfig(**base, abstractor_path=str(plain))) == "LEO-SDQfD-5"
     assert run_label(TrainConfig(**base, abstractor_path=str(near))) == "LEO-SDQfD-5 {cpu-film, near-miss abstractor}"
+    both = save_abstractor(model, tmp_path / "both.pt", task="HB1", preset="cpu", near_miss_episodes=5,
+                           perturbed_episodes=5)
+    assert run_label(TrainConfig(**base, abstractor_path=str(both))) == "LEO-SDQfD-5 {cpu-film, off-path abstractor}"
