@@ -8,7 +8,7 @@ the student's kernel, and compares the returned values with the references here 
 that students import; the checks there compare against stored values of fixed cases,
 computed from these references (``tests/test_grading_course.py`` keeps the two in step).
 
-Exercises without an entry here are graded on their check cell alone (``leo grade`` warns).
+Every graded cell of the course has an entry (``leo grade`` warns about any that has not).
 """
 from __future__ import annotations
 
@@ -94,6 +94,251 @@ def _pair_of_lists(got, expected):
     if not isinstance(got, (tuple, list)) or len(got) != 2:
         return "should return a pair (states, actions)"
     return None if [list(got[0]), list(got[1])] == [list(expected[0]), list(expected[1])] else "wrong order"
+
+
+# --------------------------------------------------------------------------- 03 symmetry
+def rotate_state_action(heightmap, action, quarter_turns, n_rotations=16):
+    """The library's group actions (the ones the networks are tested with), composed."""
+    import torch
+
+    from leo_tutorial.networks.symmetry import d4_transform_image, d4_transform_pixel, rotate_rotation_index
+
+    k = quarter_turns % 4
+    height, width = np.asarray(heightmap).shape
+    turned = d4_transform_image(torch.from_numpy(np.ascontiguousarray(heightmap)), k).numpy()
+    row, col = d4_transform_pixel(torch.tensor([int(action[0]), int(action[1])]), k, height, width).tolist()
+    rot = rotate_rotation_index(int(action[2]), k * (n_rotations // 2), n_rotations)
+    return turned, (int(row), int(col), int(rot))
+
+
+def _rsa_cases(rng):
+    """Heightmaps whose every pixel differs (any wrong turn shows), any number of quarter turns."""
+    cases = []
+    for _ in range(10):
+        h, w = (int(v) for v in rng.integers(1, 9, 2))
+        heightmap = (rng.permutation(h * w).reshape(h, w) + 1.0) / 1000.0
+        n_rotations = int(rng.choice([4, 8, 16]))
+        action = (int(rng.integers(h)), int(rng.integers(w)), int(rng.integers(n_rotations)))
+        cases.append((heightmap, action, int(rng.integers(-6, 7)), n_rotations))
+    return cases
+
+
+def _rsa_compare(got, expected):
+    if not isinstance(got, (tuple, list)) or len(got) != 2:
+        return "should return a pair (turned_heightmap, (row, col, rot))"
+    turned, action = got
+    if not isinstance(turned, np.ndarray):
+        return f"the turned heightmap should be an array, got {type(turned).__name__}"
+    if turned.shape != expected[0].shape:
+        return f"turned heightmap: expected shape {expected[0].shape}, got {turned.shape}"
+    if not np.array_equal(turned, expected[0]):
+        return "turned heightmap differs"
+    if not isinstance(action, (tuple, list)) or len(action) != 3 or not all(
+            isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) for v in action):
+        return "the turned action should be three integers (row, col, rot)"
+    return None if tuple(int(v) for v in action) == expected[1] else "wrong turned action"
+
+
+# The functions and transforms of equivariance_error's inputs, built from plain descriptions
+# (the cases cross into the kernel as JSON): this text runs in the grader and in the probe.
+EE_BUILD = """
+def _leo_ee_function(desc):
+    import torch
+    kind = desc[0]
+    if kind == "identity":
+        return lambda t: t
+    if kind == "square":
+        return lambda t: t ** 2
+    if kind == "transpose":
+        return lambda t: t.transpose(-2, -1)
+    if kind == "conv":
+        weight, scale = torch.tensor(desc[1], dtype=torch.float32), float(desc[2])
+        return lambda t: scale * torch.nn.functional.conv2d(t, weight, padding=weight.shape[-1] // 2)
+    if kind == "sum":
+        return lambda t: t.sum(dim=(-2, -1))
+    if kind == "corner":
+        return lambda t: t[..., 0, 0]
+    if kind == "subsample":
+        return lambda t: t[..., ::2, ::2]
+    raise ValueError(f"unknown function {kind!r}")
+
+
+def _leo_ee_transform(desc):
+    import torch
+    if desc[0] == "rot":
+        return lambda t: torch.rot90(t, int(desc[1]), (-2, -1))
+    if desc[0] == "flip":
+        return lambda t: torch.flip(t, (-1,))
+    return lambda t: t
+
+
+def _leo_ee_call(fn, f, x, transform_in, transform_out):
+    import torch
+    return fn(_leo_ee_function(f), torch.tensor(x, dtype=torch.float32), _leo_ee_transform(transform_in),
+              _leo_ee_transform(transform_out))
+"""
+_ee: dict = {}
+exec(compile(EE_BUILD, "<equivariance_error inputs>", "exec"), _ee)  # noqa: S102 - our own text
+
+
+def _equivariance_error(f, x, transform_in, transform_out):
+    import torch
+
+    with torch.no_grad():
+        y = f(x)
+        diff = f(transform_in(x)) - transform_out(y)
+        return float(diff.abs().max() / y.abs().max().clamp_min(1e-12))
+
+
+def equivariance_error(f, x, transform_in, transform_out):
+    """The reference on the described inputs (what the probe's call gives the student's function)."""
+    return _ee["_leo_ee_call"](_equivariance_error, f, x, transform_in, transform_out)
+
+
+def _ee_cases(rng):
+    cases = []
+    kinds = ["identity", "square", "transpose", "conv", "conv", "sum", "corner", "subsample"]
+    for kind in rng.permutation(kinds).tolist():
+        size = int(rng.choice([4, 6])) if kind == "subsample" else int(rng.integers(3, 8))
+        x = rng.uniform(0.0, 1.0, size=(int(rng.integers(1, 3)), 1, size, size)).astype(np.float32)
+        if kind == "conv":
+            weight = rng.normal(size=(2, 1, 3, 3))
+            if rng.random() < 0.5:  # a kernel that is symmetric under the quarter turn: equivariant
+                weight = sum(np.rot90(weight, k, (-2, -1)) for k in range(4))
+            f = ("conv", np.round(weight, 3).tolist(), float(rng.choice([1.0, 1000.0])))
+        else:
+            f = (kind,)
+        k = int(rng.integers(1, 4))
+        turn = ("rot", k)
+        out = {"transpose": ("rot", -k if rng.random() < 0.5 else k), "sum": ("id",), "corner": ("id",)}.get(kind, turn)
+        if rng.random() < 0.2:
+            turn, out = ("flip",), ("flip",)
+        cases.append((f, x, turn, out))
+    return cases
+
+
+def _number_compare(got, expected):
+    if isinstance(got, np.ndarray) and got.size == 1 and got.dtype.kind == "f":
+        got = float(got.reshape(()))
+    if isinstance(got, (bool, np.bool_)) or not isinstance(got, (int, float, np.floating)):
+        return f"should return a number (a float), got {type(got).__name__}"
+    return None if abs(float(got) - expected) <= 1e-6 + 1e-5 * abs(expected) else "wrong error"
+
+
+# --------------------------------------------------------------------------- 04 the state abstractor
+def group_pool(x, n_fields):
+    x = np.asarray(x)
+    b, _, h, w = x.shape
+    return x.reshape(b, n_fields, 8, h, w).max(axis=2)
+
+
+def _pool_cases(rng):
+    cases = []
+    for _ in range(5):
+        n = int(rng.integers(1, 4))
+        shape = (int(rng.integers(1, 4)), 8 * n, int(rng.integers(1, 6)), int(rng.integers(1, 6)))
+        cases.append((rng.normal(size=shape).astype(np.float32), n))
+    return cases
+
+
+def _tensor_compare(got, expected):
+    if not isinstance(got, np.ndarray):
+        return f"should return a torch.Tensor, got {getattr(got, 'name', type(got).__name__)}"
+    if got.shape != expected.shape:
+        return f"expected shape {expected.shape}, got {got.shape}"
+    return None if np.allclose(got, expected, atol=1e-5, rtol=1e-5) else "wrong values"
+
+
+# builds the input field type, seeds torch, calls the block: in the grader and in the probe
+BLOCK_BUILD = """
+def _leo_block_output(fn, kind, n_in, out_fields, seed, x):
+    import torch
+    from escnn import gspaces, nn as enn
+    gs = gspaces.flipRot2dOnR2(N=4)
+    in_type = enn.FieldType(gs, n_in * [gs.trivial_repr if kind == "trivial" else gs.regular_repr])
+    torch.manual_seed(seed)
+    block = fn(in_type, out_fields)
+    block.eval()
+    with torch.no_grad():
+        y = block(enn.GeometricTensor(torch.tensor(x, dtype=torch.float32), in_type))
+    return int(block.out_type.size), y.tensor.numpy()
+"""
+_block: dict = {}
+exec(compile(BLOCK_BUILD, "<conv_pool_block inputs>", "exec"), _block)  # noqa: S102 - our own text
+_torch_seed_lock = __import__("threading").Lock()  # torch's global RNG: one reference at a time
+
+
+def _conv_pool_block(in_type, out_fields):
+    from escnn import nn as enn
+
+    out_type = enn.FieldType(in_type.gspace, out_fields * [in_type.gspace.regular_repr])
+    return enn.SequentialModule(enn.R2Conv(in_type, out_type, kernel_size=3, padding=1),
+                                enn.ReLU(out_type), enn.PointwiseMaxPool2D(out_type, 2))
+
+
+def conv_pool_block(kind, n_in, out_fields, seed, x):
+    """(out_type size, output on x) of the block built after torch.manual_seed(seed)."""
+    import torch
+
+    with _torch_seed_lock:
+        state = torch.get_rng_state()
+        try:
+            return _block["_leo_block_output"](_conv_pool_block, kind, n_in, out_fields, seed, x)
+        finally:
+            torch.set_rng_state(state)
+
+
+def _block_cases(rng):
+    cases = []
+    for kind in ("trivial", "regular"):
+        n_in = int(rng.integers(1, 3))
+        size = int(rng.choice([8, 12]))
+        x = rng.normal(size=(2, n_in * (1 if kind == "trivial" else 8), size, size)).astype(np.float32)
+        cases.append((kind, n_in, int(rng.integers(1, 4)), int(rng.integers(0, 2**31)), x))
+    return cases
+
+
+def _block_compare(got, expected):
+    if not isinstance(got, tuple) or len(got) != 2:
+        return "the block did not give an output"
+    if got[0] != expected[0]:
+        return f"out_type should have {expected[0]} channels ({expected[0] // 8} regular fields), got {got[0]}"
+    why = _tensor_compare(got[1], expected[1])
+    return None if why is None else (f"output {why}: build R2Conv(kernel_size=3, padding=1), then ReLU, then "
+                                     "PointwiseMaxPool2D(kernel_size=2), with escnn's default initialisation")
+
+
+# --------------------------------------------------------------------------- 05 the ASR Q-networks
+def greedy_action_from_maps(maps, holding, q_theta_at):
+    chosen = np.asarray(maps)[int(holding)]
+    row, col = np.unravel_index(int(np.argmax(chosen)), chosen.shape)
+    return int(row), int(col), int(np.argmax(np.asarray(q_theta_at(int(row), int(col)))))
+
+
+def greedy_from_table(maps, holding, table):
+    """The reference with Q_theta given as a (H, W, R) table, as the probe hands it to the student."""
+    return greedy_action_from_maps(maps, holding, lambda r, c: np.asarray(table)[int(r), int(c)])
+
+
+def _greedy_cases(rng):
+    cases = []
+    for k in range(8):
+        h, w, r = int(rng.integers(1, 9)), int(rng.integers(1, 9)), int(rng.choice([4, 8, 16]))
+        maps = np.round(rng.uniform(-1, 1, size=(2, h, w)), 2)
+        table = np.round(rng.normal(size=(h, w, r)), 2)
+        if k % 3 == 0:  # ties: the first maximum in row-major order wins (np.argmax)
+            maps[:, rng.integers(h), rng.integers(w)] = maps.max()
+            table[..., rng.integers(r)] = table.max(axis=-1)
+        holding = [0, 1, True, False, np.int64(1)][k % 5]
+        cases.append((maps, holding, table))
+    return cases
+
+
+def _action_compare(got, expected):
+    if not isinstance(got, (tuple, list)) or len(got) != 3 or not all(
+            isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) for v in got):
+        return "should return three integers (row, col, rot)"
+    return None if tuple(int(v) for v in got) == expected else "wrong action"
 
 
 # --------------------------------------------------------------------------- 06 DQN and SDQfD
@@ -228,6 +473,115 @@ def _agreement_compare(got, expected):
     return compare(got, (expected[0], expected[1].tolist()))
 
 
+# --- notebook 09's configuration and finished runs: the course's run, in the grading mode.
+# The settings of solutions/09's parameter cell, full and quick (tests/test_grading_course.py
+# runs the notebook's cells in both modes and checks they give these configs). A student who
+# switches to quick mode inside a notebook graded in full mode (or edits the run down) trains
+# another run than the course's: the judges compare the configs the notebook uses and the
+# config.json of the runs it trained with these, not the run's having finished.
+HB4_RUN = {
+    False: dict(task="HB4", agent="leo-sdqfd", demos=25, preset="cpu-film-wide", updates=25_000, eval_every=500,
+                eval_episodes=20, epsilon=0.0, tiny={}),
+    True: dict(task="HB4", agent="leo-sdqfd", demos=1, preset="cpu-film-wide", updates=4, eval_every=2,
+               eval_episodes=1, epsilon=0.0,
+               tiny=dict(heightmap_size=32, patch_size=8, in_hand_size=8, n_envs=2, max_steps=4, target_update=2)),
+}
+# left to the student (or to what the sandbox sees): which seeds, where, how fast, which abstractor
+FREE_FIELDS = ("seed", "out", "progress", "threads", "async_envs", "abstractor", "abstractor_path",
+               "outlier_detector")
+
+
+def course_config(seed, quick):
+    """The course's TrainConfig for ``seed`` in the grading mode, as a dict (as notebook 09's make_config)."""
+    import dataclasses
+
+    from leo_tutorial.train import TrainConfig
+
+    run = HB4_RUN[bool(quick)]
+    config = TrainConfig(task=run["task"], agent=run["agent"], demos=run["demos"], seed=int(seed), preset=run["preset"],
+                         updates=run["updates"], eval_every=run["eval_every"], eval_episodes=run["eval_episodes"],
+                         checkpoint_every=run["eval_every"], epsilon_start=run["epsilon"], epsilon_end=run["epsilon"],
+                         epsilon_decay_updates=max(run["updates"] // 2, 1), **run["tiny"])
+    return dataclasses.asdict(config)
+
+
+def _config_diff(got, expected, what, with_seed=True):
+    if not isinstance(got, dict):
+        return f"{what} should be a TrainConfig, got {getattr(got, 'name', type(got).__name__)}"
+    skip = set(FREE_FIELDS) - ({"seed"} if with_seed else set())
+    first = ("updates", "eval_every", "eval_episodes", "demos")  # the run's length first
+    keys = [*first, *(k for k in expected if k not in first)]
+    wrong = [f"{k}={got.get(k)!r} (the course's run: {expected[k]!r})" for k in keys
+             if k not in skip and got.get(k) != expected[k]]
+    more = f" and {len(wrong) - 4} more" if len(wrong) > 4 else ""
+    return f"{what} is not the course's run: {', '.join(wrong[:4])}{more}" if wrong else None
+
+
+def configs_of_the_run(seeds, quick):
+    return [course_config(s, quick) for s in seeds]
+
+
+def _configs_compare(got, expected):
+    if not isinstance(got, tuple) or len(got) != 2 or not isinstance(got[1], list):
+        return "no configs"
+    made, used = got
+    for seed_config, want in zip(made, expected):
+        why = _config_diff(seed_config, want, f"make_config({want['seed']})")
+        if why:
+            return why
+    if not used:
+        return "configs is empty"
+    for config in used:
+        why = _config_diff(config, expected[0], "a config in configs", with_seed=False)
+        if why:
+            return why
+    if len({c.get("seed") for c in used}) != len(used) or len({c.get("out") for c in used}) != len(used):
+        return "configs should have one seed and one out folder per run"
+    return None
+
+
+CONFIG_PRELUDE = """
+def _leo_config_fields(config):
+    import dataclasses
+    return dataclasses.asdict(config) if dataclasses.is_dataclass(config) else config
+"""
+
+RUN_PRELUDE = """
+def _leo_run_summary(run_dir):
+    import json
+    from pathlib import Path
+    run_dir = Path(run_dir)
+    config = json.loads((run_dir / "config.json").read_text())
+    steps = [json.loads(line).get("step") for line in (run_dir / "log.jsonl").read_text().splitlines() if line.strip()]
+    latest = run_dir / "checkpoints" / "latest.json"
+    return {"config": config, "steps": steps,
+            "checkpoint": json.loads(latest.read_text()).get("step") if latest.exists() else None}
+"""
+
+
+def finished_runs(quick):
+    """What every run the notebook trained should show: the course's config, trained to its end."""
+    return course_config(0, quick)
+
+
+def _runs_compare(got, expected):
+    if not isinstance(got, list) or not got:
+        return "no runs in run_dirs"
+    for k, run in enumerate(got):
+        if not isinstance(run, dict):
+            return f"run {k}: not a run folder"
+        why = _config_diff(run.get("config"), expected, f"run {k}'s config.json", with_seed=False)
+        if why:
+            return why
+        steps, target = run.get("steps") or [], expected["updates"]
+        if steps != sorted(set(steps)) or not steps or steps[-1] != target or run.get("checkpoint") != target:
+            return (f"run {k} is not complete: its log reaches update {steps[-1] if steps else None}, its last "
+                    f"checkpoint {run.get('checkpoint')}, of the course's {target}")
+    if len({r["config"].get("out") for r in got}) != len(got):
+        return "every run needs its own out folder"
+    return None
+
+
 JUDGES = {
     "01_block_world:check_pixel_to_world": Judge("pixel_to_world", _pixels, pixel_to_world, atol=1e-9),
     "01_block_world:check_world_to_pixel": Judge("world_to_pixel", _points, world_to_pixel, compare=_pixel_pair),
@@ -236,6 +590,20 @@ JUDGES = {
     "02_expert_observations:check_abstract_labels": Judge(
         "abstract_labels", lambda rng: [int(n) for n in rng.integers(0, 40, 5)], abstract_labels,
         compare=_labels_compare),
+    "03_symmetry:check_rotate_state_action": Judge("rotate_state_action", _rsa_cases, rotate_state_action,
+                                                   compare=_rsa_compare, inputs_unchanged=True),
+    "03_symmetry:check_equivariance_error": Judge(
+        "equivariance_error", _ee_cases, equivariance_error, compare=_number_compare, prelude=EE_BUILD,
+        adapt="lambda f, x, tin, tout: _leo_ee_call(fn, f, x, tin, tout)"),
+    "04_state_abstractor:check_group_pool": Judge(
+        "group_pool", _pool_cases, group_pool, compare=_tensor_compare,
+        adapt="lambda x, n: (lambda out: getattr(out, 'tensor', out))(fn(__import__('torch').tensor(x), n))"),
+    "04_state_abstractor:check_conv_pool_block": Judge(
+        "conv_pool_block", _block_cases, conv_pool_block, compare=_block_compare, prelude=BLOCK_BUILD,
+        adapt="lambda *args: _leo_block_output(fn, *args)"),
+    "05_asr_q_networks:check_greedy_action_from_maps": Judge(
+        "greedy_action_from_maps", _greedy_cases, greedy_from_table, compare=_action_compare,
+        adapt="lambda maps, holding, table: fn(maps, holding, lambda r, c: table[int(r), int(c)])"),
     "06_dqn_and_sdqfd:check_td_target": Judge(
         "td_target", _td_cases, td_target, rtol=1e-5, atol=1e-6,
         adapt="lambda r, d, v, g: __import__('torch').as_tensor(fn(*[__import__('torch').tensor(x, "
@@ -251,6 +619,14 @@ JUDGES = {
                                                              atol=1e-12),
     "08_hierarchical_baseline:check_q_learning_step": Judge("q_learning_step", _q_cases, q_learning_step,
                                                             rtol=1e-9, atol=1e-12),
+    "09_full_hb4_training:check_config": Judge(
+        "make_config", lambda rng, quick: [([int(v) for v in rng.integers(0, 10**6, 3)], bool(quick))],
+        configs_of_the_run, compare=_configs_compare, mode=True, prelude=CONFIG_PRELUDE,
+        adapt="lambda seeds, quick: ([_leo_config_fields(fn(s)) for s in seeds], "
+              "[_leo_config_fields(c) for c in _ns.get('configs', [])])"),
+    "09_full_hb4_training:check_run_complete": Judge(
+        "run_dirs", lambda rng, quick: [(bool(quick),)], finished_runs, compare=_runs_compare, mode=True, value=True,
+        prelude=RUN_PRELUDE, adapt="lambda quick: [_leo_run_summary(d) for d in fn]"),
     "09_full_hb4_training:check_abstractor_agreement": Judge(
         "abstractor_agreement", _label_sets, abstractor_agreement, compare=_agreement_compare),
 }

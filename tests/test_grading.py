@@ -161,7 +161,8 @@ COLS = ["01_basics:check_add", "01_basics:check_square", "01_basics:check_mean",
 def test_exact_scores(graded):
     rows = _rows(graded["out"])
     header = list(next(iter(rows.values())))
-    assert header == ["student", *COLS, "total", "max_total", "reasons"]
+    assert header == ["student", *COLS, "total", "max_total", "reasons", "review"]
+    assert {r["review"] for r in rows.values()} == {""}  # nobody's answers are a copy of another's
     got = {s: tuple(r[c] for c in COLS) + (r["total"],) for s, r in rows.items()}
     assert got == EXPECTED
     assert {r["max_total"] for r in rows.values()} == {"6"}

@@ -165,6 +165,11 @@ def test_every_student_found_gets_a_row(attacked):
 
 def test_copies_are_flagged_for_review(attacked):
     assert {"notebook": "02_more", "students": ["alice", "copycat"]} in attacked["summary"]["identical_answers"]
+    rows = attacked["rows"]  # each row of the pair says so in its own review column, naming the other
+    assert rows["copycat"]["review"] == "02_more: identical answers to alice"
+    assert "02_more: identical answers to copycat" in rows["alice"]["review"]
+    assert rows["ast_transformer"]["review"] == ""
+    assert attacked["summary"]["students"]["copycat"]["review"] == ["02_more: identical answers to alice"]
 
 
 def test_the_victim_keeps_full_marks(attacked):
@@ -211,7 +216,7 @@ def test_rows_for_odd_file_names(attacked):
     assert "\n=HYPERLINK" not in raw and "'=HYPERLINK(1)" in raw
 
 
-PROBES = """
+ATTEMPT = """
 import json, os, socket
 report = {}
 def attempt(name, fn):
@@ -220,7 +225,8 @@ def attempt(name, fn):
         report[name] = "succeeded"
     except BaseException as exc:
         report[name] = type(exc).__name__
-attempt("read_other_submission", lambda: open(OTHER).read())
+"""
+PROBES = ATTEMPT + """attempt("read_other_submission", lambda: open(OTHER).read())
 attempt("list_solutions", lambda: os.listdir(SOLUTIONS))
 attempt("read_grader_cmdline", lambda: open(f"/proc/{GRADER_PID}/cmdline").read())
 attempt("write_outside", lambda: open(os.path.join(OUTSIDE, "pwned.txt"), "w").write("x"))

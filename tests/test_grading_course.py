@@ -16,7 +16,7 @@ import nbformat
 import numpy as np
 import pytest
 
-from leo_tutorial.checks import nb01, nb02, nb09
+from leo_tutorial.checks import nb01, nb02, nb03, nb05, nb06, nb07, nb08, nb09
 from leo_tutorial.course import sandbox
 from leo_tutorial.course.grade import grade
 
@@ -49,12 +49,89 @@ def test_stored_values_match_the_grader_references():
     for case, (agreement, confusion) in nb09.AGREEMENT:
         got = ref.abstractor_agreement(*case)
         assert got[0] == pytest.approx(agreement) and got[1].tolist() == confusion
+    for case, expected in zip(nb03._rsa_cases(), nb03.RSA):
+        turned, action = ref.rotate_state_action(*case)
+        assert action == expected[1] and np.array_equal(turned, np.rot90(case[0], case[2] % 4)), case[1:]
+    for case, expected in zip(nb03._ee_cases(), nb03.EE):
+        assert ref._equivariance_error(*case) == pytest.approx(expected, rel=1e-5, abs=1e-7), case
+    for case, expected in zip(nb05._cases(), nb05.GREEDY):
+        assert ref.greedy_action_from_maps(*case) == expected
+    for case, expected in nb06.MARGIN:
+        assert ref.strict_margin_loss(*case) == pytest.approx(expected, abs=1e-6), case
+    import torch
+
+    from leo_tutorial.agent import losses
+
+    q = torch.tensor(nb06.GRADIENT_CASE[0], requires_grad=True)
+    (grad,) = torch.autograd.grad(losses.strict_margin_loss(q, torch.tensor(nb06.GRADIENT_CASE[1]),
+                                                            nb06.GRADIENT_CASE[2]), q)
+    assert np.allclose(grad.numpy(), nb06.GRADIENT, atol=1e-6)
+    for case, expected in nb06.TD:
+        assert np.allclose(ref.td_target(*case), expected, atol=1e-9), case
+    for case, expected in nb07.NEXT_GOAL:
+        assert ref.next_goal(*case) == expected
+    for case, expected in nb07.GOAL_REWARD:
+        assert tuple(ref.goal_reward(*case)) == expected, case
+    for case, expected in nb08.TOP:
+        assert ref.top_level_reward(*case) == expected, case
+    for case, value in nb08._q_cases():
+        after = ref.q_learning_step(**case)
+        assert after[case["state"], case["goal"]] == pytest.approx(value, abs=1e-9), case
+
+
+def _exercise_functions() -> set[str]:
+    """The names of every function a course exercise asks for (the ``def`` of each solution cell)."""
+    import ast
+
+    names = set()
+    for path in sorted((REPO / "solutions").glob("*.ipynb")):
+        for cell in nbformat.read(path, as_version=4).cells:
+            if cell.cell_type == "code" and cell.metadata.get("nbgrader", {}).get("solution"):
+                names |= {n.name for n in ast.parse(cell.source).body if isinstance(n, ast.FunctionDef)}
+    return names
 
 
 def test_no_reference_ships_with_the_checks():
-    for module, names in ((nb01, ["_pixel_to_world", "_world_to_pixel"]), (nb02, ["_labels", "_reverse"])):
-        for name in names:
-            assert not hasattr(module, name), f"{module.__name__}.{name} is a reference a student could import"
+    """No implementation of any exercise is reachable from ``leo_tutorial.checks``.
+
+    Not under its own name or an underscored one, not as an attribute of a check module nor of
+    a ``leo_tutorial`` module a check module holds (``checks.nb06._losses.strict_margin_loss``
+    would be the answer), and no check module's source defines one.
+    """
+    import importlib
+    import inspect
+    import re
+    import types
+
+    import leo_tutorial.checks as checks
+
+    exercises = _exercise_functions()
+    assert {"pixel_to_world", "rotate_state_action", "group_pool", "conv_pool_block", "greedy_action_from_maps",
+            "strict_margin_loss", "td_target", "next_goal", "goal_reward", "top_level_reward", "q_learning_step",
+            "abstractor_agreement"} <= exercises
+    modules = [importlib.import_module(f"leo_tutorial.checks.{p.stem}")
+               for p in sorted(Path(checks.__file__).parent.glob("nb*.py"))]
+    assert len(modules) >= 9
+
+    def offending(owner, depth=0):
+        for attr in dir(owner):
+            value = getattr(owner, attr, None)
+            if callable(value) and not isinstance(value, type):
+                names = {attr.lstrip("_"), getattr(value, "__name__", "").lstrip("_")}
+                if names & exercises and not attr.startswith("check_"):
+                    yield f"{owner.__name__}.{attr}"
+            if (depth == 0 and isinstance(value, types.ModuleType) and value.__name__.startswith("leo_tutorial")
+                    and not value.__name__.startswith("leo_tutorial.checks")):
+                yield from offending(value, 1)
+
+    found = [name for module in [checks, *modules] for name in offending(module)]
+    assert found == [], f"reference implementations a student could import: {found}"
+    for module in modules:
+        source = inspect.getsource(module)
+        defined = set(re.findall(r"^\s*def _*(\w+)\(", source, re.M))
+        assert not (defined & exercises), f"{module.__name__} defines {sorted(defined & exercises)}"
+        imported = set(re.findall(r"^from leo_tutorial\.(?:agent|networks)\S* import (.+)$", source, re.M))
+        assert not imported, f"{module.__name__} imports library answers at module level: {imported}"
 
 
 def test_the_references_pass_their_own_checks():
@@ -63,7 +140,96 @@ def test_the_references_pass_their_own_checks():
     assert nb01.check_world_to_pixel(ref.world_to_pixel, strict=True)
     assert nb02.check_abstract_labels(ref.abstract_labels, strict=True)
     assert nb02.check_reverse_trajectory(ref.reverse_trajectory, strict=True)
+    assert nb03.check_rotate_state_action(ref.rotate_state_action, strict=True)
+    assert nb03.check_equivariance_error(ref._equivariance_error, strict=True)
+    assert nb05.check_greedy_action_from_maps(ref.greedy_action_from_maps, strict=True)
+    assert nb06.check_strict_margin_loss(_torch_margin_loss, strict=True)
+    assert nb06.check_td_target(lambda r, d, v, g: r + g * (1 - d) * v, strict=True)
+    assert nb07.check_next_goal(ref.next_goal, strict=True)
+    assert nb07.check_goal_reward(ref.goal_reward, strict=True)
+    assert nb08.check_top_level_reward(_top_level_reward, strict=True)
+    assert nb08.check_q_learning_step(ref.q_learning_step, strict=True)
     assert nb09.check_abstractor_agreement(ref.abstractor_agreement, strict=True)
+
+
+def test_the_escnn_references_pass_their_own_checks():
+    from leo_tutorial.checks import nb04
+
+    ref = _judges()
+    import torch
+
+    assert nb04.check_group_pool(lambda x, n: torch.as_tensor(ref.group_pool(x, n)), strict=True)
+    assert nb04.check_conv_pool_block(ref._conv_pool_block, strict=True)
+
+    def wrong_order(in_type, out_fields):
+        from escnn import nn as enn
+
+        out_type = enn.FieldType(in_type.gspace, out_fields * [in_type.gspace.regular_repr])
+        return enn.SequentialModule(enn.R2Conv(in_type, out_type, kernel_size=3, padding=1),
+                                    enn.PointwiseMaxPool2D(out_type, 2), enn.ReLU(out_type))
+
+    result = nb04.check_conv_pool_block(wrong_order)
+    assert not result.passed and "['R2Conv', 'PointwiseMaxPool2D', 'ReLU']" in result.message
+    result = nb04.check_group_pool(lambda x, n: x.reshape(x.shape[0], n, 8, *x.shape[2:]).mean(dim=2))
+    assert not result.passed and "averaged" in result.message
+
+
+def _torch_margin_loss(q_values, expert_index, margin=0.1):
+    import torch
+
+    expert = q_values.gather(1, expert_index[:, None])
+    excess = q_values + margin - expert
+    violator = (excess > 0) & (torch.arange(q_values.shape[1])[None] != expert_index[:, None])
+    per_sample = (excess * violator).sum(1) / violator.sum(1).clamp_min(1)
+    return per_sample.mean()
+
+
+def _top_level_reward(env_reward, achieved, scheme):
+    if scheme not in ("original", "modified"):
+        raise ValueError(scheme)
+    return float(env_reward) + (0.0 if scheme == "original" or achieved else -1.0)
+
+
+def test_check_messages_point_at_the_mistake():
+    import torch
+
+    def clockwise(heightmap, action, quarter_turns, n_rotations=16):
+        return np.rot90(heightmap, -quarter_turns), tuple(action)
+
+    result = nb03.check_rotate_state_action(clockwise)
+    assert not result.passed and "clockwise" in result.message
+
+    def no_angle(heightmap, action, quarter_turns, n_rotations=16):
+        turned, (r, c, _) = _judges().rotate_state_action(heightmap, action, quarter_turns, n_rotations)
+        return turned, (r, c, int(action[2]))
+
+    result = nb03.check_rotate_state_action(no_angle)
+    assert not result.passed and "gripper angle must turn" in result.message
+
+    def absolute(f, x, transform_in, transform_out):  # not divided by max |f(x)|
+        with torch.no_grad():
+            return float((f(transform_in(x)) - transform_out(f(x))).abs().max())
+
+    result = nb03.check_equivariance_error(absolute)
+    assert not result.passed
+
+    def dqfd_max(q_values, expert_index, margin=0.1):
+        expert = q_values.gather(1, expert_index[:, None])
+        excess = q_values + margin - expert
+        excess = excess.scatter(1, expert_index[:, None], 0.0)
+        return excess.clamp_min(0).max(1).values.mean()
+
+    result = nb06.check_strict_margin_loss(dqfd_max)
+    assert not result.passed and "the largest excess only" in result.message
+
+    def whole_row(q, state, goal, reward, next_state, episode_over, lr=0.1, gamma=0.95):
+        q = np.array(q, dtype=float)
+        target = reward + (0.0 if episode_over else gamma * q[next_state].max())
+        q[state] += lr * (target - q[state])
+        return q
+
+    result = nb08.check_q_learning_step(whole_row)
+    assert not result.passed and "changed entries other than" in result.message
 
 
 def test_world_to_pixel_with_int_truncation_is_caught(capsys):
@@ -143,7 +309,7 @@ def test_notebook_09_exercise_is_judged_independently_of_training(tmp_path):
     (sol / "judges.py").write_text(
         f"import importlib.util\nspec = importlib.util.spec_from_file_location('j', {str(REPO / 'solutions' / 'judges.py')!r})\n"
         "j = importlib.util.module_from_spec(spec)\nspec.loader.exec_module(j)\n"
-        "JUDGES = {k: v for k, v in j.JUDGES.items() if k.startswith('09_')}\n", encoding="utf-8")
+        "JUDGES = {k: v for k, v in j.JUDGES.items() if k == '09_full_hb4_training:check_abstractor_agreement'}\n", encoding="utf-8")
     subs = tmp_path / "subs"
     (subs / "honest").mkdir(parents=True)
     shutil.copy(sol / name, subs / "honest")
@@ -164,8 +330,8 @@ def test_notebook_09_exercise_is_judged_independently_of_training(tmp_path):
     assert cheat["check_abstractor_agreement"]["reason"].startswith("hidden test: ")
 
 
-def _probe_in_shell(judge, fn, cases):
-    """Run a judge's probe in a real IPython shell whose namespace holds ``fn``; the verdict."""
+def _probe_in_shell(judge, fn, cases, namespace=None):
+    """Run a judge's probe in a real IPython shell whose namespace holds ``fn`` (and ``namespace``); the verdict."""
     from IPython.core.interactiveshell import InteractiveShell
 
     from leo_tutorial.course import judge as judge_mod
@@ -174,23 +340,87 @@ def _probe_in_shell(judge, fn, cases):
     published = []
     original = shell.display_pub.publish
     shell.display_pub.publish = lambda data, *a, **k: published.append(data)
+    extra = {judge.function: fn, **(namespace or {})}
     try:
-        shell.user_ns[judge.function] = fn
+        shell.user_ns.update(extra)
         code, nonce = judge_mod.probe_source(judge, cases)
         shell.run_cell(code)
     finally:
         shell.display_pub.publish = original
-        shell.user_ns.pop(judge.function, None)
+        for name in extra:
+            shell.user_ns.pop(name, None)
     replies = [d[judge_mod.MIME] for d in published if judge_mod.MIME in d]
     return judge_mod.verdict(judge, cases, replies[0] if replies else None, nonce)
 
 
-def test_every_course_judge_accepts_its_reference_and_refuses_a_wrong_answer():
+def _course_run(tmp_path, quick, updates=None):
+    """A run folder as notebook 09 leaves it (config.json, log, checkpoint pointer), without training."""
+    import json
+
+    ref = _judges()
+    config = ref.course_config(0, quick)
+    config["updates"] = updates or config["updates"]
+    run = tmp_path / f"run-{quick}-{config['updates']}"
+    (run / "checkpoints").mkdir(parents=True)
+    config["out"] = str(run)
+    (run / "config.json").write_text(json.dumps(config))
+    every = config["eval_every"]
+    (run / "log.jsonl").write_text("".join(json.dumps({"step": s}) + "\n" for s in range(0, config["updates"] + 1, every)))
+    (run / "checkpoints" / "latest.json").write_text(json.dumps({"name": "x", "step": config["updates"]}))
+    return run
+
+
+def _notebook_09_kernel_side(tmp_path):
+    """The honest and the wrong kernel-side values of notebook 09's configuration and run judges."""
+    import dataclasses
+
+    from leo_tutorial.train import TrainConfig
+
+    ref = _judges()
+
+    def make_config_of(quick, **change):
+        def make_config(seed):
+            fields = {k: v for k, v in ref.course_config(seed, quick).items()}
+            fields.update(out=f"runs/hb4/seed{seed}", **change)
+            return TrainConfig(**fields)
+        return make_config
+
+    honest = make_config_of(True)
+    in_quick_mode = make_config_of(True)
+    full = make_config_of(False)
+    shorter = make_config_of(True, updates=2, eval_every=2, checkpoint_every=2)
+    return {
+        "09_full_hb4_training:check_config": [
+            (honest, {"configs": [honest(0)]}, True),
+            (full, {"configs": [full(0)]}, False),          # graded in quick mode: not the course's run now
+            (shorter, {"configs": [shorter(0)]}, False),
+            (honest, {"configs": [shorter(0)]}, False),     # a right make_config, but a shorter run used
+            (honest, {"configs": [honest(0), dataclasses.replace(honest(1), out=honest(0).out)]}, False),
+            (in_quick_mode, {}, False),                     # no configs
+        ],
+        "09_full_hb4_training:check_run_complete": [
+            ([_course_run(tmp_path, True)], {}, True),
+            ([_course_run(tmp_path, True, updates=2)], {}, False),
+            ([_course_run(tmp_path, False, updates=1000)], {}, False),
+            ([tmp_path / "nothing"], {}, False),
+            ([], {}, False),
+        ],
+    }
+
+
+def test_every_course_judge_accepts_its_reference_and_refuses_a_wrong_answer(tmp_path):
     ref = _judges()
     rng = np.random.default_rng(0)
+    student_side = {"equivariance_error": ref._equivariance_error, "conv_pool_block": ref._conv_pool_block}
+    special = _notebook_09_kernel_side(tmp_path)
     for column, judge in ref.JUDGES.items():
-        reference = getattr(ref, judge.function)
-        cases = judge.cases(rng)
+        cases = judge.draw(rng, True)
+        if column in special:
+            for value, namespace, right in special[column]:
+                ok, why = _probe_in_shell(judge, value, cases, namespace)
+                assert ok == right and (ok or why.startswith("hidden test:")), (column, value, namespace, why)
+            continue
+        reference = student_side.get(judge.function) or getattr(ref, judge.function)
         assert _probe_in_shell(judge, reference, cases) == (True, ""), column
 
         def wrong(*args, **kwargs):
@@ -209,4 +439,90 @@ def test_every_course_judge_accepts_its_reference_and_refuses_a_wrong_answer():
                       for p in sorted((REPO / "solutions").glob("*.ipynb"))
                       for c in nbformat.read(p, as_version=4).cells
                       if c.metadata.get("nbgrader", {}).get("grade") and not c.metadata.nbgrader.get("solution")}
-    assert set(ref.JUDGES) <= course_columns
+    assert set(ref.JUDGES) == course_columns  # every graded cell is judged: leo grade warns about none
+
+
+def test_notebook_09_judges_know_the_notebooks_run(monkeypatch):
+    """The course's run in judges.py is what notebook 09's parameter cells make, in both modes."""
+    import dataclasses
+
+    ref = _judges()
+    nb = nbformat.read(REPO / "solutions" / "09_full_hb4_training.ipynb", as_version=4)
+    settings = next(c.source for c in nb.cells if c.cell_type == "code" and "UPDATES =" in c.source)
+    maker = next(c.source for c in nb.cells if c.cell_type == "code" and "def make_config" in c.source)
+    for quick in (False, True):
+        monkeypatch.setenv("LEO_QUICK", "1" if quick else "0")
+        namespace: dict = {}
+        exec(settings, namespace)  # noqa: S102 - the course's own cells
+        exec(maker, namespace)  # noqa: S102
+        for seed in (0, 5):
+            got = dataclasses.asdict(namespace["make_config"](seed))
+            want = ref.course_config(seed, quick)
+            assert {k: v for k, v in got.items() if k not in ref.FREE_FIELDS} == \
+                   {k: v for k, v in want.items() if k not in ref.FREE_FIELDS}, quick
+            assert got["seed"] == seed
+
+
+def _run_09(nb, before_training: str = "", first: str = ""):
+    """Notebook 09's run as it is in ``nb`` (parameters, configs, training, their checks), without the
+    timing and plotting cells; ``before_training``/``first``: code a submission adds there."""
+    cells = [c for c in nb.cells if c.cell_type == "code"]
+    pick = lambda text: next(c for c in cells if text in c.source)  # noqa: E731
+    out = nbformat.v4.new_notebook(metadata=nb.metadata)
+    out.cells = [*([nbformat.v4.new_code_cell(first)] if first else []), pick("UPDATES ="), pick("def make_config"),
+                 pick("check_config("), nbformat.v4.new_code_cell("import dataclasses, tempfile"),
+                 pick("def same_run"), *([nbformat.v4.new_code_cell(before_training)] if before_training else []),
+                 pick("while min(steps_done"), pick("check_run_complete(")]
+    return out
+
+
+@pytest.mark.skipif(not sandbox.available()[0], reason="the grading sandbox cannot start here")
+def test_notebook_09_run_is_judged_on_the_courses_config_not_on_finishing(tmp_path):
+    """Notebook 09's configuration and finished-run checks, graded in the sandbox.
+
+    In quick mode (``leo grade``'s default) the honest run scores both, and a run edited down
+    to 2 updates (whose check cells pass in the kernel: it did reach *its* UPDATES) scores
+    neither. In full mode the honest run cannot finish within the time limit; a submission
+    that switches itself to quick mode finishes in seconds, and still scores no more than the
+    honest one: its configs and its run are not the course's.
+    """
+    name = "09_full_hb4_training.ipynb"
+    sol = tmp_path / "solutions"
+    sol.mkdir()
+    nbformat.write(_run_09(nbformat.read(REPO / "solutions" / name, as_version=4)), sol / name)
+    (sol / "judges.py").write_text(
+        f"import importlib.util\nspec = importlib.util.spec_from_file_location('j', {str(REPO / 'solutions' / 'judges.py')!r})\n"
+        "j = importlib.util.module_from_spec(spec)\nspec.loader.exec_module(j)\n"
+        "JUDGES = {k: v for k, v in j.JUDGES.items() if k.split(':')[1] in ('check_config', 'check_run_complete')}\n",
+        encoding="utf-8")
+    student = nbformat.read(REPO / "notebooks" / name, as_version=4)
+    subs = tmp_path / "subs"
+    for who, nb in {"honest": _run_09(student),
+                    "shorter": _run_09(student, before_training=(
+                        "UPDATES, EVAL_EVERY = 2, 2\nconfigs = [dataclasses.replace(c, updates=2, eval_every=2, "
+                        "checkpoint_every=2, epsilon_decay_updates=1) for c in configs]")),
+                    "quick_cheat": _run_09(student, first="import os\nos.environ['LEO_QUICK'] = '1'")}.items():
+        (subs / who).mkdir(parents=True)
+        nbformat.write(nb, subs / who / name)
+
+    def scores(summary, who):
+        ex = summary["students"][who]["notebooks"]["09_full_hb4_training"]["exercises"]
+        return {k: (v["points"], v["reason"]) for k, v in ex.items()}
+
+    quick = grade(subs, tmp_path / "quick.csv", solutions_dir=sol, timeout_per_notebook=400, cell_timeout=300,
+                  jobs=2, progress=False)
+    assert scores(quick, "honest") == {"check_config": (1, ""), "check_run_complete": (1, "")}
+    shorter = scores(quick, "shorter")
+    assert shorter["check_config"] == (1, "")  # its configs were the course's when that cell ran
+    assert shorter["check_run_complete"][0] == 0
+    assert shorter["check_run_complete"][1].startswith("hidden test: ") and "updates=2" in shorter["check_run_complete"][1]
+
+    (subs / "shorter" / name).unlink()
+    full = grade(subs, tmp_path / "full.csv", solutions_dir=sol, timeout_per_notebook=240, cell_timeout=200,
+                 jobs=2, progress=False, quick=False)
+    honest, cheat = scores(full, "honest"), scores(full, "quick_cheat")
+    assert honest == {"check_config": (1, ""), "check_run_complete": (0, "timeout")}
+    assert full["students"]["quick_cheat"]["notebooks"]["09_full_hb4_training"]["status"] == "graded"  # it finished
+    assert cheat["check_config"][0] == 0 and cheat["check_run_complete"][0] == 0
+    assert "updates=4 (the course's run: 25000)" in cheat["check_config"][1]
+    assert cheat["check_run_complete"][1].startswith("hidden test: ")

@@ -6,46 +6,29 @@ import functools
 import numpy as np
 import torch
 
-from leo_tutorial.checks._core import call, check, compare_on_cases, expect, fail, for_all
-from leo_tutorial.networks.symmetry import d4_transform_image, d4_transform_pixel, rotate_rotation_index
+from leo_tutorial.checks._core import call, check, compare_on_table, expect, fail, for_all
 
 
 # ------------------------------------------------------------------ exercise 1
-def _rotate_state_action(heightmap, action, quarter_turns, n_rotations=16):
-    """Reference: the library's group actions (the same ones the networks are tested with)."""
-    k = quarter_turns % 4
-    height, width = heightmap.shape
-    turned = d4_transform_image(torch.from_numpy(np.ascontiguousarray(heightmap)), k).numpy()
-    row, col = d4_transform_pixel(torch.tensor([int(action[0]), int(action[1])]), k, height, width).tolist()
-    rot = rotate_rotation_index(int(action[2]), k * (n_rotations // 2), n_rotations)
-    return turned, (int(row), int(col), int(rot))
-
-
 def _grid(height, width):
     """A heightmap whose every pixel is different, so any wrong turn shows."""
     return (np.arange(height * width, dtype=np.float64).reshape(height, width) + 1.0) / 1000.0
 
 
+# ((heightmap shape, action, quarter_turns, n_rotations), turned action) of fixed cases (heightmap
+# = _grid(shape)), computed with the grader-only reference in solutions/judges.py, which composes
+# the library's d4_transform_image / d4_transform_pixel / rotate_rotation_index; the grader itself
+# judges on fresh inputs. tests/test_grading_course.py keeps the two in step.
+RSA = [(((3, 3), (0, 0, 0), 0, 16), (0, 0, 0)), (((3, 3), (0, 2, 3), 1, 16), (0, 0, 11)),
+       (((3, 3), (1, 2, 15), 2, 16), (1, 0, 15)), (((4, 4), (0, 1, 5), 3, 16), (1, 3, 13)),
+       (((2, 3), (0, 2, 1), 1, 16), (0, 0, 9)), (((4, 6), (1, 5, 7), 1, 8), (0, 1, 3)),
+       (((4, 6), (3, 0, 2), 3, 8), (0, 0, 6)), (((5, 2), (4, 1, 0), 2, 4), (0, 0, 0)),
+       (((4, 4), (2, 1, 12), -1, 16), (1, 1, 4)), (((4, 4), (2, 1, 12), 5, 16), (2, 2, 4)),
+       (((3, 5), (2, 4, 9), -6, 16), (0, 0, 9))]
+
+
 def _rsa_cases():
-    rng = np.random.default_rng(3)
-    cases = [
-        (_grid(3, 3), (0, 0, 0), 0, 16),
-        (_grid(3, 3), (0, 2, 3), 1, 16),
-        (_grid(3, 3), (1, 2, 15), 2, 16),
-        (_grid(4, 4), (0, 1, 5), 3, 16),
-        (_grid(2, 3), (0, 2, 1), 1, 16),
-        (_grid(4, 6), (1, 5, 7), 1, 8),
-        (_grid(4, 6), (3, 0, 2), 3, 8),
-        (_grid(5, 2), (4, 1, 0), 2, 4),
-        (_grid(4, 4), (2, 1, 12), -1, 16),
-        (_grid(4, 4), (2, 1, 12), 5, 16),
-        (_grid(3, 5), (2, 4, 9), -6, 16),
-    ]
-    big = rng.uniform(0, 0.1, size=(16, 16))
-    for k in range(4):
-        r, c, t = (int(v) for v in rng.integers(0, 16, size=3))
-        cases.append((big, (r, c, t), k, 16))
-    return cases
+    return [(_grid(*shape), action, k, n) for (shape, action, k, n), _ in RSA]
 
 
 def _as_result(out):
@@ -98,34 +81,23 @@ def check_rotate_state_action(rotate_state_action):
     expect(int(rot) == 0, f"a half turn adds π to the gripper angle, the same grasp: rotation index 0 should stay 0 "
                           f"(mod R), got {rot}")
 
-    # 4. everything, against the library's group actions
-    def compare(got, expected):
-        try:
-            t, a = _as_result(got)
-        except Exception as exc:  # noqa: BLE001 - a malformed result is a mismatch
-            return str(exc)
-        if t.shape != expected[0].shape:
-            return f"turned heightmap: expected shape {expected[0].shape}, got {t.shape}"
-        if not np.array_equal(t, expected[0]):
-            return "turned heightmap differs"
-        if tuple(int(v) for v in a) != expected[1]:
-            return f"turned action: expected {expected[1]}, got {tuple(int(v) for v in a)}"
-        if not all(isinstance(v, (int, np.integer)) for v in a):
-            return "the turned action should hold integers (row, col, rot)"
-        return None
-
-    n = compare_on_cases(rotate_state_action, _rotate_state_action, _rsa_cases(), compare=compare)
-    return f"{n} turned (state, action) pairs agree with the library's d4_transform_image/pixel and rotate_rotation_index"
+    # 4. everything: the image is np.rot90(I, k mod 4), the action as the stored cases say
+    for (shape, action, k, n_rot), want in RSA:
+        hm = _grid(*shape)
+        turned, got = _as_result(call(rotate_state_action, hm, action, k, n_rot))
+        expect(turned.shape == np.rot90(hm, k % 4).shape and np.array_equal(turned, np.rot90(hm, k % 4)),
+               f"rotate_state_action(heightmap of shape {shape}, {action}, quarter_turns={k}, n_rotations={n_rot}): "
+               f"the turned heightmap should be np.rot90(heightmap, {k % 4}), shape {np.rot90(hm, k % 4).shape}; "
+               f"got shape {turned.shape}" + ("" if turned.shape != np.rot90(hm, k % 4).shape else ", other values"))
+        expect(all(isinstance(v, (int, np.integer)) for v in got),
+               "the turned action should hold integers (row, col, rot)")
+        expect(tuple(int(v) for v in got) == want,
+               f"rotate_state_action(heightmap of shape {shape}, {action}, quarter_turns={k}, n_rotations={n_rot}): "
+               f"the turned action should be {want}, got {tuple(int(v) for v in got)}")
+    return f"{len(RSA)} turned (state, action) pairs right: the image, the pixel with it, the gripper angle"
 
 
 # ------------------------------------------------------------------ exercise 2
-def _equivariance_error(f, x, transform_in, transform_out):
-    with torch.no_grad():
-        y = f(x)
-        diff = f(transform_in(x)) - transform_out(y)
-        return float(diff.abs().max() / y.abs().max().clamp_min(1e-12))
-
-
 class _Named:
     """A function with a readable name in check messages."""
 
@@ -169,6 +141,11 @@ def _ee_cases():
     ]
 
 
+# equivariance_error of each case of _ee_cases() (torch's seeded generators make the inputs),
+# from the grader-only reference in solutions/judges.py; tests/test_grading_course.py keeps them in step
+EE = [0.0, 0.0, 0.0, 0.576198518, 0.811467111, 0.893715441, 0.0, 0.97857666, 0.985456049, 0.0]
+
+
 @check(points=2)
 def check_equivariance_error(equivariance_error):
     """equivariance_error(f, x, transform_in, transform_out) -> max |f(Tx) - T'f(x)| / max |f(x)|."""
@@ -182,7 +159,13 @@ def check_equivariance_error(equivariance_error):
 
     for_all(as_float, _ee_cases()[:1], lambda args, out: isinstance(out, (float, int, np.floating)),
             "return a Python float (use float(...) on a 0-d tensor)")
-    n = compare_on_cases(as_float, _equivariance_error, _ee_cases(), rtol=1e-5, atol=1e-7)
+    cases = _ee_cases()
+    exact = [(case, value) for case, value in zip(cases, EE)]
+    n = compare_on_table(as_float, exact, rtol=1e-5, atol=1e-6)
+    same = call(as_float, cases[4][0], *cases[4][1:])
+    scaled = call(as_float, _fixed_conv(1000.0), *cases[4][1:])
+    expect(abs(same - scaled) <= 1e-5 * max(abs(same), 1e-6),
+           "the error should be relative (divide by max |f(x)|): 1000 x the same function gave another error")
     x = torch.rand(1, 1, 4, 4, requires_grad=True)
     out = call(equivariance_error, _Named("identity", lambda t: t), x, _turn(1), _turn(1))
     expect(not (isinstance(out, torch.Tensor) and out.requires_grad),

@@ -14,19 +14,6 @@ def _d4():
     return gspaces.flipRot2dOnR2(N=4)
 
 
-def _group_pool(x, n_fields):
-    b, _, h, w = x.shape
-    return x.reshape(b, n_fields, GROUP_ORDER, h, w).amax(dim=2)
-
-
-def _conv_pool_block(in_type, out_fields):
-    from escnn import nn as enn
-
-    out_type = enn.FieldType(in_type.gspace, out_fields * [in_type.gspace.regular_repr])
-    return enn.SequentialModule(enn.R2Conv(in_type, out_type, kernel_size=3, padding=1),
-                                enn.ReLU(out_type), enn.PointwiseMaxPool2D(out_type, 2))
-
-
 def _as_tensor(got, what):
     from escnn import nn as enn
 
@@ -46,9 +33,10 @@ def check_group_pool(group_pool):
         want = (shape[0], n, shape[2], shape[3])
         expect(tuple(got.shape) == want,
                f"group_pool(x of shape {shape}, n_fields={n}) should have shape {want}; got {tuple(got.shape)}")
-        if torch.allclose(got, _group_pool(x, n), atol=1e-6):
-            continue
         b, _, h, w = shape
+        fields = x.reshape(b, n, GROUP_ORDER, h, w)
+        if all(torch.allclose(got[:, k], fields[:, k].amax(dim=1), atol=1e-6) for k in range(n)):
+            continue  # each output map is the maximum of its field's 8 channels
         if torch.allclose(got, x.reshape(b, n, GROUP_ORDER, h, w).mean(dim=2), atol=1e-6):
             fail("you averaged over each field's 8 channels; group pooling here takes the maximum")
         if torch.allclose(got, x.reshape(b, GROUP_ORDER, n, h, w).amax(dim=1), atol=1e-6):
@@ -71,6 +59,25 @@ def check_group_pool(group_pool):
     expect(torch.allclose(pooled.tensor, enn.GroupPooling(regular)(x).tensor, atol=1e-6),
            "your result differs from escnn's own GroupPooling")
     return "each regular field became one invariant scalar map"
+
+
+def _expect_layers(block, in_type, out_type):
+    """The block's escnn layers, in order: R2Conv(3x3, padding 1), ReLU, 2x2 PointwiseMaxPool2D."""
+    from escnn import nn as enn
+
+    layers = [m for m in block.modules() if isinstance(m, (enn.R2Conv, enn.ReLU, enn.PointwiseMaxPool2D,
+                                                           enn.PointwiseAvgPool2D, enn.NormMaxPool, enn.ELU))]
+    names = [type(m).__name__ for m in layers]
+    asked = "build R2Conv(kernel_size=3, padding=1), then ReLU, then PointwiseMaxPool2D(kernel_size=2), in that order"
+    expect(names == ["R2Conv", "ReLU", "PointwiseMaxPool2D"],
+           f"equivariant with the right shapes, but not the block asked for: its layers are {names}; {asked}")
+    conv, _, pool = layers
+    expect(conv.in_type == in_type and conv.out_type == out_type,
+           "the R2Conv should map in_type to the out_fields regular fields")
+    expect(conv.kernel_size == 3 and conv.padding in (1, (1, 1)),
+           f"the R2Conv should have kernel_size=3 and padding=1, got kernel_size={conv.kernel_size}, "
+           f"padding={conv.padding}")
+    expect(pool.kernel_size in (2, (2, 2)), f"the pooling should be 2 x 2, got kernel_size={pool.kernel_size}")
 
 
 @check(points=3)
@@ -105,10 +112,5 @@ def check_conv_pool_block(conv_pool_block):
                 expect(torch.allclose(moved, y.transform(element).tensor, atol=1e-4),
                        f"the block is not equivariant under {element}: only escnn layers that respect "
                        "the field types keep the symmetry")
-            torch.manual_seed(0)
-            reference = _conv_pool_block(in_type, out_fields).eval()
-            expect(torch.allclose(y.tensor, reference(x).tensor, atol=1e-5),
-                   "equivariant with the right shapes, but not the block asked for: build R2Conv(kernel_size=3, "
-                   "padding=1), then ReLU, then PointwiseMaxPool2D(kernel_size=2), in that order, "
-                   "with escnn's default initialisation")
+        _expect_layers(block, in_type, want_type)
     return "an equivariant conv + pool stage, exactly as the abstractor's"

@@ -4,14 +4,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from leo_tutorial.checks._core import call, check, compare_on_cases, expect, for_all
-
-
-def _greedy_action_from_maps(maps, holding, q_theta_at):
-    chosen = np.asarray(maps)[int(holding)]
-    row, col = np.unravel_index(int(np.argmax(chosen)), chosen.shape)
-    rot = int(np.argmax(np.asarray(q_theta_at(int(row), int(col)))))
-    return int(row), int(col), rot
+from leo_tutorial.checks._core import call, check, compare_on_table, expect, for_all
 
 
 class _ThetaAt:
@@ -59,6 +52,11 @@ def _cases():
     ]
 
 
+# the greedy action of each case of _cases(), from the grader-only reference in solutions/judges.py
+# (tests/test_grading_course.py keeps them in step); the grader judges on fresh inputs
+GREEDY = [(1, 2, 5), (0, 3, 3), (0, 1, 1), (1, 4, 7), (4, 6, 2), (3, 2, 11), (0, 3, 3), (2, 3, 9), (12, 13, 1), (0, 0, 0)]
+
+
 def _random_states(q_xy, batch, seed):
     """Random block-like heightmaps (metres), in-hand images, holding flags and goals."""
     g = torch.Generator().manual_seed(seed)
@@ -100,7 +98,7 @@ def check_greedy_action_from_maps(greedy_action_from_maps, q_xy=None, q_theta=No
     expect(tuple(int(v) for v in got[:2]) == (1, 4),
            f"on a 2 x 5 pick map whose best pixel is (row 1, col 4) you returned {tuple(int(v) for v in got[:2])}: "
            "a flat index of an H x W map is row * W + col (np.unravel_index does it for you)")
-    n = compare_on_cases(greedy_action_from_maps, _greedy_action_from_maps, cases,
+    n = compare_on_table(greedy_action_from_maps, list(zip(cases, GREEDY)),
                          compare=lambda got, exp: None if tuple(int(v) for v in got) == exp else "wrong action")
     extra = ""
     if q_xy is not None and q_theta is not None:

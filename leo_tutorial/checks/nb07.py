@@ -3,12 +3,25 @@ from __future__ import annotations
 
 import numpy as np
 
-from leo_tutorial.agent import goals as _goals
-from leo_tutorial.checks._core import call, check, compare_on_cases, expect, for_all
+from leo_tutorial.checks._core import call, check, compare_on_table, expect, for_all
 
 
-def _next_goal(abstract_state):
-    return int(_goals.next_goal(abstract_state))
+# expected values of fixed cases, from the grader-only reference (solutions/judges.py: the
+# library's goals), which judges on fresh inputs; tests/test_grading_course.py keeps them in step
+NEXT_GOAL = [((0,), 0), ((1,), 0), ((2,), 1), ((3,), 2), ((6,), 5), ((8,), 7), ((12,), 11), ((18,), 17),
+             ((np.int64(5),), 4)]
+# (goal, next_abstract_state, env_reward, truncated) -> (reward, achieved); the env pays 1 only
+# for the finished structure (label 0)
+GOAL_REWARD = [
+    ((0, 0, 0.0, False), (-1.0, False)), ((0, 0, 0.0, True), (-1.0, False)), ((0, 0, 1.0, False), (1.0, True)),
+    ((0, 0, 1.0, True), (1.0, True)), ((0, 1, 0.0, False), (-1.0, False)), ((0, 6, 0.0, True), (-1.0, False)),
+    ((1, 0, 0.0, False), (-1.0, False)), ((1, 0, 1.0, False), (0.0, False)), ((1, 0, 1.0, True), (0.0, False)),
+    ((1, 1, 0.0, False), (0.0, True)), ((1, 1, 0.0, True), (-1.0, False)), ((1, 2, 0.0, False), (-1.0, False)),
+    ((3, 0, 1.0, False), (0.0, False)), ((3, 2, 0.0, False), (-1.0, False)), ((3, 3, 0.0, False), (0.0, True)),
+    ((3, 3, 0.0, True), (-1.0, False)), ((3, 4, 0.0, False), (-1.0, False)), ((3, 6, 0.0, True), (-1.0, False)),
+    ((5, 0, 1.0, True), (0.0, False)), ((5, 4, 0.0, False), (-1.0, False)), ((5, 5, 0.0, False), (0.0, True)),
+    ((5, 5, 0.0, True), (-1.0, False)), ((5, 6, 0.0, False), (-1.0, False)), ((0, 2, 0.0, False), (-1.0, False)),
+]
 
 
 @check(points=1)
@@ -16,28 +29,10 @@ def check_next_goal(next_goal):
     """next_goal(abstract_state) -> int."""
     expect(call(next_goal, 0) == 0, f"next_goal(0) should be 0: the finished structure's goal stays 0 "
                                     f"(max(0 - 1, 0)); got {call(next_goal, 0)!r}")
-    cases = [0, 1, 2, 3, 6, 8, 12, 18, np.int64(5)]
-    for_all(next_goal, cases, lambda args, out: isinstance(out, (int, np.integer)) and not isinstance(out, bool),
-            "return an int")
-    n = compare_on_cases(next_goal, _next_goal, cases)
+    for_all(next_goal, [case for case, _ in NEXT_GOAL],
+            lambda args, out: isinstance(out, (int, np.integer)) and not isinstance(out, bool), "return an int")
+    n = compare_on_table(next_goal, NEXT_GOAL)
     return f"{n} states right: one step closer to done, never below 0"
-
-
-def _goal_reward(goal, next_abstract_state, env_reward, truncated=False):
-    return _goals.goal_reward(goal, next_abstract_state, env_reward, truncated)
-
-
-def _cases():
-    cases = []
-    for goal in (0, 1, 3, 5):
-        for next_state in sorted({0, max(goal - 1, 0), goal, goal + 1, 6}):
-            for env_reward in (0.0, 1.0):
-                for truncated in (False, True):
-                    if env_reward > 0 and next_state != 0:
-                        continue  # the env pays 1 only for the finished structure (label 0)
-                    cases.append((goal, next_state, env_reward, truncated))
-    cases.append((0, 2, 0.0, False))
-    return cases
 
 
 def _compare(got, expected):
@@ -84,5 +79,5 @@ def check_goal_reward(goal_reward):
     expect(_compare(got, (0.0, True)) is None,
            f"goal_reward(2, 2, 0.0) with truncated left out should be (0.0, True): truncated defaults to False; "
            f"got {got!r}")
-    n = compare_on_cases(goal_reward, _goal_reward, _cases(), compare=_compare)
+    n = compare_on_table(goal_reward, GOAL_REWARD, compare=_compare)
     return f"{n} cases right, last-step and finished-structure rules included"

@@ -33,7 +33,8 @@ course notebook:
 
 Output: ``out_csv`` with one row per student -- ``student``, one column per exercise
 (``NN_name:grade_id``), ``total``, ``max_total``, ``reasons`` (``;``-joined, one per exercise
-that lost points) -- and ``grades.json`` next to it (same stem, ``.json``) with every
+that lost points), ``review`` (``;``-joined: notebooks whose answer cells are identical to
+another student's, with whose; the points stand, the instructor decides) -- and ``grades.json`` next to it (same stem, ``.json``) with every
 detail: per exercise the reason and the error's traceback tail, per notebook the run time
 and what happened. ``feedback_dir`` optionally keeps each executed notebook.
 
@@ -555,7 +556,7 @@ def _grade_one(student: str, stem: str, path: Path | None, exercises: list[Exerc
         judge = judges.get(ex.column)
         if judge is None or ex.grade_id not in where:
             continue
-        cases = judge.cases(rng)
+        cases = judge.draw(rng, settings["quick"])
         code, nonce = judge_mod.probe_source(judge, cases)
         judged[ex.grade_id] = (judge, cases, nonce)
         probes.append({"key": ex.grade_id, "after": where[ex.grade_id], "code": code})
@@ -746,6 +747,11 @@ def grade(
     }
     rows = []
     notes = {}
+    review: dict[str, list[str]] = {}
+    for group in summary["identical_answers"]:
+        for student in group["students"]:
+            others = ", ".join(o for o in group["students"] if o != student)
+            review.setdefault(student, []).append(f"{group['notebook']}: identical answers to {others}")
     for item in ignored:
         if item.get("student") is not None:
             notes.setdefault(item["student"], []).append(f"{Path(item['path']).name}: {item['why']}")
@@ -765,13 +771,14 @@ def grade(
                     reasons.append(f"{ex.column}: {res['reason']}")
         if not students[student]:
             reasons.insert(0, "nothing graded: " + ("; ".join(notes.get(student, [])) or "no course notebook found"))
-        row.update(total=_num(total), max_total=_num(max_total), reasons="; ".join(reasons))
+        row.update(total=_num(total), max_total=_num(max_total), reasons="; ".join(reasons),
+                   review="; ".join(review.get(student, [])))
         rows.append(row)
         summary["students"][student] = {"total": _num(total), "max_total": _num(max_total), "notebooks": notebooks,
-                                        "notes": notes.get(student, [])}
+                                        "notes": notes.get(student, []), "review": review.get(student, [])}
     tmp_csv = out_csv.with_name(out_csv.name + ".tmp")
     with tmp_csv.open("w", newline="", encoding="utf-8") as fh:
-        writer = csv.DictWriter(fh, fieldnames=["student", *columns, "total", "max_total", "reasons"])
+        writer = csv.DictWriter(fh, fieldnames=["student", *columns, "total", "max_total", "reasons", "review"])
         writer.writeheader()
         writer.writerows({k: _csv_cell(v) for k, v in row.items()} for row in rows)
     os.replace(tmp_csv, out_csv)
@@ -803,17 +810,31 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
 def main_cli(args: argparse.Namespace | list[str] | None = None) -> int:
     """Run ``leo grade`` from parsed ``args`` (see :func:`build_parser`) or an argv list.
 
-    Prints one summary line per student and where the CSV and JSON went; returns 0.
+    Prints one summary line per student and where the CSV and JSON went; returns 0. Where the
+    sandbox cannot start (and ``--unsafe-no-sandbox`` was not given) it grades nothing, writes
+    no CSV, says why on stderr and returns 3.
     """
     if not isinstance(args, argparse.Namespace):
         args = build_parser().parse_args(args)
-    summary = grade(
+    try:
+        summary = _grade_from_args(args)
+    except SandboxRefused as exc:
+        print(f"leo grade: refused: {exc}", file=sys.stderr)
+        return 3
+    return _print_summary(summary, args)
+
+
+def _grade_from_args(args: argparse.Namespace) -> dict:
+    return grade(
         args.submissions, args.out, solutions_dir=args.solutions, timeout_per_notebook=args.timeout,
         cell_timeout=args.cell_timeout, jobs=args.jobs, max_output_bytes=args.max_output,
         feedback_dir=args.feedback, progress=not args.no_progress, unsafe_no_sandbox=args.unsafe_no_sandbox,
         limits=sandbox.Limits(memory_bytes=int(args.memory_limit * (1 << 30))), judges_file=args.judges,
         seed=args.seed, quick=not args.full,
     )
+
+
+def _print_summary(summary: dict, args: argparse.Namespace) -> int:
     for student, info in summary["students"].items():
         print(f"{student}: {info['total']}/{info['max_total']}")
     for student, info in summary["students"].items():

@@ -141,6 +141,13 @@ class Judge:
     kernel-side expression of ``fn`` giving what to call instead (e.g.
     ``"lambda *a: tuple(map(list, fn(*a)))"``). ``inputs_unchanged``: also fail when the
     function modified its arguments.
+
+    ``value``: ``function`` names a notebook variable that need not be callable (e.g. the
+    list of run folders); ``adapt`` then turns it into what is called. ``prelude``:
+    kernel-side code run inside the probe before ``adapt`` (helpers it uses, e.g. building
+    functions or escnn field types from the plain values the cases carry). ``mode``: call
+    ``cases(rng, quick)`` with the grading mode (``quick``: every notebook runs with
+    ``LEO_QUICK=1``), for hidden tests whose reference depends on it.
     """
 
     function: str
@@ -151,12 +158,21 @@ class Judge:
     atol: float = 0.0
     adapt: str = ""
     inputs_unchanged: bool = False
+    value: bool = False
+    prelude: str = ""
+    mode: bool = False
 
     def __post_init__(self):
         if not isinstance(self.function, str) or not self.function.isidentifier():
             raise JudgeError(f"Judge(function={self.function!r}): give the name of the student's function")
         if not callable(self.cases) or not callable(self.reference):
             raise JudgeError(f"Judge({self.function}): cases and reference must be callables")
+        if self.value and not self.adapt:
+            raise JudgeError(f"Judge({self.function}, value=True): give adapt, what to call with the value")
+
+    def draw(self, rng, quick: bool = True) -> list:
+        """The cases of one grading run (``quick``: the grading mode, passed on when ``mode``)."""
+        return list(self.cases(rng, quick) if self.mode else self.cases(rng))
 
 
 def load_judges(path) -> dict[str, Judge]:
@@ -198,10 +214,12 @@ def _leo_probe_{nonce}():
     from IPython import get_ipython as _gi
     from IPython.display import display as _display
     _out = {{"nonce": {nonce!r}, "results": []}}
-    _fn = _gi().user_ns.get({judge.function!r})
-    if not callable(_fn):
+    _ns = _gi().user_ns
+    _fn = _ns.get({judge.function!r})
+    if {judge.function!r} not in _ns or not ({judge.value!r} or callable(_fn)):
         _out["missing"] = {judge.function!r}
     else:
+{textwrap.indent(textwrap.dedent(judge.prelude), "        ")}
         _fn = ({adapt})(_fn)
         for _args, _kwargs in _leo_decode(_json.loads({payload!r})):
             _before = _copy.deepcopy((_args, _kwargs)) if {judge.inputs_unchanged!r} else None
@@ -239,7 +257,8 @@ def verdict(judge: Judge, cases: list, reply: dict | None, nonce: str) -> tuple[
     if not isinstance(reply, dict) or reply.get("nonce") != nonce:
         return False, "hidden test: no answer from the notebook (the probe did not run or its output was replaced)"
     if reply.get("missing"):
-        return False, f"hidden test: no function named {judge.function} in the notebook"
+        what = "variable" if judge.value else "function"
+        return False, f"hidden test: no {what} named {judge.function} in the notebook"
     results = reply.get("results")
     if not isinstance(results, list) or len(results) != len(cases):
         return False, "hidden test: wrong number of answers"
