@@ -286,8 +286,8 @@ def test_refuses_without_sandbox(tmp_path, monkeypatch):
     with pytest.raises(grade_mod.SandboxRefused, match="bwrap is not installed.*--unsafe-no-sandbox"):
         grade(tmp_path / "subs", tmp_path / "g.csv", solutions_dir=sol, progress=False)
     summary = grade(tmp_path / "subs", tmp_path / "g.csv", solutions_dir=sol, progress=False, unsafe_no_sandbox=True,
-                    timeout_per_notebook=60)
-    assert summary["students"]["a"]["notebooks"]["02_more"]["exercises"]["check_one"]["points"] == 1
+                    timeout_per_notebook=150)  # a kernel start takes a minute on 2 busy cores
+    assert summary["students"]["a"]["notebooks"]["02_more"]["exercises"]["check_one"]["points"] == 1, summary["students"]["a"]
 
 
 def test_find_submissions_rows_for_everyone(tmp_path):

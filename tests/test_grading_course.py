@@ -442,6 +442,27 @@ def test_every_course_judge_accepts_its_reference_and_refuses_a_wrong_answer(tmp
     assert set(ref.JUDGES) == course_columns  # every graded cell is judged: leo grade warns about none
 
 
+def test_notebook_09_judges_in_full_mode_refuse_a_notebook_that_went_quick(tmp_path):
+    """Graded with ``--full``: the honest configs pass, a notebook that set LEO_QUICK=1 itself does not.
+
+    (The end-to-end version in the sandbox, with real runs, is the slow test below.)
+    """
+    from leo_tutorial.train import TrainConfig
+
+    ref = _judges()
+    config, runs = (ref.JUDGES[f"09_full_hb4_training:{c}"] for c in ("check_config", "check_run_complete"))
+    cases = config.draw(np.random.default_rng(1), False)
+    assert cases[0][1] is False  # the grading mode travels in the case
+    make = {quick: (lambda seed, quick=quick: TrainConfig(**{**ref.course_config(seed, quick), "out": f"o/{seed}"}))
+            for quick in (False, True)}
+    assert _probe_in_shell(config, make[False], cases, {"configs": [make[False](0)]}) == (True, "")
+    ok, why = _probe_in_shell(config, make[True], cases, {"configs": [make[True](0)]})
+    assert not ok and "updates=4 (the course's run: 25000)" in why
+    ok, why = _probe_in_shell(runs, [_course_run(tmp_path, True)], runs.draw(None, False))
+    assert not ok and why.startswith("hidden test: ") and "updates=4" in why
+    assert _probe_in_shell(runs, [_course_run(tmp_path, False)], runs.draw(None, False)) == (True, "")
+
+
 def test_notebook_09_judges_know_the_notebooks_run(monkeypatch):
     """The course's run in judges.py is what notebook 09's parameter cells make, in both modes."""
     import dataclasses
@@ -476,6 +497,7 @@ def _run_09(nb, before_training: str = "", first: str = ""):
     return out
 
 
+@pytest.mark.slow  # four sandboxed notebook-09 runs: 2.5 min for one alone on 2 busy cores, more side by side
 @pytest.mark.skipif(not sandbox.available()[0], reason="the grading sandbox cannot start here")
 def test_notebook_09_run_is_judged_on_the_courses_config_not_on_finishing(tmp_path):
     """Notebook 09's configuration and finished-run checks, graded in the sandbox.
@@ -500,8 +522,7 @@ def test_notebook_09_run_is_judged_on_the_courses_config_not_on_finishing(tmp_pa
     for who, nb in {"honest": _run_09(student),
                     "shorter": _run_09(student, before_training=(
                         "UPDATES, EVAL_EVERY = 2, 2\nconfigs = [dataclasses.replace(c, updates=2, eval_every=2, "
-                        "checkpoint_every=2, epsilon_decay_updates=1) for c in configs]")),
-                    "quick_cheat": _run_09(student, first="import os\nos.environ['LEO_QUICK'] = '1'")}.items():
+                        "checkpoint_every=2, epsilon_decay_updates=1) for c in configs]"))}.items():
         (subs / who).mkdir(parents=True)
         nbformat.write(nb, subs / who / name)
 
@@ -509,7 +530,7 @@ def test_notebook_09_run_is_judged_on_the_courses_config_not_on_finishing(tmp_pa
         ex = summary["students"][who]["notebooks"]["09_full_hb4_training"]["exercises"]
         return {k: (v["points"], v["reason"]) for k, v in ex.items()}
 
-    quick = grade(subs, tmp_path / "quick.csv", solutions_dir=sol, timeout_per_notebook=400, cell_timeout=300,
+    quick = grade(subs, tmp_path / "quick.csv", solutions_dir=sol, timeout_per_notebook=900, cell_timeout=800,
                   jobs=2, progress=False)
     assert scores(quick, "honest") == {"check_config": (1, ""), "check_run_complete": (1, "")}
     shorter = scores(quick, "shorter")
@@ -518,7 +539,9 @@ def test_notebook_09_run_is_judged_on_the_courses_config_not_on_finishing(tmp_pa
     assert shorter["check_run_complete"][1].startswith("hidden test: ") and "updates=2" in shorter["check_run_complete"][1]
 
     (subs / "shorter" / name).unlink()
-    full = grade(subs, tmp_path / "full.csv", solutions_dir=sol, timeout_per_notebook=240, cell_timeout=200,
+    (subs / "quick_cheat").mkdir()
+    nbformat.write(_run_09(student, first="import os\nos.environ['LEO_QUICK'] = '1'"), subs / "quick_cheat" / name)
+    full = grade(subs, tmp_path / "full.csv", solutions_dir=sol, timeout_per_notebook=600, cell_timeout=550,
                  jobs=2, progress=False, quick=False)
     honest, cheat = scores(full, "honest"), scores(full, "quick_cheat")
     assert honest == {"check_config": (1, ""), "check_run_complete": (0, "timeout")}

@@ -215,6 +215,10 @@ def available(timeout: float = 30.0) -> tuple[bool, str]:
         return False, f"bwrap did not run: {exc}"
     if done.returncode != 0:
         tail = (done.stderr or done.stdout).strip()[-300:]
+        if "execvp" in tail:  # the namespaces were made; the interpreter is not in them
+            return False, (f"bwrap started but cannot run this Python inside the sandbox ({tail}): its "
+                           f"installation ({os.path.realpath(sys.executable)}) must be readable by the user "
+                           "who grades (a venv whose Python lives in another user's home is not)")
         return False, (f"bwrap failed (exit {done.returncode}: {tail}); it needs user namespaces "
                        "(sysctl kernel.unprivileged_userns_clone=1 / user.max_user_namespaces > 0) or root")
     return True, ""
