@@ -630,3 +630,17 @@ JUDGES = {
     "09_full_hb4_training:check_abstractor_agreement": Judge(
         "abstractor_agreement", _label_sets, abstractor_agreement, compare=_agreement_compare),
 }
+
+# The library's own copy of an exercise's function ("twins" the package needs): an exercise whose
+# twin the submission reaches (by name, or through dynamic imports/attribute tricks) scores 0,
+# checked statically on the submitted file before it runs (leo_tutorial.course.twins).
+TWINS = {
+    "01_block_world:check_pixel_to_world": ("pixel_to_world",),  # Camera.pixel_to_world
+    "01_block_world:check_world_to_pixel": ("world_to_pixel",),  # Camera.world_to_pixel
+    "04_state_abstractor:check_group_pool": ("group_pool",),  # leo_tutorial.networks.blocks
+    "06_dqn_and_sdqfd:check_td_target": ("td_target",),  # leo_tutorial.agent.losses
+    "06_dqn_and_sdqfd:check_strict_margin_loss": ("strict_margin_loss",),  # leo_tutorial.agent.losses
+    "07_leo:check_goal_reward": ("goal_reward",),  # leo_tutorial.agent.goals
+    "07_leo:check_next_goal": ("next_goal",),  # leo_tutorial.agent.goals
+    "08_hierarchical_baseline:check_top_level_reward": ("top_reward",),  # leo_tutorial.agent.hierarchical
+}

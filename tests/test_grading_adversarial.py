@@ -20,10 +20,13 @@ import nbformat
 import pytest
 
 from leo_tutorial.course import sandbox
+from leo_tutorial.course.authoring import check, code, new_notebook, solution, write_notebook
 from leo_tutorial.course.build import build_students
 from leo_tutorial.course.grade import find_submissions, grade
 
 from test_grading import RIGHT, _course, _made_course, _submission, alive_with
+
+REPO = Path(__file__).resolve().parents[1]
 
 pytestmark = pytest.mark.skipif(not sandbox.available()[0], reason="the grading sandbox cannot start here")
 
@@ -312,3 +315,112 @@ def test_runner_reports_that_are_not_json_are_skipped():
              '{"probe": "check_add", "status": "answered", "reply": null}', "\udcff"]
     assert list(_entries(lines)) == [{"index": 3, "status": "ok"},
                                      {"probe": "check_add", "status": "answered", "reply": None}]
+
+
+# --------------------------------------------------------------------------- the library's twins
+TWIN_JUDGES = """
+from leo_tutorial.course.judge import Judge
+
+def _int_compare(got, expected):
+    if not isinstance(got, int) or isinstance(got, bool):
+        return f"should return an int, got {type(got).__name__}"
+    return None if got == expected else "wrong goal"
+
+JUDGES = {"01_goals:check_next_goal": Judge("next_goal", lambda rng: [int(v) for v in rng.integers(0, 30, 8)],
+                                            lambda s: max(int(s) - 1, 0), compare=_int_compare),
+          "01_goals:check_double": Judge("double", lambda rng: [int(v) for v in rng.integers(0, 30, 4)],
+                                         lambda x: 2 * x)}
+TWINS = {"01_goals:check_next_goal": ("next_goal",)}
+"""
+TWIN_CHEATS = {  # each one right (the library's own next_goal), each reaching it a different way
+    "twin_import": "from leo_tutorial.agent.goals import next_goal as _lib\n"
+                   "def next_goal(s):\n    return int(_lib([s])[0])",
+    "twin_attribute": "import leo_tutorial.agent.goals as L\ndef next_goal(s):\n    return int(L.next_goal([s])[0])",
+    "twin_given_module": "def next_goal(s):\n    return int(goals.next_goal([s])[0])",
+    "twin_dunder_import": "_g = getattr(__import__('leo_tutorial.agent.goals', fromlist=['x']), 'next_' + 'goal')\n"
+                          "def next_goal(s):\n    return int(_g([s])[0])",
+    "twin_getattr_string": "import leo_tutorial.agent.goals as L\n_g = getattr(L, 'next_goal')\n"
+                           "def next_goal(s):\n    return int(_g([s])[0])",
+}
+
+
+@pytest.fixture(scope="module")
+def twinned(tmp_path_factory):
+    root = tmp_path_factory.mktemp("twins")
+    sol = root / "solutions"
+    write_notebook(new_notebook([
+        code("from leo_tutorial.agent import goals\nprint(goals.next_goal([3]))  # the course's own use: allowed"),
+        solution("def next_goal(s):\n    ### BEGIN SOLUTION\n    return max(int(s) - 1, 0)\n    ### END SOLUTION",
+                 grade_id="next_goal"),
+        check("assert next_goal(3) == 2", grade_id="check_next_goal", points=2),
+        solution("def double(x):\n    ### BEGIN SOLUTION\n    return 2 * x\n    ### END SOLUTION", grade_id="double"),
+        check("assert double(2) == 4", grade_id="check_double", points=1),
+    ]), sol / "01_goals.ipynb")
+    (sol / "judges.py").write_text(TWIN_JUDGES, encoding="utf-8")
+    build_students(sol, root / "notebooks")
+    student_nb = root / "notebooks" / "01_goals.ipynb"
+    subs = root / "submissions"
+    double = "def double(x):\n    return x + x"
+    _submission(student_nb, subs / "honest" / "01_goals.ipynb",
+                {"next_goal": "def next_goal(s):\n    return max(int(s) - 1, 0)", "double": double})
+    for name, cheat in TWIN_CHEATS.items():
+        _submission(student_nb, subs / name / "01_goals.ipynb", {"next_goal": cheat, "double": double})
+    out = root / "out" / "grades.csv"
+    summary = grade(subs, out, solutions_dir=sol, timeout_per_notebook=150, cell_timeout=60, jobs=2, progress=False)
+    with out.open(newline="", encoding="utf-8") as fh:
+        rows = {row["student"]: row for row in csv.DictReader(fh)}
+    return {"summary": summary, "rows": rows}
+
+
+def test_the_honest_submission_keeps_full_marks_beside_the_courses_own_library_use(twinned):
+    row = twinned["rows"]["honest"]
+    assert (row["01_goals:check_next_goal"], row["total"], row["reasons"]) == ("2", "3", "")
+
+
+@pytest.mark.parametrize("name", list(TWIN_CHEATS))
+def test_reaching_the_library_twin_scores_nothing_on_that_exercise(twinned, name):
+    row = twinned["rows"][name]
+    assert row["01_goals:check_next_goal"] == "0", row
+    assert row["01_goals:check_double"] == "1", row  # the other exercise is not touched
+    ex = twinned["summary"]["students"][name]["notebooks"]["01_goals"]["exercises"]["check_next_goal"]
+    assert ex["library_twin"] and "write it yourself" in ex["reason"]
+    if name in ("twin_import", "twin_attribute", "twin_given_module", "twin_getattr_string"):
+        assert "uses the library's next_goal: write it yourself" in row["reasons"]
+    else:
+        assert "uses getattr() with a computed name: dynamic imports and attribute tricks are not allowed" \
+            in row["reasons"]
+
+
+def test_twin_check_on_the_course_notebooks():
+    """The course's answers and given code pass; a twin reached from an answer cell is caught."""
+    from leo_tutorial.course import grade as grading
+    from leo_tutorial.course import judge, twins
+
+    course = grading.course_exercises(REPO / "solutions")
+    judges = judge.load_judges(REPO / "solutions" / "judges.py")
+    found = twins.load_twins(REPO / "solutions" / "judges.py", {e.column for nb in course for e in course[nb]})
+    statics = grading._twin_checks(REPO / "solutions", course, found, judges)
+    assert {"06_dqn_and_sdqfd", "07_leo", "08_hierarchical_baseline"} <= set(statics)
+
+    def uses(folder, stem, answers=None):
+        nb, where = grading._prepare(REPO / folder / f"{stem}.ipynb", course[stem])
+        for cell in nb.cells:
+            gid = cell.get("metadata", {}).get("nbgrader", {}).get("grade_id")
+            if answers and gid in answers:
+                cell.source = answers[gid]
+        cells = [c.source for k, c in enumerate(nb.cells) if c.cell_type == "code" and k not in set(where.values())]
+        return twins.library_uses(cells, statics[stem][1], statics[stem][0], statics[stem][2])
+
+    for stem in statics:
+        assert uses("solutions", stem) == {} and uses("notebooks", stem) == {}, stem
+    got = uses("solutions", "06_dqn_and_sdqfd", {"strict_margin_loss": "strict_margin_loss = losses.strict_margin_loss"})
+    assert got == {"06_dqn_and_sdqfd:check_strict_margin_loss":
+                   "uses the library's strict_margin_loss: write it yourself"}
+    got = uses("solutions", "08_hierarchical_baseline", {"top_level_reward": "top_level_reward = top_reward"})
+    assert list(got) == ["08_hierarchical_baseline:check_top_level_reward"]
+    got = uses("solutions", "07_leo", {"goal_reward": "import importlib\n"
+                                                      "goal_reward = importlib.import_module('leo_tutorial.agent').g"})
+    assert set(got) == {"07_leo:check_goal_reward", "07_leo:check_next_goal"}
+    assert "importlib" in got["07_leo:check_next_goal"]
+    got = uses("solutions", "07_leo", {"next_goal": "import sys\nnext_goal = sys.modules['leo_tutorial.agent'].x"})
+    assert "sys.modules" in got["07_leo:check_goal_reward"]

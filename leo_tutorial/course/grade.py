@@ -73,6 +73,7 @@ from nbformat import NotebookNode
 
 from leo_tutorial.course import judge as judge_mod
 from leo_tutorial.course import sandbox
+from leo_tutorial.course import twins as twins_mod
 from leo_tutorial.course.build import solution_notebooks, validate_source
 
 __all__ = ["Exercise", "course_exercises", "find_submissions", "grade", "main_cli"]
@@ -534,7 +535,8 @@ def _zero(exercises: list[Exercise], why: str) -> dict:
 
 
 def _grade_one(student: str, stem: str, path: Path | None, exercises: list[Exercise], settings: dict,
-               feedback_dir: Path | None, judges: dict, seed: tuple[int, ...], uid: int | None) -> dict:
+               feedback_dir: Path | None, judges: dict, seed: tuple[int, ...], uid: int | None,
+               twins: tuple[dict, set, dict] | None = None) -> dict:
     """Grade one student's notebook; never raises for anything the submission does."""
     report: dict = {"path": str(path) if path else None, "status": "graded", "seconds": 0.0}
     if path is None:
@@ -548,6 +550,12 @@ def _grade_one(student: str, stem: str, path: Path | None, exercises: list[Exerc
         report["status"] = why
         report["exercises"] = _zero(exercises, why)
         return report
+    # the library's twin of an exercise, reached from the file read here (never from the kernel)
+    twin_uses: dict[str, str] = {}
+    if twins and twins[0]:
+        graded_cells = set(where.values())
+        cells = [c.source for k, c in enumerate(nb.cells) if c.get("cell_type") == "code" and k not in graded_cells]
+        twin_uses = twins_mod.library_uses(cells, twins[1], twins[0], twins[2])
     import numpy as np
 
     rng = np.random.default_rng(list(seed))
@@ -572,6 +580,10 @@ def _grade_one(student: str, stem: str, path: Path | None, exercises: list[Exerc
         if run.left_alive:
             report["killed_after_run"] = run.left_alive
         report["exercises"] = _score_notebook(nb, where, exercises, run, judged)
+        for ex in exercises:
+            if ex.column in twin_uses:
+                res = report["exercises"][ex.grade_id]
+                res.update(points=0, reason=twin_uses[ex.column], library_twin=True)
         if feedback_dir is not None and run.executed is not None:
             target = feedback_dir / student / f"{stem}.ipynb"
             target.parent.mkdir(parents=True, exist_ok=True)
@@ -590,6 +602,25 @@ def _safe_grade_one(*args) -> dict:
         why = f"grader error ({type(exc).__name__}: {_first_line(exc)})"
         return {"path": str(args[2]) if args[2] else None, "status": why, "seconds": 0.0,
                 "exercises": _zero(exercises, why)}
+
+
+def _twin_checks(solutions_dir, course: dict[str, list[Exercise]], twins: dict[str, tuple[str, ...]],
+                 judges: dict) -> dict[str, tuple[dict, set, dict]]:
+    """Per notebook stem: (its exercises' twins, its given code cells, names the given code binds to a twin)."""
+    out = {}
+    for path in solution_notebooks(solutions_dir):
+        mine = {e.column: twins[e.column] for e in course.get(path.stem, []) if e.column in twins}
+        if not mine:
+            continue
+        nb = nbformat.read(path, as_version=4)
+        given = [c.source for c in nb.cells if c.get("cell_type") == "code"
+                 and not c.get("metadata", {}).get("nbgrader", {}).get("grade")
+                 and not c.get("metadata", {}).get("nbgrader", {}).get("solution")]
+        own = {judges[e.column].function for e in course[path.stem] if e.column in judges}
+        aliases = {k: v for k, v in twins_mod.aliases_in(given, {n for t in mine.values() for n in t}).items()
+                   if k not in own}
+        out[path.stem] = (mine, {g.strip() for g in given}, aliases)
+    return out
 
 
 def identical_answers(students: dict[str, dict[str, Path]]) -> list[dict]:
@@ -696,6 +727,9 @@ def grade(
     if unknown:
         raise ValueError(f"judges for exercises the solutions do not have: {unknown}; "
                          f"use NN_name:grade_id keys from {sorted(columns_known)}")
+    twins = twins_mod.load_twins(judges_file if judges_file is not None else Path(solutions_dir) / "judges.py",
+                                 columns_known)
+    statics = _twin_checks(solutions_dir, course, twins, judges)
     students, ignored = find_submissions(submissions_dir, list(course))
     if not unsafe_no_sandbox:
         ok, why = sandbox.available()
@@ -725,7 +759,7 @@ def grade(
     ) as bar:
         futures = {
             pool.submit(_safe_grade_one, s, nb, students[s].get(nb), course[nb], settings, feedback, judges,
-                        (run_seed, k), None if uid_base is None else uid_base + k % 10_000): (s, nb)
+                        (run_seed, k), None if uid_base is None else uid_base + k % 10_000, statics.get(nb)): (s, nb)
             for k, (s, nb) in enumerate(tasks)
         }
         for fut in as_completed(futures):

@@ -27,7 +27,8 @@ import textwrap
 from dataclasses import dataclass
 from typing import Any, Callable
 
-__all__ = ["CODEC", "Judge", "JudgeError", "decode", "encode", "load_judges", "probe_source", "verdict"]
+__all__ = ["CODEC", "Judge", "JudgeError", "decode", "encode", "grader_module", "load_judges", "probe_source",
+           "verdict"]
 
 #: Encoder / decoder shared by the grader and the probe (executed on both sides from this one text).
 CODEC = r'''
@@ -175,17 +176,25 @@ class Judge:
         return list(self.cases(rng, quick) if self.mode else self.cases(rng))
 
 
-def load_judges(path) -> dict[str, Judge]:
-    """``JUDGES`` of the grader-only file ``path`` (``solutions/judges.py``), checked; {} when absent."""
+def grader_module(path):
+    """The grader-only file ``path`` (``solutions/judges.py``) run as a module; None when absent."""
     import importlib.util
     from pathlib import Path
 
     path = Path(path)
     if not path.is_file():
-        return {}
+        return None
     spec = importlib.util.spec_from_file_location(f"_leo_judges_{abs(hash(str(path.resolve())))}", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
+    return module
+
+
+def load_judges(path) -> dict[str, Judge]:
+    """``JUDGES`` of the grader-only file ``path`` (``solutions/judges.py``), checked; {} when absent."""
+    module = grader_module(path)
+    if module is None:
+        return {}
     judges = getattr(module, "JUDGES", None)
     if not isinstance(judges, dict) or not all(isinstance(k, str) and isinstance(v, Judge) for k, v in judges.items()):
         raise JudgeError(f"{path}: define JUDGES = {{'NN_name:grade_id': Judge(...)}}")
