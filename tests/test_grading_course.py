@@ -544,7 +544,11 @@ def test_notebook_09_run_is_judged_on_the_courses_config_not_on_finishing(tmp_pa
     full = grade(subs, tmp_path / "full.csv", solutions_dir=sol, timeout_per_notebook=600, cell_timeout=550,
                  jobs=2, progress=False, quick=False)
     honest, cheat = scores(full, "honest"), scores(full, "quick_cheat")
-    assert honest == {"check_config": (1, ""), "check_run_complete": (0, "timeout")}
+    # the honest run cannot finish: killed at the limit, or (the notebook trains in chunks) its
+    # last chunk ended and the in-kernel check says how far it got; 0 points either way
+    assert honest["check_config"] == (1, "") and honest["check_run_complete"][0] == 0
+    reason = honest["check_run_complete"][1]
+    assert reason == "timeout" or ("not right yet" in reason and "of 25000" in reason), reason
     assert full["students"]["quick_cheat"]["notebooks"]["09_full_hb4_training"]["status"] == "graded"  # it finished
     assert cheat["check_config"][0] == 0 and cheat["check_run_complete"][0] == 0
     assert "updates=4 (the course's run: 25000)" in cheat["check_config"][1]
