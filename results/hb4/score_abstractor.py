@@ -19,7 +19,7 @@ def main() -> None:
     p.add_argument("--out", default=None)
     args = p.parse_args()
     torch.set_num_threads(1)
-    from leo_tutorial.abstractor import load_abstractor
+    from leo_tutorial.abstractor import confusion_matrix, load_abstractor
     from leo_tutorial.outliers import load_detector, predict_with_detector
 
     results = []
@@ -29,8 +29,7 @@ def main() -> None:
         for i, apath in enumerate(args.abstractor):
             model = load_abstractor(apath)
             pred = model.predict(data["heightmaps"], data["in_hands"], outlier_threshold=None)
-            conf = np.zeros((model.n_classes, model.n_classes), int)
-            np.add.at(conf, (data["true_states"], pred), 1)
+            conf = confusion_matrix(data["true_states"], pred, model.n_classes)
             row = {"visited": path, "abstractor": apath, "states": int(len(pred)),
                    "agreement_argmax": round(float((pred == data["true_states"]).mean()), 4),
                    "confusion_true_rows": conf.tolist()}

@@ -25,6 +25,7 @@ def main() -> None:
     p.add_argument("--out", required=True)
     args = p.parse_args()
     torch.set_num_threads(1)
+    from leo_tutorial.abstractor import confusion_matrix
     from leo_tutorial.evaluate import make_envs
     from leo_tutorial.train import load_agent
 
@@ -72,8 +73,7 @@ def main() -> None:
         raw = model.predict(data["heightmaps"], data["in_hands"], outlier_threshold=None)
         report["agreement_argmax"] = float((raw == data["true_states"]).mean())
         n = model.n_classes
-        conf = np.zeros((n, n), int)
-        np.add.at(conf, (data["true_states"], raw), 1)
+        conf = confusion_matrix(data["true_states"], raw, n)
         report["confusion_argmax_true_rows"] = conf.tolist()
         flagged = data["agent_states"] == model.outlier_class
         report["flagged"] = float(flagged.mean())
