@@ -85,8 +85,14 @@ class TrainConfig:
     epsilon_start: float = 0.5  # exploration: linear from start to end ...
     epsilon_end: float = 0.0
     epsilon_decay_updates: int | None = None  # ... over this many updates (None: half the run)
+    lr_end: float | None = None  # Adam's lr falls linearly from the preset's lr to this ...
+    lr_decay_start: int | None = None  # ... from this update to the last one (None: half the run).
+    #                                    None = constant lr, the paper's and the authors' (1e-4 there)
     buffer_size: int = 100_000
     checkpoint_every: int = 500
+    snapshot_every: int | None = None  # also keep the agent's weights (no replay, no optimiser; about
+    #                                    a quarter of state.pt) every N updates in snapshots/step_<N>.pt,
+    #                                    never deleted: for evaluating several points of a run later
     async_envs: bool = False  # step the envs in a worker process while the update runs (envpool.py);
     #                           the update then learns from transitions up to the previous step
     out: str = "runs/run"
@@ -110,6 +116,18 @@ class TrainConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name}={value!r} must be a positive int")
+        if self.lr_end is not None and (isinstance(self.lr_end, bool) or not isinstance(self.lr_end, (int, float))
+                                        or not self.lr_end > 0):
+            raise ValueError(f"lr_end={self.lr_end!r} must be a positive float (Adam's final learning rate), "
+                             "or None for a constant one")
+        if self.lr_decay_start is not None and (isinstance(self.lr_decay_start, bool)
+                                                or not isinstance(self.lr_decay_start, int)
+                                                or not 0 <= self.lr_decay_start < self.updates):
+            raise ValueError(f"lr_decay_start={self.lr_decay_start!r} must be an int in [0, updates={self.updates})"
+                             " (the update where the lr starts to fall), or None for half the run")
+        if self.snapshot_every is not None and (isinstance(self.snapshot_every, bool)
+                                                or not isinstance(self.snapshot_every, int) or self.snapshot_every < 1):
+            raise ValueError(f"snapshot_every={self.snapshot_every!r} must be a positive int (updates), or None")
         if not 0.0 <= self.epsilon_end <= self.epsilon_start <= 1.0:
             raise ValueError(f"need 0 <= epsilon_end ({self.epsilon_end}) <= epsilon_start "
                              f"({self.epsilon_start}) <= 1")
@@ -129,6 +147,18 @@ class TrainConfig:
                                  "autocast), or leave it None for the preset's")
             overrides["autocast_dtype"] = None if self.autocast in FP32_WORDS else self.autocast
         return dataclasses.replace(preset, **overrides) if overrides else preset
+
+    def learning_rate(self, step: int) -> float:
+        """Adam's lr for update ``step``: the preset's lr, constant without ``lr_end``; with it,
+        constant until ``lr_decay_start`` (default: half the run), then linear to ``lr_end`` at
+        the last update. A course choice against the late wobble of HB4's success with our
+        lr 1e-3 (the authors keep 1e-4 constant, for networks ~250x larger)."""
+        lr = self.network_preset().lr
+        if self.lr_end is None:
+            return lr
+        start = self.updates // 2 if self.lr_decay_start is None else self.lr_decay_start
+        fraction = min(max(step - start, 0) / max(self.updates - start, 1), 1.0)
+        return lr + fraction * (self.lr_end - lr)
 
     def epsilon(self, step: int, start_at: int = 0) -> float:
         """Exploration rate at update ``step``: linear decay beginning at ``start_at``."""
@@ -283,6 +313,15 @@ def save_checkpoint(run_dir: Path, step: int, state: dict, buffer) -> Path:
     return final
 
 
+def save_snapshot(run_dir: Path, step: int, agent) -> Path:
+    """Write the agent's weights (``Agent.weights``) to ``snapshots/step_<step>.pt`` atomically;
+    ``leo eval`` and :func:`load_agent` read it like a checkpoint folder."""
+    from leo_tutorial.atomic import atomic_write
+
+    path = Path(run_dir) / "snapshots" / f"step_{step:08d}.pt"
+    return atomic_write(path, lambda tmp: torch.save({"agent": agent.weights(), "step": step}, tmp))
+
+
 def load_checkpoint(run_dir) -> tuple[Path, dict, "object"] | None:
     """``(folder, state, replay buffer)`` of the newest readable checkpoint of ``run_dir``, or
     None when it has none. An unreadable one is reported in one line on stderr and the one before
@@ -411,6 +450,8 @@ def extend(run_dir, updates: int) -> TrainConfig:
         return config
     decay = config.epsilon_decay_updates or max(config.updates // 2, 1)
     config = dataclasses.replace(config, updates=updates, epsilon_decay_updates=decay)
+    if config.lr_end is not None and config.lr_decay_start is None:  # the lr falls from where it did
+        config = dataclasses.replace(config, lr_decay_start=load_config(run_dir).updates // 2)
     atomic_write_text(run_dir / "config.json", json.dumps(dataclasses.asdict(config), indent=2))
     return config
 
@@ -516,6 +557,7 @@ def _run(config: TrainConfig, run_dir: Path, loaded, report=None) -> Path:
         epsilon = config.epsilon(step)
         top_epsilon = config.epsilon(step, start_at=config.pretrain_updates)
         # 1. goals and epsilon-greedy actions for all envs at once
+        agent.learner.set_learning_rate(config.learning_rate(step))
         goals = agent.choose_goals(abstract, top_epsilon, rng, random_goals=pretraining)
         actions = agent.act(stack("heightmap"), stack("in_hand"), stack("holding"), abstract, goals, epsilon, rng)
         # 2. step every env (in the worker process with async_envs, while 3. runs here); learning
@@ -569,6 +611,8 @@ def _run(config: TrainConfig, run_dir: Path, loaded, report=None) -> Path:
             agent.sync_target()
         if step % config.eval_every == 0 or step == config.updates:
             evaluate_and_log()
+        if config.snapshot_every and (step % config.snapshot_every == 0 or step == config.updates):
+            save_snapshot(run_dir, step, agent)
         if step % config.checkpoint_every == 0 or step == config.updates:
             save_checkpoint(run_dir, step, {
                 "agent": agent.state_dict(), "step": step, "env_steps": env_steps,
@@ -655,13 +699,17 @@ def load_agent(checkpoint):
             raise FileNotFoundError(f"{path} has no checkpoint yet")
     elif (path / "state.pt").exists():
         folder, run_dir = path, path.parent.parent
+    elif path.is_file() and path.parent.name == "snapshots":
+        folder, run_dir = path, path.parent.parent
     else:
-        raise FileNotFoundError(f"{path} is neither a run directory nor a checkpoints/step_N folder")
+        raise FileNotFoundError(f"{path} is neither a run directory, a checkpoints/step_N folder nor a "
+                                "snapshots/step_N.pt file")
     config = load_config(run_dir)
     agent = make_agent(config.agent, config.task, config.network_preset(), config.demos, config.abstractor,
                        config.abstractor_path, config.hdqn_reward, config.equivariant,
                        outlier_detector=config.outlier_detector)
-    agent.load_state_dict(torch.load(folder / "state.pt", weights_only=False)["agent"])
+    state_file = folder if folder.is_file() else folder / "state.pt"
+    agent.load_state_dict(torch.load(state_file, weights_only=False)["agent"])
     return agent, config
 
 
@@ -695,6 +743,7 @@ def run_label(config: TrainConfig) -> str:
     changes += ["fp32"] if config.autocast in FP32_WORDS else []
     changes += ["outlier detector"] if config.outlier_detector else []
     changes += [kind for kind in [_off_path_kind(config.abstractor_path)] if kind]
+    changes += [f"lr {config.network_preset().lr:g} to {config.lr_end:g}"] if config.lr_end is not None else []
     if config.preset != TrainConfig.preset or changes:
         label += " {" + ", ".join([config.preset, *changes]) + "}"
     return label
@@ -703,8 +752,13 @@ def run_label(config: TrainConfig) -> str:
 def _off_path_kind(abstractor_path) -> str | None:
     """"near-miss abstractor" / "off-path abstractor" when the abstractor at ``abstractor_path``
     was trained on near-miss scenes only / also on perturbed ones (its checkpoint's meta,
-    ``leo abstractor train --near-miss/--perturbed``); None for the paper's expert-states-only
-    abstractor or when there is no readable checkpoint."""
+    ``leo abstractor train --near-miss/--perturbed``); "committee of N abstractors" for several
+    paths; None for the paper's expert-states-only abstractor or when there is no readable
+    checkpoint."""
+    from leo_tutorial.agent.goals import abstractor_paths
+
+    if abstractor_path and len(abstractor_paths(abstractor_path)) > 1:
+        return f"committee of {len(abstractor_paths(abstractor_path))} abstractors"
     if not abstractor_path or not Path(abstractor_path).exists():
         return None
     try:

@@ -251,3 +251,39 @@ def test_learned_abstractor_source(monkeypatch):
     assert seen == {"path": "c.pt", "task": "HB1", "preset": "tiny"}
     with pytest.raises(ValueError, match="cnn"):
         make_abstract_state_source("cnn", "c.pt", "HB1", TINY)
+
+
+def test_committee_abstractor_answers_only_where_all_agree(monkeypatch):
+    """Several abstractors (a list or "a.pt,b.pt"): their common label, else "nothing built"."""
+    from leo_tutorial.agent import make_abstract_state_source
+    from leo_tutorial.agent.goals import CommitteeAbstractState, abstractor_paths
+
+    answers = {"a.pt": [3, 4, 5, 6], "b.pt": [3, 4, 2, 6], "c.pt": [3, 1, 5, 6]}
+
+    class FakeAbstractor:
+        meta = {"invariant": True}
+        n_classes, outlier_class = 7, 6
+
+        def __init__(self, path):
+            self.path = path
+
+        def predict(self, heightmaps, in_hands):
+            return np.array(answers[self.path][:len(heightmaps)])
+
+    monkeypatch.setattr("leo_tutorial.abstractor.load_abstractor",
+                        lambda path, task=None, preset=None: FakeAbstractor(path))
+    scenes = (np.zeros((4, 1, 32, 32)), np.zeros((4, 1, 8, 8)), None)
+    source = make_abstract_state_source("invariant", "a.pt,b.pt,c.pt", "HB1", TINY)
+    assert isinstance(source, CommitteeAbstractState) and source.path == "a.pt,b.pt,c.pt"
+    assert source(*scenes).tolist() == [3, 6, 6, 6]  # 6: the outlier class, so LEO resets there
+    pair = make_abstract_state_source("invariant", ["a.pt", "b.pt"], "HB1", TINY)
+    assert pair(*scenes).tolist() == [3, 4, 6, 6]
+    single = make_abstract_state_source("invariant", "a.pt", "HB1", TINY)
+    assert not isinstance(single, CommitteeAbstractState) and single(*scenes).tolist() == [3, 4, 5, 6]
+    assert abstractor_paths(" a.pt , b.pt") == ["a.pt", "b.pt"] and abstractor_paths(None) == []
+    with pytest.raises(ValueError, match="empty entry"):
+        abstractor_paths("a.pt,,b.pt")
+    with pytest.raises(ValueError, match="committee"):
+        make_abstract_state_source("invariant", "a.pt,b.pt", "HB1", TINY, detector_path="d.npz")
+    with pytest.raises(ValueError, match="at least 2"):
+        CommitteeAbstractState([single])

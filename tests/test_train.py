@@ -153,3 +153,56 @@ def test_run_label_names_a_near_miss_abstractor(tmp_path):
     both = save_abstractor(model, tmp_path / "both.pt", task="HB1", preset="cpu", near_miss_episodes=5,
                            perturbed_episodes=5)
     assert run_label(TrainConfig(**base, abstractor_path=str(both))) == "LEO-SDQfD-5 {cpu-film, off-path abstractor}"
+
+
+def test_learning_rate_schedule_and_its_checks(tmp_path):
+    import dataclasses
+
+    from leo_tutorial.train import extend, run_label
+
+    constant = TrainConfig(updates=100)
+    lr = constant.network_preset().lr
+    assert constant.learning_rate(0) == constant.learning_rate(99) == lr
+    config = TrainConfig(updates=100, lr_end=lr / 10)
+    assert config.learning_rate(50) == lr and config.learning_rate(100) == pytest.approx(lr / 10)
+    assert config.learning_rate(75) == pytest.approx(lr * 0.55)
+    early = TrainConfig(updates=100, lr_end=lr / 10, lr_decay_start=0)
+    assert early.learning_rate(50) == pytest.approx(lr * 0.55)
+    assert "to 0.0001" in run_label(TrainConfig(task="HB4", lr_end=1e-4)) and "lr" not in run_label(constant)
+    for bad in (dict(lr_end=0.0), dict(lr_end=-1e-4), dict(lr_end="1e-4"), dict(lr_decay_start=100),
+                dict(lr_decay_start=-1), dict(lr_decay_start=True)):
+        with pytest.raises(ValueError, match="lr_"):
+            TrainConfig(updates=100, **bad).validate()
+    # extending a run keeps the decay's start where it was (half the old total), as epsilon's
+    (tmp_path / "config.json").write_text(json.dumps(dataclasses.asdict(config)))
+    assert extend(tmp_path, 200).lr_decay_start == 50
+
+
+def test_learning_rate_reaches_the_optimiser(tmp_path):
+    run_dir = train(TrainConfig(**dict(TINY, agent="sdqfd", demos=1, updates=4, eval_every=4, checkpoint_every=4,
+                                       eval_episodes=1, lr_end=1e-6, lr_decay_start=0, out=str(tmp_path / "r"))))
+    from leo_tutorial.train import load_agent
+
+    agent, _ = load_agent(run_dir)
+    # the last update (step 3 of 4) ran at 3/4 of the way down to lr_end
+    expected = TrainConfig(**dict(TINY, updates=4, lr_end=1e-6, lr_decay_start=0)).learning_rate(3)
+    assert agent.learner.optimizer.param_groups[0]["lr"] == pytest.approx(expected)
+
+
+def test_snapshots_are_kept_and_evaluate_like_the_checkpoint(tmp_path):
+    from leo_tutorial.evaluate import evaluate
+    from leo_tutorial.train import load_agent
+
+    run_dir = train(TrainConfig(**dict(TINY, agent="leo-sdqfd", demos=1, updates=4, eval_every=2, checkpoint_every=2,
+                                       snapshot_every=2, eval_episodes=1, out=str(tmp_path / "r"))))
+    snaps = sorted((run_dir / "snapshots").glob("step_*.pt"))
+    assert [p.name for p in snaps] == ["step_00000002.pt", "step_00000004.pt"]
+    full, _ = load_agent(run_dir)  # the latest checkpoint: step 4
+    light, config = load_agent(snaps[-1])
+    assert snaps[-1].stat().st_size < 0.5 * (latest_checkpoint(run_dir) / "state.pt").stat().st_size
+    results = [evaluate(a, config.task, 2, 123, n_envs=1, max_steps=config.max_steps) for a in (full, light)]
+    assert results[0] == results[1]
+    with pytest.raises(FileNotFoundError, match="snapshots"):
+        load_agent(tmp_path / "nothing.pt")
+    with pytest.raises(ValueError, match="snapshot_every"):
+        TrainConfig(snapshot_every=0).validate()

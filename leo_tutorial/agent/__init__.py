@@ -174,7 +174,15 @@ class Agent:
             state["top"] = self.top.state_dict()
         return state
 
+    def weights(self) -> dict:
+        """What acting needs (online networks, top level): a snapshot for ``leo eval``."""
+        state = {"learner": self.learner.weights()}
+        if self.top is not None:
+            state["top"] = self.top.state_dict()
+        return state
+
     def load_state_dict(self, state: dict) -> None:
+        """Restore :meth:`state_dict` or :meth:`weights`."""
         self.learner.load_state_dict(state["learner"])
         if self.top is not None:
             self.top.load_state_dict(state["top"])

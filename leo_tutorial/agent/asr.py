@@ -62,6 +62,13 @@ class ASRAgent:
         self.optimizer = torch.optim.Adam(self.trainable, lr=self.preset.lr,
                                           weight_decay=self.preset.weight_decay)
 
+    def set_learning_rate(self, lr: float) -> None:
+        """Set Adam's learning rate for the next updates (``TrainConfig.learning_rate`` schedule)."""
+        if isinstance(lr, bool) or not isinstance(lr, (int, float)) or not lr > 0:
+            raise ValueError(f"lr={lr!r} must be a positive float")
+        for group in self.optimizer.param_groups:
+            group["lr"] = float(lr)
+
     # ------------------------------------------------------------------ helpers
     def _goal(self, abstract_states, goals):
         if not self.goal_conditioned:
@@ -167,14 +174,25 @@ class ASRAgent:
                 "target_xy": weights(self.target_xy), "target_theta": weights(self.target_theta),
                 "optimizer": self.optimizer.state_dict()}
 
+    def weights(self) -> dict:
+        """The online networks' weights only (``q_xy``, ``q_theta``): all that acting needs,
+        about a quarter of :meth:`state_dict` (no targets, no Adam moments)."""
+        full = self.state_dict()
+        return {"q_xy": full["q_xy"], "q_theta": full["q_theta"]}
+
     def load_state_dict(self, state: dict) -> None:
-        """Restore :meth:`state_dict`; targets are loaded in train mode, then set to eval
-        (the escnn trap: loading into an eval-mode net leaves stale cached filters)."""
-        for name in ("q_xy", "q_theta", "target_xy", "target_theta"):
+        """Restore :meth:`state_dict` (or :meth:`weights`: the targets are then copies of the
+        online networks and Adam starts afresh); targets are loaded in train mode, then set to
+        eval (the escnn trap: loading into an eval-mode net leaves stale cached filters)."""
+        names = ("q_xy", "q_theta", "target_xy", "target_theta") if "target_xy" in state else ("q_xy", "q_theta")
+        for name in names:
             net = getattr(self, name)
             was = net.training
             net.train()
             net.load_state_dict(state[name])
             net.train(was)
+        if "target_xy" not in state:
+            self.sync_target()
         self.target_xy.eval(), self.target_theta.eval()
-        self.optimizer.load_state_dict(state["optimizer"])
+        if "optimizer" in state:
+            self.optimizer.load_state_dict(state["optimizer"])

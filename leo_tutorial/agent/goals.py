@@ -90,13 +90,60 @@ class LearnedAbstractState:
         return np.asarray(self.model.predict(heightmaps, in_hands), dtype=np.int64).reshape(-1)
 
 
+class CommitteeAbstractState:
+    """Several frozen abstractors that must agree (a course extension; the paper uses one).
+
+    Each member labels the scene (``model.predict``, the softmax rule included); where all
+    members give the same label, that is the answer; where any two differ, the scene gets the
+    outlier class 2N - 2 ("nothing built"), so no goal is reached by entering it and LEO resets
+    there, as for a flagged scene. Why: an agent is an optimiser and finds the scenes one
+    classifier misreads (on HB4 a cube stacked on a brick lying on the ground, read as "two
+    cubes side by side"); abstractors trained on different scenes rarely share such an error.
+
+    members: :class:`LearnedAbstractState` objects (no detector), at least two, of one task.
+    """
+
+    def __init__(self, members):
+        members = list(members)
+        if len(members) < 2:
+            raise ValueError(f"a committee needs at least 2 abstractors; got {len(members)}")
+        classes = {m.model.n_classes for m in members}
+        if len(classes) != 1:
+            raise ValueError(f"the committee's abstractors disagree on the number of classes: {sorted(classes)}")
+        self.members = members
+        self.kind = members[0].kind
+        self.path = ",".join(m.path for m in members)
+        self.outlier_class = members[0].model.outlier_class
+
+    def __call__(self, heightmaps, in_hands, infos) -> np.ndarray:
+        heightmaps = np.asarray(heightmaps, dtype=np.float32)
+        in_hands = np.asarray(in_hands, dtype=np.float32)
+        votes = np.stack([member(heightmaps, in_hands, infos) for member in self.members])  # (M, B)
+        agreed = (votes == votes[0]).all(axis=0)
+        return np.where(agreed, votes[0], self.outlier_class).astype(np.int64)
+
+
 ABSTRACTOR_KINDS = ("invariant", "cnn", "true")
+
+
+def abstractor_paths(path) -> list[str]:
+    """The checkpoint paths in ``abstractor_path``: one path, a comma-separated string of
+    several (a committee, as the CLI and config.json spell it), or a list of paths."""
+    if path is None:
+        return []
+    parts = [str(p) for p in path] if isinstance(path, (list, tuple)) else str(path).split(",")
+    parts = [p.strip() for p in parts]
+    if any(not p for p in parts):
+        raise ValueError(f"abstractor_path={path!r} has an empty entry; give checkpoint paths separated by commas")
+    return parts
 
 
 def make_abstract_state_source(kind: str, path=None, task: str | None = None, preset=None, detector_path=None):
     """The abstract-state source of an agent: ``true`` (no checkpoint needed) or a frozen
     classifier loaded from ``path`` with ``leo_tutorial.abstractor.load_abstractor``, with an
-    outlier detector loaded from ``detector_path`` (``leo_tutorial.outliers``) when given."""
+    outlier detector loaded from ``detector_path`` (``leo_tutorial.outliers``) when given.
+    Several paths (a list, or one string with commas: ``"a.pt,b.pt,c.pt"``) make a
+    :class:`CommitteeAbstractState` of those classifiers (no detector then)."""
     if kind not in ABSTRACTOR_KINDS:
         raise ValueError(f"abstractor={kind!r}: choose one of {list(ABSTRACTOR_KINDS)}")
     if kind == "true":
@@ -106,6 +153,13 @@ def make_abstract_state_source(kind: str, path=None, task: str | None = None, pr
     if path is None:
         raise ValueError(f"abstractor={kind!r} needs abstractor_path= (a trained abstractor checkpoint); "
                          "or use abstractor='true' for the perfect-classifier ablation")
+    paths = abstractor_paths(path)
+    if len(paths) > 1:
+        if detector_path is not None:
+            raise ValueError("outlier_detector= works with one abstractor; a committee of "
+                             f"{len(paths)} ({','.join(paths)}) answers 'nothing built' where its members disagree")
+        return CommitteeAbstractState([make_abstract_state_source(kind, p, task, preset) for p in paths])
+    path = paths[0]
     from leo_tutorial.abstractor import load_abstractor  # written by the abstractor piece
 
     preset_name = getattr(preset, "name", preset)  # load_abstractor checks the preset by name
