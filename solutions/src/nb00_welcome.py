@@ -57,6 +57,19 @@ cells = [
     (episode,) = planner.generate("HB1", episodes=1, seed=0, progress=False)
     fig = plots.episode_strip(episode, title="HB1: the expert's observations, labelled with steps left")
     """),
+    md("""
+    ## The system in one picture
+
+    Every box below is a piece you build in one notebook. The state abstractor turns a scene into
+    its step number s̄; the goal is the next step; the ASR Q-networks choose first *where* (a
+    pixel, from a whole map of Q values) and then *at which angle* (from a patch cut around that
+    pixel). The environment executes the action and returns the next scene.
+    """),
+    code("""
+    from leo_tutorial.diagram import system_diagram
+
+    fig = system_diagram()
+    """),
     md("## The five tasks\nEach task's finished structure, built by the expert and seen by the top-down camera (colour picture and heightmap)."),
     code("""
     import matplotlib.pyplot as plt
