@@ -64,36 +64,44 @@ def _pixel_pair(got, expected):
 
 
 # --------------------------------------------------------------------------- 02 expert observations
-def abstract_labels(n_actions):
-    return list(range(n_actions, -1, -1))
+def construction_transitions(deconstruction):
+    observations, actions = deconstruction["observations"], deconstruction["actions"]
+    T = len(actions)
+    states, moves = list(observations)[::-1], list(actions)[::-1]
+    return [{"state": states[k], "steps_left": T - k, "action": tuple(moves[k]), "reward": float(k == T - 1),
+             "next_state": states[k + 1], "next_steps_left": T - k - 1, "done": k == T - 1} for k in range(T)]
 
 
-def reverse_trajectory(states, actions):
-    return list(states)[::-1], list(actions)[::-1]
-
-
-def _labels_compare(got, expected):
-    values = got.tolist() if isinstance(got, np.ndarray) and got.dtype.kind in "iu" else got
-    if not isinstance(values, (list, tuple)) or not all(
-            isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) for v in values):
-        return "labels should be whole numbers (ints or an integer array)"
-    return None if [int(v) for v in values] == expected else "wrong labels"
-
-
-def _trajectories(rng):
+def _deconstructions(rng):
+    """Five deconstructions of 1..8 steps; states are distinct ints, actions (row, col, rotation)."""
     cases = []
     for _ in range(5):
         n = int(rng.integers(1, 9))
-        states = [int(v) for v in rng.integers(0, 1000, n + 1)]
-        actions = [tuple(int(v) for v in rng.integers(0, 128, 3)) for _ in range(n)]
-        cases.append((states, actions))
+        states = [int(v) for v in rng.choice(10_000, n + 1, replace=False)]
+        actions = [tuple(int(v) for v in rng.integers(0, 128, 2)) + (int(rng.integers(0, 16)),) for _ in range(n)]
+        cases.append(({"observations": states, "actions": actions},))
     return cases
 
 
-def _pair_of_lists(got, expected):
-    if not isinstance(got, (tuple, list)) or len(got) != 2:
-        return "should return a pair (states, actions)"
-    return None if [list(got[0]), list(got[1])] == [list(expected[0]), list(expected[1])] else "wrong order"
+def _transitions_compare(got, expected):
+    if not isinstance(got, (list, tuple)) or len(got) != len(expected):
+        return f"should return a list of {len(expected)} transitions"
+    for k, (g, e) in enumerate(zip(got, expected)):
+        if not isinstance(g, dict) or set(g) != set(e):
+            return f"transition {k} should be a dict with the keys {sorted(e)}"
+        whole = all(isinstance(g[key], (int, np.integer)) and not isinstance(g[key], (bool, np.bool_))
+                    for key in ("steps_left", "next_steps_left"))
+        try:
+            same = (g["state"] == e["state"] and g["next_state"] == e["next_state"]
+                    and tuple(int(v) for v in g["action"]) == e["action"] and whole
+                    and (g["steps_left"], g["next_steps_left"]) == (e["steps_left"], e["next_steps_left"])
+                    and float(g["reward"]) == e["reward"] and isinstance(g["done"], (bool, np.bool_))
+                    and bool(g["done"]) == e["done"])
+        except (TypeError, ValueError):
+            same = False
+        if not same:
+            return f"transition {k} wrong"
+    return None
 
 
 # --------------------------------------------------------------------------- 03 symmetry
@@ -585,11 +593,9 @@ def _runs_compare(got, expected):
 JUDGES = {
     "01_block_world:check_pixel_to_world": Judge("pixel_to_world", _pixels, pixel_to_world, atol=1e-9),
     "01_block_world:check_world_to_pixel": Judge("world_to_pixel", _points, world_to_pixel, compare=_pixel_pair),
-    "02_expert_observations:check_reverse_trajectory": Judge(
-        "reverse_trajectory", _trajectories, reverse_trajectory, compare=_pair_of_lists, inputs_unchanged=True),
-    "02_expert_observations:check_abstract_labels": Judge(
-        "abstract_labels", lambda rng: [int(n) for n in rng.integers(0, 40, 5)], abstract_labels,
-        compare=_labels_compare),
+    "02_expert_observations:check_construction_transitions": Judge(
+        "construction_transitions", _deconstructions, construction_transitions, compare=_transitions_compare,
+        inputs_unchanged=True),
     "03_symmetry:check_rotate_state_action": Judge("rotate_state_action", _rsa_cases, rotate_state_action,
                                                    compare=_rsa_compare, inputs_unchanged=True),
     "03_symmetry:check_equivariance_error": Judge(
@@ -637,6 +643,8 @@ JUDGES = {
 TWINS = {
     "01_block_world:check_pixel_to_world": ("pixel_to_world",),  # Camera.pixel_to_world
     "01_block_world:check_world_to_pixel": ("world_to_pixel",),  # Camera.world_to_pixel
+    # planner.reverse_episode reverses and labels an episode; Agent.expert_transitions pairs (s, a, s')
+    "02_expert_observations:check_construction_transitions": ("reverse_episode", "expert_transitions"),
     "04_state_abstractor:check_group_pool": ("group_pool",),  # leo_tutorial.networks.blocks
     "06_dqn_and_sdqfd:check_td_target": ("td_target",),  # leo_tutorial.agent.losses
     "06_dqn_and_sdqfd:check_strict_margin_loss": ("strict_margin_loss",),  # leo_tutorial.agent.losses

@@ -418,6 +418,9 @@ def test_twin_check_on_the_course_notebooks():
                    "uses the library's strict_margin_loss: write it yourself"}
     got = uses("solutions", "08_hierarchical_baseline", {"top_level_reward": "top_level_reward = top_reward"})
     assert list(got) == ["08_hierarchical_baseline:check_top_level_reward"]
+    got = uses("solutions", "02_expert_observations", {"construction_transitions": (
+        "def construction_transitions(d):\n    return planner.reverse_episode(d['observations'], d['actions'], [])")})
+    assert list(got) == ["02_expert_observations:check_construction_transitions"]
     got = uses("solutions", "07_leo", {"goal_reward": "import importlib\n"
                                                       "goal_reward = importlib.import_module('leo_tutorial.agent').g"})
     assert set(got) == {"07_leo:check_goal_reward", "07_leo:check_next_goal"}

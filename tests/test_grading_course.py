@@ -42,10 +42,8 @@ def test_stored_values_match_the_grader_references():
         assert _call(ref.world_to_pixel, case) == expected, case
     for (x, y), pixel in nb01.ROUND_TRIP:
         assert ref.world_to_pixel(x, y) == pixel and np.allclose(ref.pixel_to_world(*pixel), (x, y), atol=1e-9)
-    for case, expected in nb02.LABELS:
-        assert ref.abstract_labels(*case) == expected
-    for case, expected in nb02.REVERSE:
-        assert ref.reverse_trajectory(*case) == expected
+    for n, expected in nb02.TRANSITIONS:
+        assert ref.construction_transitions(nb02._deconstruction(n)) == expected, n
     for case, (agreement, confusion) in nb09.AGREEMENT:
         got = ref.abstractor_agreement(*case)
         assert got[0] == pytest.approx(agreement) and got[1].tolist() == confusion
@@ -138,8 +136,7 @@ def test_the_references_pass_their_own_checks():
     ref = _judges()
     assert nb01.check_pixel_to_world(ref.pixel_to_world, strict=True)
     assert nb01.check_world_to_pixel(ref.world_to_pixel, strict=True)
-    assert nb02.check_abstract_labels(ref.abstract_labels, strict=True)
-    assert nb02.check_reverse_trajectory(ref.reverse_trajectory, strict=True)
+    assert nb02.check_construction_transitions(ref.construction_transitions, strict=True)
     assert nb03.check_rotate_state_action(ref.rotate_state_action, strict=True)
     assert nb03.check_equivariance_error(ref._equivariance_error, strict=True)
     assert nb05.check_greedy_action_from_maps(ref.greedy_action_from_maps, strict=True)
@@ -250,22 +247,83 @@ def test_world_to_pixel_with_round_is_caught():
     assert not nb01.check_world_to_pixel(rounding).passed
 
 
-def test_abstract_labels_as_floats_are_caught():
-    result = nb02.check_abstract_labels(lambda n: np.arange(n, -1, -1, dtype=float))
-    assert not result.passed and "whole-number labels" in result.message and "float" in result.message
-    assert nb02.check_abstract_labels(lambda n: np.arange(n, -1, -1)).passed  # an integer array is fine
+def _transitions_with(change):
+    """The reference construction_transitions with ``change(transitions, deconstruction)`` applied."""
+    ref = _judges()
+
+    def wrong(deconstruction):
+        out = ref.construction_transitions(deconstruction)
+        change(out, deconstruction)
+        return out
+    return wrong
 
 
-def test_reverse_trajectory_in_place_gets_a_message_about_mutation():
-    def in_place(states, actions):
-        states.reverse()
+def test_construction_transitions_off_by_one_labels_are_caught():
+    def one_off(out, _):
+        for t in out:
+            t["steps_left"], t["next_steps_left"] = t["steps_left"] - 1, t["next_steps_left"] - 1
+
+    result = nb02.check_construction_transitions(_transitions_with(one_off))
+    assert not result.passed and "steps_left is 3" in result.message and "one off" in result.message
+
+
+def test_construction_transitions_off_by_one_action_is_caught():
+    def shifted(out, deconstruction):  # construction action k taken from deconstruction action T - k
+        actions = deconstruction["actions"]
+        for k, t in enumerate(out):
+            t["action"] = tuple(actions[(len(actions) - k) % len(actions)])
+
+    result = nb02.check_construction_transitions(_transitions_with(shifted))
+    assert not result.passed and "deconstruction action 3 = (33, 79, 3)" in result.message
+
+
+def test_construction_transitions_in_place_mutation_says_what_happened():
+    def in_place(deconstruction):
+        observations, actions = deconstruction["observations"], deconstruction["actions"]
+        observations.reverse()
         actions.reverse()
-        return states, actions
+        T = len(actions)
+        return [{"state": observations[k], "steps_left": T - k, "action": actions[k], "reward": float(k == T - 1),
+                 "next_state": observations[k + 1], "next_steps_left": T - k - 1, "done": k == T - 1}
+                for k in range(T)]
 
-    result = nb02.check_reverse_trajectory(in_place)
+    result = nb02.check_construction_transitions(in_place)
     assert not result.passed
-    assert "changed the lists it was given" in result.message and "in place" in result.message
-    assert "starts where the deconstruction ended" not in result.message
+    assert "deconstruction['observations'] is now in reverse order: it was reversed in place" in result.message
+    assert "observations[::-1]" in result.message
+
+
+def test_construction_transitions_swapped_order_is_caught():
+    def swapped(out, _):
+        for t in out:
+            t["state"], t["next_state"] = t["next_state"], t["state"]
+
+    result = nb02.check_construction_transitions(_transitions_with(swapped))
+    assert not result.passed and "state and next_state are swapped" in result.message
+
+    def deconstruction_order(out, deconstruction):
+        out.reverse()
+        for t in out:
+            t["state"], t["next_state"] = t["next_state"], t["state"]
+
+    result = nb02.check_construction_transitions(_transitions_with(deconstruction_order))
+    assert not result.passed and "still in the deconstruction's order" in result.message
+
+
+def test_construction_transitions_reward_and_label_types_are_checked():
+    def first_rewarded(out, _):
+        for k, t in enumerate(out):
+            t["reward"] = float(k == 0)
+
+    result = nb02.check_construction_transitions(_transitions_with(first_rewarded))
+    assert not result.passed and "reward should be 0.0, got 1.0" in result.message
+
+    def float_labels(out, _):
+        for t in out:
+            t["steps_left"] = float(t["steps_left"])
+
+    result = nb02.check_construction_transitions(_transitions_with(float_labels))
+    assert not result.passed and "whole number" in result.message and "float" in result.message
 
 
 def test_abstractor_agreement_transposed_is_caught():

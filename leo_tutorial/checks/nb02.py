@@ -1,57 +1,154 @@
 """Checks for notebook 02, expert observations."""
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
-from leo_tutorial.checks._core import check, compare_on_table, expect, fail, for_all
+from leo_tutorial.checks._core import _fmt, check, expect, fail
+
+KEYS = ("state", "steps_left", "action", "reward", "next_state", "next_steps_left", "done")
 
 
-# Expected values of fixed cases (the reference implementations live in the grader-only
-# solutions/judges.py; the grader judges on fresh inputs drawn at grading time).
-LABELS = [((0,), [0]), ((1,), [1, 0]), ((2,), [2, 1, 0]), ((6,), [6, 5, 4, 3, 2, 1, 0]),
-          ((10,), [10, 9, 8, 7, 6, 5, 4, 3, 2, 1, 0])]
-REVERSE = [((["s0", "s1", "s2"], ["a0", "a1"]), (["s2", "s1", "s0"], ["a1", "a0"])),
-           ((["s0", "s1"], ["a0"]), (["s1", "s0"], ["a0"])),
-           (([0, 1, 2, 3, 4], [(0, 0, 0), (1, 1, 1), (2, 2, 2), (3, 3, 3)]),
-            ([4, 3, 2, 1, 0], [(3, 3, 3), (2, 2, 2), (1, 1, 1), (0, 0, 0)]))]
+def _deconstruction(n_actions: int) -> dict:
+    """A deconstruction of ``n_actions`` steps whose states are named o0 .. oT and whose actions
+    (row, col, rotation) are all different, so a mistake shows which index was used."""
+    return {"observations": [f"o{t}" for t in range(n_actions + 1)],
+            "actions": [(10 * t + 3, 100 - 7 * t, t % 16) for t in range(n_actions)]}
 
 
-def _whole_numbers(out) -> bool:
-    values = out.tolist() if isinstance(out, np.ndarray) and out.dtype.kind in "iu" else out
-    return all(isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) for v in values)
+def _transition(state, steps_left, action, reward, next_state, next_steps_left, done) -> dict:
+    return dict(zip(KEYS, (state, steps_left, action, reward, next_state, next_steps_left, done)))
 
 
-@check(points=2)
-def check_abstract_labels(abstract_labels):
-    """abstract_labels(n_actions) -> labels of the n_actions + 1 states of a construction episode."""
-    compare_on_table(abstract_labels, LABELS)
-    for_all(abstract_labels, [(0,), (3,)], lambda args, out: _whole_numbers(out),
-            "return whole-number labels (ints, or an integer array) -- a class label is not a float: "
-            "use range(...) or dtype=int")
-    return "the first state is furthest from the goal, the last is the goal (0)"
+# Expected values of fixed cases, written out (the reference implementation lives in the
+# grader-only solutions/judges.py, tests/test_grading_course.py checks that the two agree; the
+# grader judges on fresh deconstructions it draws at grading time). T = 4 comes first: there a
+# list left in the deconstruction's order is told apart from a swapped (state, next_state) pair.
+TRANSITIONS = [
+    (4, [_transition("o4", 4, (33, 79, 3), 0.0, "o3", 3, False),
+         _transition("o3", 3, (23, 86, 2), 0.0, "o2", 2, False),
+         _transition("o2", 2, (13, 93, 1), 0.0, "o1", 1, False),
+         _transition("o1", 1, (3, 100, 0), 1.0, "o0", 0, True)]),
+    (2, [_transition("o2", 2, (13, 93, 1), 0.0, "o1", 1, False),
+         _transition("o1", 1, (3, 100, 0), 1.0, "o0", 0, True)]),
+    (6, [_transition("o6", 6, (53, 65, 5), 0.0, "o5", 5, False),
+         _transition("o5", 5, (43, 72, 4), 0.0, "o4", 4, False),
+         _transition("o4", 4, (33, 79, 3), 0.0, "o3", 3, False),
+         _transition("o3", 3, (23, 86, 2), 0.0, "o2", 2, False),
+         _transition("o2", 2, (13, 93, 1), 0.0, "o1", 1, False),
+         _transition("o1", 1, (3, 100, 0), 1.0, "o0", 0, True)]),
+    (1, [_transition("o1", 1, (3, 100, 0), 1.0, "o0", 0, True)]),
+]
 
 
-@check(points=3)
-def check_reverse_trajectory(reverse_trajectory):
-    """reverse_trajectory(states, actions) -> (construction states, construction actions)."""
-    for (states, actions), _ in REVERSE:
-        given_states, given_actions = list(states), list(actions)
-        try:
-            got = reverse_trajectory(given_states, given_actions)
-        except NotImplementedError:
-            raise
-        except Exception as exc:  # noqa: BLE001 - reported like call() does
-            fail(f"reverse_trajectory({states!r}, {actions!r}) raised {type(exc).__name__}: {exc}")
-        expect(given_states == list(states) and given_actions == list(actions),
-               f"reverse_trajectory changed the lists it was given: after the call states is {given_states} "
-               f"(was {list(states)}) and actions is {given_actions} (was {list(actions)}). Reversing in place "
-               "(list.reverse()) destroys the caller's deconstruction; return new lists (states[::-1]) instead")
-        expect(isinstance(got, tuple) and len(got) == 2,
-               "reverse_trajectory should return a pair (states, actions)")
-    compare_on_table(lambda s, a: tuple(map(list, reverse_trajectory(s, a))), REVERSE)
-    states, actions = list(range(7)), [(k, k, k) for k in range(6)]
-    rs, ra = reverse_trajectory(list(states), list(actions))
-    expect(list(rs)[0] == states[-1] and list(ra)[0] == actions[-1],
-           "the construction starts where the deconstruction ended, with its last action undone")
-    expect(len(rs) == len(ra) + 1, "a trajectory has one more state than actions")
-    return "deconstruction read backwards is a construction"
+def _mutation_message(before: dict, after: dict) -> str | None:
+    """What the student's function did to the deconstruction it was given, in words; None if nothing."""
+    if not isinstance(after, dict) or set(after) != set(before):
+        return (f"construction_transitions changed the deconstruction dict it was given: its keys are now "
+                f"{sorted(after) if isinstance(after, dict) else _fmt(after)} (were {sorted(before)}). "
+                "Read from it, do not assign into it or pop from it")
+    for key in ("observations", "actions"):
+        was, now = before[key], after[key]
+        if now == was:
+            continue
+        how = ("is now in reverse order: it was reversed in place (list.reverse() or "
+               f"{key}[:] = {key}[::-1] works on the caller's own list)" if now == was[::-1] and len(was) > 1
+               else f"is now {_fmt(now)} (was {_fmt(was)})")
+        return (f"construction_transitions changed the deconstruction it was given: deconstruction[{key!r}] {how}. "
+                "The caller still needs the deconstruction in its own order (the notebook draws it, the library "
+                f"compares with it): build new lists instead, e.g. {key}[::-1] or list(reversed({key}))")
+    return None
+
+
+def _call_keeping_a_copy(fn, deconstruction: dict):
+    """``fn(deconstruction)`` on a fresh copy; (result, what it changed in its argument or None)."""
+    given = copy.deepcopy(deconstruction)
+    try:
+        got = fn(given)
+    except NotImplementedError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - reported like call() does
+        fail(f"construction_transitions({_fmt(deconstruction)}) raised {type(exc).__name__}: {exc}")
+    return got, _mutation_message(deconstruction, given)
+
+
+def _is_whole(value) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
+def _as_action(value):
+    try:
+        out = tuple(int(v) for v in value)
+    except (TypeError, ValueError):
+        return None
+    return out if len(out) == 3 else None
+
+
+def _compare_transition(k: int, n: int, got: dict, want: dict, deconstruction: dict) -> None:
+    """One transition against the expected one, with a message naming the mistake."""
+    obs, acts = deconstruction["observations"], deconstruction["actions"]
+    where = f"with T = {n} deconstruction steps, transition {k}"
+    if got["state"] == want["next_state"] and got["next_state"] == want["state"]:
+        fail(f"{where} goes from {got['state']!r} to {got['next_state']!r}: state and next_state are swapped. "
+             f"In the construction the scene moves from {want['state']!r} to {want['next_state']!r} (towards o0, "
+             "the built structure); the deconstruction went the other way")
+    if got["state"] != want["state"]:
+        if k == 0 and got["state"] == obs[0]:
+            fail(f"{where} starts in {got['state']!r}, the built structure: the transitions are still in the "
+                 f"deconstruction's order. The construction starts where the deconstruction ended, {obs[-1]!r} "
+                 "(everything on the ground)")
+        fail(f"{where} should start in {want['state']!r}, got {_fmt(got['state'])}")
+    expect(got["next_state"] == want["next_state"],
+           f"{where} starts in {want['state']!r}, so it should end in {want['next_state']!r}, got {_fmt(got['next_state'])}")
+    action = _as_action(got["action"])
+    expect(action is not None, f"{where}: the action should be the (row, col, rotation) triple, got {_fmt(got['action'])}")
+    if action != want["action"]:
+        used = [j for j, a in enumerate(acts) if tuple(a) == action]
+        which = f" (that is deconstruction action {used[0]})" if used else ""
+        right = acts.index(want["action"])
+        fail(f"{where} goes {want['state']!r} -> {want['next_state']!r}; its action is the deconstruction action "
+             f"taken between the same two scenes, deconstruction action {right} = {want['action']}; got {action}"
+             f"{which}." + (" That is one off: states and actions do not share indices (a trajectory has one "
+                            "state more than actions)" if used and abs(used[0] - right) == 1 else ""))
+    for key in ("steps_left", "next_steps_left"):
+        expect(_is_whole(got[key]), f"{where}: {key} should be a whole number (a class label, int), got "
+                                    f"{_fmt(got[key])} of type {type(got[key]).__name__}")
+    if got["steps_left"] != want["steps_left"]:
+        hint = (" (one off: the first construction state, everything on the ground, needs all T steps, "
+                "the built structure needs 0)" if abs(got["steps_left"] - want["steps_left"]) == 1 else "")
+        fail(f"{where} starts in {want['state']!r}, which needs {want['steps_left']} more steps; "
+             f"steps_left is {got['steps_left']}{hint}")
+    expect(got["next_steps_left"] == want["next_steps_left"],
+           f"{where}: one step is done, so next_steps_left should be steps_left - 1 = {want['next_steps_left']}, "
+           f"got {got['next_steps_left']}")
+    try:
+        reward = float(got["reward"])
+    except (TypeError, ValueError):
+        fail(f"{where}: the reward should be a number, got {_fmt(got['reward'])}")
+    if reward != want["reward"]:
+        fail(f"{where}: the reward should be {want['reward']}, got {reward}. The task's reward is sparse: 1 on the "
+             "transition that finishes the structure (the last one, into o0) and 0 on every other")
+    expect(isinstance(got["done"], (bool, np.bool_)) and bool(got["done"]) == want["done"],
+           f"{where}: done should be {want['done']} (True only on the last transition, the one that finishes the "
+           f"structure), got {_fmt(got['done'])}")
+
+
+@check(points=4)
+def check_construction_transitions(construction_transitions):
+    """construction_transitions(deconstruction) -> list of T dicts, in construction order."""
+    for n, expected in TRANSITIONS:
+        deconstruction = _deconstruction(n)
+        got, mutation = _call_keeping_a_copy(construction_transitions, deconstruction)
+        if mutation:
+            fail(mutation)
+        expect(isinstance(got, (list, tuple)) and len(got) == n,
+               f"construction_transitions should return a list of T = {n} transitions (one per action), got "
+               f"{_fmt(got)}" + (f" of length {len(got)}" if hasattr(got, "__len__") else ""))
+        for k, transition in enumerate(got):
+            expect(isinstance(transition, dict) and set(transition) == set(KEYS),
+                   f"transition {k} should be a dict with exactly the keys {list(KEYS)}, got "
+                   f"{sorted(transition) if isinstance(transition, dict) else _fmt(transition)}")
+        for k, (transition, want) in enumerate(zip(got, expected)):
+            _compare_transition(k, n, transition, want, deconstruction)
+    return "the deconstruction read backwards is a construction, each step labelled with what is left"

@@ -37,54 +37,93 @@ cells = [
     fig.suptitle("HB2 deconstruction"); fig.tight_layout()
     """),
     md("""
-    ## Exercise 1 · reverse the trajectory
+    ## Exercise · from a deconstruction to construction transitions
 
-    Given the deconstruction's `states` (T + 1 of them) and `actions` (T), return the
-    construction: the states in reverse order, and the actions in reverse order (each one then
-    undoes what it did: the pixel and angle stay, pick ↔ place follows from the holding flag).
-    Return new lists; leave the inputs unchanged.
+    A learner does not learn from a list of pictures but from **transitions** (s, a, r, s′):
+    in state s, action a was taken, reward r came, the scene became s′. Write the function
+    that turns the deconstruction above into the transitions of the construction.
+
+    `deconstruction` is a dict: `"observations"`, the T + 1 states o₀ … o_T in the order they
+    happened (o₀ is the built structure), and `"actions"`, the T actions (row, col, rotation),
+    action t taken in o_t. Return a **list of T dicts**, in **construction** order, each with
+    the keys
+
+    | key | value |
+    |---|---|
+    | `state`, `next_state` | the scene before and after the step (the observation objects themselves) |
+    | `action` | the (row, col, rotation) that takes `state` to `next_state` |
+    | `steps_left`, `next_steps_left` | the abstract state (int) of `state` and of `next_state` |
+    | `reward` | the task's reward for that step (1.0 when it finishes the structure, else 0.0) |
+    | `done` | `True` on the step that finishes the structure, else `False` |
+
+    Think before you index: which deconstruction action moves the scene between the same two
+    states, in the other direction? How many steps does the very first construction state
+    need? And leave the `deconstruction` you are given unchanged: the cells below still use it.
     """),
     solution("""
-    def reverse_trajectory(states, actions):
-        \"\"\"(construction states, construction actions) from a deconstruction.\"\"\"
+    def construction_transitions(deconstruction):
+        \"\"\"The construction's T transitions (list of dicts, construction order) from a deconstruction
+        {"observations": T + 1 states (o_0 = built), "actions": T actions (row, col, rotation)}.\"\"\"
         ### BEGIN SOLUTION
-        return list(states)[::-1], list(actions)[::-1]
+        observations, actions = deconstruction["observations"], deconstruction["actions"]
+        T = len(actions)
+        states, moves = list(observations)[::-1], list(actions)[::-1]  # new lists: the input stays as it was
+        transitions = []
+        for k in range(T):
+            last = k == T - 1  # the step into o_0 finishes the structure
+            transitions.append({"state": states[k], "steps_left": T - k, "action": tuple(moves[k]),
+                                "reward": 1.0 if last else 0.0, "next_state": states[k + 1],
+                                "next_steps_left": T - k - 1, "done": last})
+        return transitions
         ### END SOLUTION
-    """, grade_id="reverse_trajectory"),
-    check("checks.nb02.check_reverse_trajectory(reverse_trajectory)", grade_id="check_reverse_trajectory",
-          points=3, hidden="""
-          s, a = reverse_trajectory([1, 2, 3], ["x", "y"])
-          assert list(s) == [3, 2, 1] and list(a) == ["y", "x"]
+    """, grade_id="construction_transitions"),
+    check("checks.nb02.check_construction_transitions(construction_transitions)",
+          grade_id="check_construction_transitions", points=4, hidden="""
+          got = construction_transitions({"observations": ["a", "b", "c"], "actions": [(1, 2, 3), (4, 5, 6)]})
+          assert [t["state"] for t in got] == ["c", "b"] and [t["next_state"] for t in got] == ["b", "a"]
+          assert [tuple(t["action"]) for t in got] == [(4, 5, 6), (1, 2, 3)]
+          assert [(t["steps_left"], t["next_steps_left"]) for t in got] == [(2, 1), (1, 0)]
+          assert [float(t["reward"]) for t in got] == [0.0, 1.0] and [t["done"] for t in got] == [False, True]
           """),
     md("""
-    ## Exercise 2 · label the states
+    ## Your transitions, step by step
 
-    A construction of `n_actions` optimal steps has `n_actions + 1` states. Label each with the
-    number of steps still needed: the first (everything on the ground) gets `n_actions`, the
-    last (the finished structure) gets 0.
+    The HB2 deconstruction above, read as a construction by your function. Each picture is a
+    transition's `state` with its `action` marked (a pick when the gripper is empty, a place
+    when it holds something); the title gives `steps_left` and the reward of the step.
     """),
-    solution("""
-    def abstract_labels(n_actions):
-        \"\"\"Abstract states of the n_actions + 1 states of a construction episode.\"\"\"
-        ### BEGIN SOLUTION
-        return list(range(n_actions, -1, -1))
-        ### END SOLUTION
-    """, grade_id="abstract_labels"),
-    check("checks.nb02.check_abstract_labels(abstract_labels)", grade_id="check_abstract_labels", points=2,
-          hidden="assert list(abstract_labels(10)) == list(range(10, -1, -1))"),
+    code("""
+    transitions = construction_transitions({"observations": observations, "actions": actions})
+    fig, axes = plt.subplots(1, len(transitions) + 1, figsize=(2.2 * (len(transitions) + 1), 2.5))
+    for ax, t in zip(axes, transitions):
+        verb = "place" if t["state"]["holding"] else "pick"
+        plots.show_heightmap(t["state"]["heightmap"], ax=ax, action=t["action"],
+                             title=f"s̄ = {t['steps_left']}: {verb}, r = {t['reward']:.0f}")
+    plots.show_heightmap(transitions[-1]["next_state"]["heightmap"], ax=axes[-1],
+                         title=f"s̄ = {transitions[-1]['next_steps_left']}: built")
+    fig.suptitle("HB2 construction read off the deconstruction (your construction_transitions)"); fig.tight_layout()
+    """),
     md("""
     ## The library's expert
 
-    `planner.expert_episode` does all of this (and one more detail: in a reversed holding state,
-    the in-hand image must be what a *forward* pick would see, so it is cut from the previous
-    construction state's heightmap). Your two functions agree with it:
+    `planner.expert_episode` does the same reversal and labelling (`planner.reverse_episode`),
+    with one more detail: in a reversed holding state, the in-hand image must be what a
+    *forward* pick would see, so it is cut from the previous construction state's heightmap at
+    the pick pixel. The agents' replay buffers are then filled from such episodes
+    (`expert_transitions`, notebook 06). `planner.generate` with seed 0 makes the very
+    deconstruction above (same simulator, same random numbers), so your transitions and the
+    library's episode agree:
     """),
     code("""
     (episode,) = planner.generate("HB2", episodes=1, seed=0, progress=False)
-    states, acts = reverse_trajectory(observations, actions)
-    print("labels:", episode.abstract_states.tolist(), "| yours:", abstract_labels(len(acts)))
-    print("same first heightmap:", np.allclose(states[0]["heightmap"], episode.heightmaps[0]))
-    fig = plots.episode_strip(episode)
+    fig = plots.episode_strip(episode, title="the library's HB2 expert episode")
+    transitions = construction_transitions({"observations": observations, "actions": actions})
+    print("labels  library:", episode.abstract_states.tolist(),
+          "| yours:", [t["steps_left"] for t in transitions] + [transitions[-1]["next_steps_left"]])
+    print("actions library:", episode.actions.tolist(), "| yours:", [list(t["action"]) for t in transitions])
+    print("rewards library:", episode.rewards.tolist(), "| yours:", [t["reward"] for t in transitions])
+    print("same heightmaps:", all(np.allclose(t["state"]["heightmap"], episode.heightmaps[k])
+                                  for k, t in enumerate(transitions)))
     """),
     md("""
     ## Does the reversed episode really build the house?
