@@ -36,11 +36,15 @@ def make_envs(task: str, n_envs: int, preset, max_steps: int | None = None) -> l
 
 
 def evaluate(agent, task: str | None = None, episodes: int = 100, seed: int = 1_000_000, n_envs: int = 5,
-             envs: list | None = None, max_steps: int | None = None) -> dict:
+             envs: list | None = None, max_steps: int | None = None, on_step=None) -> dict:
     """Run ``episodes`` greedy episodes of ``agent`` (an :class:`~leo_tutorial.agent.Agent`).
 
     task: defaults to ``agent.task``. envs: reuse these envs (then ``n_envs`` and
-    ``max_steps`` are ignored); otherwise ``n_envs`` are made and closed again.
+    ``max_steps`` are ignored); otherwise ``n_envs`` are made and closed again. on_step: None, or
+    a callable given one dict per env step (for pictures, ``leo_tutorial.pictures``): ``episode``
+    (index), ``step`` (0-based), ``obs`` and ``info`` before the action, the agent's
+    ``abstract_state`` and ``goal``, ``action`` (row, col, rotation), ``reward``, ``next_obs``,
+    ``next_info``, ``terminated``, ``truncated``.
 
     Returns a JSON-ready dict: ``success_rate`` (fraction of episodes that built the
     structure), ``mean_steps`` (mean actions per episode, all episodes),
@@ -51,6 +55,8 @@ def evaluate(agent, task: str | None = None, episodes: int = 100, seed: int = 1_
     task = agent.task if task is None else task
     if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer)) or episodes < 1:
         raise ValueError(f"episodes={episodes!r} must be a positive int")
+    if on_step is not None and not callable(on_step):
+        raise TypeError(f"on_step={on_step!r} should be a callable taking one dict per step, or None")
     own_envs = envs is None
     if own_envs:
         envs = make_envs(task, min(n_envs, episodes), agent.preset, max_steps)
@@ -64,7 +70,7 @@ def evaluate(agent, task: str | None = None, episodes: int = 100, seed: int = 1_
         for k, env in enumerate(envs):
             if next_episode < episodes:
                 obs, info = env.reset(seed=seed + next_episode)
-                current[k] = {"obs": obs, "info": info, "steps": 0}
+                current[k] = {"obs": obs, "info": info, "steps": 0, "episode": next_episode}
                 next_episode += 1
         while any(c is not None for c in current):
             active = [k for k, c in enumerate(current) if c is not None]
@@ -77,10 +83,15 @@ def evaluate(agent, task: str | None = None, episodes: int = 100, seed: int = 1_
             labels_right += int((np.asarray(abstract) == true_states).sum())
             goals = agent.choose_goals(abstract, epsilon=0.0)
             actions = agent.act(heightmaps, in_hands, holding, abstract, goals, epsilon=0.0)
-            for k, action in zip(active, actions):
+            for i, (k, action) in enumerate(zip(active, actions)):
                 env, state = envs[k], current[k]
                 true_goal = int(next_goal(state["info"]["abstract_state"]))
                 obs, reward, terminated, truncated, info = env.step(action)
+                if on_step is not None:
+                    on_step({"episode": state["episode"], "step": state["steps"], "obs": state["obs"],
+                             "info": state["info"], "abstract_state": int(abstract[i]), "goal": int(goals[i]),
+                             "action": tuple(int(v) for v in action), "reward": float(reward), "next_obs": obs,
+                             "next_info": info, "terminated": bool(terminated), "truncated": bool(truncated)})
                 state["steps"] += 1
                 _, reached = goal_reward(true_goal, info["abstract_state"], reward, truncated)
                 if true_goal < n_goals:
@@ -93,7 +104,7 @@ def evaluate(agent, task: str | None = None, episodes: int = 100, seed: int = 1_
                     current[k] = None
                     if next_episode < episodes:
                         obs, info = env.reset(seed=seed + next_episode)
-                        current[k] = {"obs": obs, "info": info, "steps": 0}
+                        current[k] = {"obs": obs, "info": info, "steps": 0, "episode": next_episode}
                         next_episode += 1
     finally:
         if own_envs:

@@ -32,3 +32,53 @@ def test_system_diagram_draws_into_given_axes_and_rejects_non_axes():
     plt.close(fig)
     with pytest.raises(TypeError, match="matplotlib Axes"):
         system_diagram(ax="axes")
+
+
+def _tiny_agent(name="leo-sdqfd"):
+    import dataclasses
+
+    import torch
+
+    from leo_tutorial.agent import make_agent
+    from leo_tutorial.networks import get_preset
+
+    torch.manual_seed(0)
+    return make_agent(name, "HB1", dataclasses.replace(get_preset("cpu"), name="tiny", heightmap_size=32,
+                                                       patch_size=8, in_hand_size=8), demos=1)
+
+
+def test_agent_strip_draws_the_evaluated_episode_step_by_step():
+    from leo_tutorial.evaluate import evaluate
+    from leo_tutorial.pictures import agent_strip
+
+    agent = _tiny_agent()
+    fig = agent_strip(agent, "HB1", seed=7, max_steps=3)
+    steps = fig.episode["steps"]
+    assert 1 <= len(steps) <= 3 and len(fig.axes) == len(steps) + 1
+    assert [s["step"] for s in steps] == list(range(len(steps)))
+    # the strip's episode is exactly the one evaluate plays and scores for that seed
+    again = evaluate(agent, "HB1", episodes=1, seed=7, n_envs=1, max_steps=3)
+    assert fig.episode["result"] == again
+    for ax, step in zip(fig.axes, steps):
+        (cross,) = ax.lines  # the action's pixel, marked at (col, row)
+        assert (cross.get_xdata()[0], cross.get_ydata()[0]) == (step["action"][1], step["action"][0])
+        assert ("place" if step["obs"]["holding"] else "pick") in ax.get_title()
+        assert f"s̄={step['info']['abstract_state']}" in ax.get_title() and f"g={step['goal']}" in ax.get_title()
+    assert fig.axes[-1].get_title().startswith("end: ") and "HB1" in fig._suptitle.get_text()
+    plt.close(fig)
+
+
+def test_evaluate_on_step_hook_and_bad_arguments():
+    from leo_tutorial.evaluate import evaluate
+    from leo_tutorial.pictures import greedy_episode
+
+    agent = _tiny_agent("dqn")
+    seen = []
+    result = evaluate(agent, "HB1", episodes=2, seed=3, n_envs=2, max_steps=2, on_step=seen.append)
+    assert sorted({s["episode"] for s in seen}) == [0, 1] and result["mean_steps"] == len(seen) / 2
+    for s in seen:
+        assert s["next_obs"]["heightmap"].shape == (1, 32, 32) and len(s["action"]) == 3
+    with pytest.raises(TypeError, match="on_step"):
+        evaluate(agent, "HB1", episodes=1, n_envs=1, max_steps=1, on_step="print")
+    with pytest.raises(ValueError, match="max_steps=0"):
+        greedy_episode(agent, "HB1", max_steps=0)
