@@ -339,7 +339,22 @@ def test_greedy_action_uses_pick_or_place_map(tiny_nets):
         greedy_action(q_xy, q_theta, heightmap, in_hand, torch.tensor([0, 2]), goal)
 
 
-def test_bf16_channels_last_forward_and_backward_run(tiny_nets):
+@pytest.fixture
+def cpu_bf16(monkeypatch):
+    """Set LEO_CPU_BF16 for one test (the bf16 detection is cached: cleared before and after)."""
+    from leo_tutorial.networks.presets import cpu_has_fast_bf16
+
+    def force(value):
+        monkeypatch.setenv("LEO_CPU_BF16", value)
+        cpu_has_fast_bf16.cache_clear()
+
+    yield force
+    monkeypatch.delenv("LEO_CPU_BF16", raising=False)
+    cpu_has_fast_bf16.cache_clear()
+
+
+def test_bf16_channels_last_forward_and_backward_run(tiny_nets, cpu_bf16):
+    cpu_bf16("1")  # bf16 even where this CPU would emulate it
     preset = tiny_preset()
     q_xy, _ = tiny_nets
     q_xy.train()
@@ -349,6 +364,23 @@ def test_bf16_channels_last_forward_and_backward_run(tiny_nets):
     assert maps.dtype == torch.bfloat16 and torch.isfinite(maps.float()).all()
     maps.float().mean().backward()
     assert all(p.grad is not None for p in q_xy.parameters() if p.requires_grad)
+
+
+def test_bf16_autocast_falls_back_to_fp32_on_a_cpu_without_bf16(tiny_nets, cpu_bf16):
+    """Emulated bf16 was 11x slower than fp32 on an AVX2-only CPU: the preset then runs fp32."""
+    from leo_tutorial.networks.presets import cpu_has_fast_bf16
+
+    cpu_bf16("0")
+    preset = tiny_preset()
+    assert preset.autocast_dtype == "bfloat16" and not cpu_has_fast_bf16()
+    q_xy, _ = tiny_nets
+    heightmap, in_hand, goal = tiny_state()
+    with torch.no_grad(), preset.autocast("cpu"):
+        maps, _ = q_xy(heightmap, in_hand, goal)
+    assert maps.dtype == torch.float32
+    cpu_bf16("maybe")
+    with pytest.raises(ValueError, match="LEO_CPU_BF16"):
+        cpu_has_fast_bf16()
 
 
 def test_dqn_networks_without_goal():

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
+import os
 
 import torch
 
@@ -18,13 +20,32 @@ from leo_tutorial.networks.q_theta import QTheta
 from leo_tutorial.networks.q_xy import QXY
 
 
+@functools.lru_cache(maxsize=1)
+def cpu_has_fast_bf16() -> bool:
+    """True when this CPU has native bf16 kernels for torch (oneDNN: AVX-512 bf16 or AMX), so
+    bf16 autocast speeds training up; False on CPUs that would emulate it (AVX2 only).
+    ``LEO_CPU_BF16=1`` / ``0`` overrides the detection."""
+    forced = os.environ.get("LEO_CPU_BF16")
+    if forced is not None:
+        if forced not in ("0", "1"):
+            raise ValueError(f"LEO_CPU_BF16={forced!r}: use 1 (bf16 autocast on the CPU) or 0 (fp32)")
+        return forced == "1"
+    try:
+        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except (AttributeError, RuntimeError):  # a torch without the query: be safe, fp32 is never slow
+        return False
+
+
 @dataclasses.dataclass(frozen=True)
 class Preset:
     """Everything that fixes the Q-networks' size and numerics.
 
     Sizes are in pixels; ``lr`` is Adam's learning rate; ``gamma`` the discount.
-    ``autocast_dtype`` is ``"bfloat16"`` or ``None`` (fp32); ``torch_threads`` of 0 leaves
-    torch's default.
+    ``autocast_dtype`` is ``"bfloat16"`` or ``None`` (fp32); on a CPU without native bf16
+    kernels (:func:`cpu_has_fast_bf16`: no AVX-512 / AMX bf16, e.g. an AVX2-only AMD EPYC or
+    many laptops) bf16 autocast is emulated and was measured 11x *slower* than fp32 for a
+    cpu-film-wide forward + backward (``benchmarks/bf16_vs_fp32.py``), so there
+    :meth:`autocast` runs fp32. ``torch_threads`` of 0 leaves torch's default.
 
     Network design and optimiser options (each names the authors' value, ``hmhuy2000/LEO``):
 
@@ -70,10 +91,13 @@ class Preset:
         return pick_device() if self.device == "auto" else torch.device(self.device)
 
     def autocast(self, device=None):
-        """Context manager for forward passes: bf16 autocast when the preset asks for it."""
+        """Context manager for forward passes: bf16 autocast when the preset asks for it and
+        the device runs bf16 natively (on a CPU without bf16 kernels: fp32, see the class doc)."""
         if self.autocast_dtype is None:
             return contextlib.nullcontext()
         device = torch.device(device) if device is not None else self.torch_device()
+        if device.type == "cpu" and self.autocast_dtype == "bfloat16" and not cpu_has_fast_bf16():
+            return contextlib.nullcontext()
         return torch.autocast(device.type, dtype=getattr(torch, self.autocast_dtype))
 
     def apply_threads(self) -> None:
@@ -145,10 +169,13 @@ def pick_device() -> torch.device:
     return torch.device("cuda" if torch.cuda.is_available() else "cpu")
 
 
-def build_q_networks(preset: Preset | str, n_classes: int, goal_conditioned: bool = True, equivariant: bool = True):
+def build_q_networks(preset: Preset | str, n_classes: int, goal_conditioned: bool = True, equivariant: bool = True,
+                     dynamic_filter=None):
     """Build ``(q_xy, q_theta)`` for a preset (or preset name), on the CPU, train mode.
 
     n_classes: number of abstract states (goal vectors have 2 * n_classes entries).
+    dynamic_filter: None (the library's filters), or ``conv(features, filters)`` used by every
+    dynamic filter of Q_xy (``networks.dynamic_conv3x3`` or a student's copy; QXY's docstring).
     Move them with ``.to(preset.torch_device())``.
     """
     if isinstance(preset, str):
@@ -167,6 +194,7 @@ def build_q_networks(preset: Preset | str, n_classes: int, goal_conditioned: boo
         channels_last=preset.channels_last,
         goal_pathway=preset.goal_pathway,
         head_kernel=preset.head_kernel,
+        dynamic_filter=dynamic_filter,
     )
     q_theta = QTheta(
         widths=preset.q_theta_widths,
