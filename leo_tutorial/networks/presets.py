@@ -43,7 +43,7 @@ class Preset:
     Sizes are in pixels; ``lr`` is Adam's learning rate; ``gamma`` the discount.
     ``autocast_dtype`` is ``"bfloat16"`` or ``None`` (fp32); on a CPU without native bf16
     kernels (:func:`cpu_has_fast_bf16`: no AVX-512 / AMX bf16, e.g. an AVX2-only AMD EPYC or
-    many laptops) bf16 autocast is emulated and was measured 11x *slower* than fp32 for a
+    many laptops) bf16 autocast is emulated and was measured 11.6x *slower* than fp32 for a
     cpu-film-wide forward + backward (``benchmarks/bf16_vs_fp32.py``), so there
     :meth:`autocast` runs fp32. ``torch_threads`` of 0 leaves torch's default.
 
