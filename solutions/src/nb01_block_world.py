@@ -21,6 +21,16 @@ cells = [
     holding.
 
     **Reward** 1 when the structure is finished, 0 otherwise — sparse.
+
+    **Learning goals.** After this notebook you can name the three parts of a state and of an
+    action and say what each means physically; step the simulator through a pick and a place
+    and read its `info`; and convert between pixels and metres in both directions, including
+    points outside the workspace (exercises 1 and 2).
+
+    **Time:** about 30 minutes with the widget. Running every cell: 15–19 s (two runs, one in
+    each mode; the notebook has no training, and both modes run the same cells). Measured with one torch thread per process on the course's 2-core machine, busy
+    with two training runs and other notebooks (load average about 12): expect less on a
+    quiet machine.
     """),
     code("""
     import numpy as np
@@ -129,11 +139,36 @@ cells = [
           """),
     md("""
     Your functions agree with the camera's own (`raw.camera.pixel_to_world`), which the library
-    uses everywhere. Next: **02 · Expert observations**.
+    uses everywhere.
     """),
     code("""
     print(raw.camera.pixel_to_world(10, 20), pixel_to_world(10, 20))
     env.close()
+    """),
+    md("""
+    ## Paper vs this course
+
+    | | the paper | this course | why |
+    |---|---|---|---|
+    | robot | a robot arm in BulletArm (PyBullet) | a floating parallel-jaw gripper in PyBullet, no arm | the arm's kinematics play no part in the tasks; the gripper alone is faster to simulate |
+    | workspace | not stated in the text | 0.3 m × 0.3 m, as the authors' code (BulletArm's own baselines use 0.4 m) | to match the authors' runs |
+    | heightmap I, in-hand H | 128 × 128, 24 × 24 | the same in the environment; the `cpu` network preset later works on 64 × 64 (notebook 05) | CPU cost |
+    | gripper angle θ | 32 angles over [0, 2π) | 16 over [0, π) | a parallel-jaw gripper turned by π is the same grasp: the same 16 distinct grasps (the authors' code does the same) |
+    | primitive p | chosen by the holding flag k | the same | — |
+    | pick and place height | not stated | local maximum of the heightmap minus / plus half a block, as BulletArm | the paper builds on BulletArm |
+    | episode end | success, or the step limit (Table I) | also when the scene is invalid (an object out of the workspace, a roof or triangle toppled), as BulletArm | a toppled roof cannot be built on |
+    | reward | 1 on success, else 0 | the same | — |
+
+    ## Questions
+
+    1. Why does `world_to_pixel` need `np.floor` rather than `int()` once points can lie
+       outside the workspace? Give a point where the two differ.
+    2. The heightmap stores heights in metres, not normalised. What would a network have to
+       learn differently if every scene were rescaled to [0, 1] per image?
+    3. The gripper has 16 angles over [0, π). Which objects of the five tasks would need more
+       than a quarter turn of range to grasp well, and why is π enough for all of them?
+
+    Next: **02 · Expert observations**.
     """),
 ]
 

@@ -16,6 +16,17 @@ cells = [
 
     Every state of the construction gets a label: its index from the end, the number of optimal
     steps still needed. That label is the **abstract state** s̄ the rest of the course relies on.
+
+    **Learning goals.** After this notebook you can explain why the expert deconstructs rather
+    than constructs; turn a deconstruction into the (s, a, r, s′) transitions a learner stores,
+    with each state's label (the exercise); say how the labels are checked against the
+    simulator; and find the expert datasets the later notebooks read.
+
+    **Time:** about 30 minutes of reading and the exercise. Running every cell: 41 s in
+    quick mode (`LEO_QUICK=1`, 3 replayed episodes per task), about 6 minutes (372 s) in full
+    mode (50 per task). Measured with one torch thread per process on the course's 2-core machine, busy
+    with two training runs and other notebooks (load average 10–13): expect less on a quiet
+    machine.
     """),
     code("""
     import numpy as np
@@ -154,7 +165,30 @@ cells = [
     print("labels per class:", np.bincount(data["labels"]))
     env.close()
     """),
-    md("Next: **03 · Symmetry**."),
+    md("""
+    ## Paper vs this course
+
+    | | the paper | this course | why |
+    |---|---|---|---|
+    | expert | deconstruction planner: highest block to random free ground, then reverse | the same (`planner.deconstruct`, `planner.reverse_episode`) | — |
+    | failed deconstructions | not stated | retried; only episodes of exactly 2N − 2 steps are kept | a missed grasp or a toppled place would give wrong labels |
+    | in-hand image of a reversed holding state | not stated | cut from the previous construction state's heightmap at the pick pixel, turned into the gripper frame | the deconstruction's in-hand image shows the object as it was grasped off the structure; the construction picks it where it lies on the ground, and a forward pick there would see this crop |
+    | labels | the index of the state in the episode (Fig. 3) | the same: steps still needed, 2N − 2 … 0 | — |
+    | checking the labels | not reported | every episode replayed in a fresh simulator and compared with the environment's hand-coded abstract state (`planner.verify`) | the labels are the abstractor's training data: a wrong one would teach it a wrong class |
+    | samples per class for the abstractor | 250 (BS, HB1), 500 (HB2, HB3), 1000 (HB4) | the same in `PAPER_SAMPLES_PER_CLASS`; 3 or 20 in this notebook's toy dataset | — |
+
+    ## Questions
+
+    1. Your transitions give the last step reward 1 and every other 0. LEO's learner sees
+       other rewards (notebook 07). Which parts of a transition does LEO relabel, and which
+       must stay exactly as the expert recorded them?
+    2. Why must the expert take the **highest** object first? What would go wrong in HB3 if it
+       picked a cube from under the roof?
+    3. The deconstruction places objects at random free poses. What does that randomness give
+       the state abstractor that a fixed "tidy" layout would not?
+
+    Next: **03 · Symmetry**.
+    """),
 ]
 
 if __name__ == "__main__":

@@ -16,6 +16,16 @@ cells = [
     3. meet `escnn`, the library that builds networks with this symmetry,
     4. write the two tools the rest of the course leans on: rotating a (state, action) pair,
        and measuring how equivariant a function really is.
+
+    **Learning goals.** After this notebook you can say how a rotation acts on a state and an
+    action (and what it leaves alone); argue from reward and transition invariance that the
+    optimal Q-function is invariant, also with a goal; turn a (state, action) pair correctly
+    (exercise 1); and measure whether a layer is equivariant (exercise 2).
+
+    **Time:** about 60 minutes of reading and the two exercises. Running every cell: 41–48 s
+    (two runs, one in each mode; both modes run the same cells). Measured with one torch thread per
+    process on the course's 2-core machine, busy with two training runs and other notebooks
+    (load average 10–13): expect less on a quiet machine.
     """),
     code("""
     import math
@@ -33,7 +43,7 @@ cells = [
 
     A **symmetry group** G is a set of transformations you can compose and undo. The one that
     matters here is **SE(2)**: every rotation and translation of the table plane. An element α
-    acts on a state s = (I, H, k) and an action a = (p, x, y, θ) like this (paper, §III):
+    acts on a state s = (I, H, k) and an action a = (p, x, y, θ) like this (paper, §IV):
 
     * α s = (α I, H, k) — the heightmap I turns and moves; the in-hand image H does **not**
       (it is drawn in the gripper's own frame, so it looks the same however the table is
@@ -196,6 +206,15 @@ cells = [
     heightmap* (equivariance of `Q_xy`), and the values over the gripper angles must *shift* by
     the turn (equivariance of `Q_θ`). A network that has this built in learns from one
     demonstrated grasp the grasp in all turned scenes at once.
+
+    **With a goal.** LEO's Q-function is Q(s, a, ḡ). Read (s, ḡ) as one *augmented state* in
+    which α turns s and leaves the goal alone: α(s, ḡ) = (α s, ḡ). LEO's reward depends on the
+    scene only through the abstract state s̄′ of the next scene, and an invariant abstractor
+    gives C(α s′) = C(s′); so the reward and the transitions of the augmented MDP are invariant,
+    and by the argument above Q*(α s, α a, ḡ) = Q*(s, a, ḡ). Notebook 05 takes the last step:
+    it splits each transition s → s′ into s → s̃ (choose the pixel, angle 0) and s̃ → s′ (choose
+    the angle), and the same argument applied to each half makes Q_xy and Q_θ invariant on
+    their own (the paper's *transition division*).
 
     ## Exercise 1 · turn a (state, action) pair
 
@@ -380,10 +399,31 @@ cells = [
     * ReLU, 2 × 2 max pooling (on an even-sized map) and sums are equivariant or invariant for
       free; that is why a whole network of R2Conv + ReLU + pooling is equivariant, which is what
       `tests/test_networks.py` checks for `Q_xy` and `Q_θ` with this same measurement.
+    """),
+    code("env.close()"),
+    md("""
+    ## Paper vs this course
+
+    | | the paper | this course | why |
+    |---|---|---|---|
+    | symmetry group | SE(2), approximated by the 128 × 128 pixel translations × C32 (*Implementation Details*) | the same idea: D4 for `Q_xy` and the state abstractor, C_{2R} = C32 on the gripper angle for `Q_θ` (R = 16) | — |
+    | action of α on a state | α s = (α I, H, k) | the same, checked in the simulator above | — |
+    | library | `e2cnn` | `escnn`, its maintained successor by the same authors | `e2cnn` is no longer developed |
+    | invariance with a goal | the augmented state (s, ḡ) argument for `Q_xy` and `Q_θ` (*Invariant Factorial Q-functions*) | the same argument, here for Q(s, a, ḡ) and in 05 for each half of the transition division | — |
+    | evidence | an argument | an argument plus a measurement: the simulator's rewards and transitions compared on turned scenes, and `equivariance_error` on every layer | a symmetry a network *should* have is a claim to test |
+    | rotations checked | any rotation in SE(2) | quarter turns only (exact on the pixel grid); other angles move blocks between pixels | a grid turns exactly only by multiples of 90° |
+
+    ## Questions
+
+    1. The in-hand image H does not turn with the table. What would go wrong for `Q_θ` if it
+       did, i.e. if H were drawn in the table's frame?
+    2. Your `equivariance_error` divides by max |f(x)|. Why is an absolute error a bad test
+       for a layer whose outputs are tiny (or huge)?
+    3. 2 × 2 max pooling is equivariant to quarter turns on a map of even size. Find a map
+       size where it is not, and say why.
 
     Next: **04**, and in **05** the two Q-networks built from these pieces.
     """),
-    code("env.close()"),
 ]
 
 if __name__ == "__main__":
