@@ -30,6 +30,34 @@ cells = [
 
     Everything runs on a laptop CPU. Each exercise is followed by a check cell that tells you at
     once whether your code is right.
+
+    **Learning goals of this notebook.** After it you can say in two sentences what LEO learns
+    from and why expert observations are cheaper than expert actions; name the pieces of the
+    system in the diagram below and the notebook that builds each; and check that your
+    installation works.
+
+    ## Time guide
+
+    Reading and exercise times are estimates. Running times were **measured** by executing each
+    notebook top to bottom in a fresh kernel with one torch thread (`OMP_NUM_THREADS=1`) on the
+    course's 2-core CPU machine, while it was busy with two background training runs and other
+    notebooks (load average 9–13): on a quiet machine expect them shorter. Quick mode is
+    `LEO_QUICK=1` (what CI runs); full mode is the default.
+
+    | notebook | reading and exercises | running, quick mode | running, full mode |
+    |---|---|---|---|
+    | 00 welcome | 15 min | 25–87 s (both modes run the same cells; three runs) | 25–87 s |
+    | 01 block world | 30 min | 15–19 s (both modes run the same cells) | 15–19 s |
+    | 02 expert observations | 30 min | 41 s | 6 min (372 s) |
+    | 03 symmetry | 60 min | 41–48 s (both modes run the same cells) | 41–48 s |
+    | 04 state abstractor | 60 min | see its header | see its header |
+    | 05 ASR Q-networks | 60 min | see its header | see its header |
+    | 06 DQN and SDQfD | 60 min | see its header | see its header |
+    | 07 LEO | 45 min + its training run | see its header | see its header |
+    | 08 hierarchical baseline | 45 min | 7–11 min (406 s, 656 s) | not recorded: two 600-update trainings |
+    | 09 full HB4 training | (the run) | see its header | about 6 h for 25 000 updates, or about 1 h 15 min for its 5 000-update class option (its own measurement) |
+
+    The reading times of 04–07 are those their headers state.
     """),
     md("## Install check\nThe library, its simulator and its networks should import, and torch should be the CPU build pinned by the course."),
     code("""
@@ -90,7 +118,33 @@ cells = [
     for name, task in TASKS.items():
         print(f"{name:4s} {task.description:70s} max steps {task.max_steps}, abstract states 0..{task.optimal_steps}")
     """),
-    md("Next: **01 · The block world**, where you drive the gripper yourself."),
+    md("""
+    ## Paper vs this course
+
+    The course follows the paper (Hoang, Dinh & Nguyen, *Learning from Pixels with Expert
+    Observations*) and the authors' public code (`hmhuy2000/LEO`); where it differs, each
+    notebook has a table like this one for its own part. The differences that run through the
+    whole course:
+
+    | | the paper | this course | why |
+    |---|---|---|---|
+    | simulator | BulletArm (PyBullet, a robot arm) | our own PyBullet block world with a floating gripper, the paper's five tasks and its HB3 structure (notebook 01) | small, readable, no arm to simulate |
+    | gripper angles | 32 over [0, 2π) | 16 over [0, π): the same distinct grasps of a parallel-jaw gripper | half the outputs |
+    | networks | equivariant ASR at 128 px, `e2cnn` | the same design at smaller sizes (`cpu` presets, 64 px) in `escnn` (notebooks 03–05) | a 2-core CPU instead of a GPU |
+    | training budgets | 10 000 steps (25 000 on HB4), 4 seeds | short runs in the notebooks, one seed; the full HB4 run in notebook 09 | hours per run on this machine |
+    | what is measured | learning curves | also: label checks of the expert, equivariance errors of every layer, the abstractor's accuracy on the agent's own states | claims in a course should be tested |
+
+    ## Questions
+
+    1. The expert here is a *deconstruction* planner. Why is it easier to write than a
+       construction planner, and what does it still need to know about the task?
+    2. In the diagram, which boxes must give the same answer when the table is turned by 90°,
+       and which must turn their answer with it?
+    3. LEO resets the episode when a goal is missed. What would a learner lose, and what
+       would it gain, if it kept going instead?
+
+    Next: **01 · The block world**, where you drive the gripper yourself.
+    """),
 ]
 
 if __name__ == "__main__":
