@@ -154,13 +154,14 @@ def whole_episodes(agent, env, episodes) -> np.ndarray:
 
 def imitation_probe(task: str = "HB4", preset="cpu", updates: int = 1000, demos: int | None = None,
                     heldout: int = 40, seed: int = 0, target_update: int = 100, overrides: dict | None = None,
-                    threads: int | None = 1, progress: bool = True) -> dict:
+                    threads: int | None = 1, progress: bool = True, dynamic_filter=None) -> dict:
     """Train on ``demos`` expert episodes only, then score on ``heldout`` others (module docstring).
 
     Returns a JSON-ready dict: the preset (with overrides), ``seconds_per_update``, per split
     (``train``, ``heldout``) the action agreement, and for held-out states
     ``one_step_goal_success`` (all goals), ``goal_success`` {g: rate}, ``worst_goal``, and
-    ``whole_episode_success``.
+    ``whole_episode_success``. ``dynamic_filter``: ``networks.build_q_networks``'s (notebook 05
+    trains with a student's ``dynamic_conv3x3``).
     """
     from leo_tutorial import planner
     from leo_tutorial.agent import ReplayBuffer, make_agent
@@ -177,7 +178,7 @@ def imitation_probe(task: str = "HB4", preset="cpu", updates: int = 1000, demos:
     p.apply_threads()
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    agent = make_agent("leo-sdqfd", spec.name, p, demos, abstractor="true")
+    agent = make_agent("leo-sdqfd", spec.name, p, demos, abstractor="true", dynamic_filter=dynamic_filter)
     sizes = {"heightmap_size": p.heightmap_size, "in_hand_size": p.in_hand_size}
     train_eps = planner.generate(spec.name, agent.demos, seed=seed + DEMO_SEED_OFFSET, progress=False, **sizes)
     test_eps = planner.generate(spec.name, heldout, seed=seed + HELDOUT_SEED_OFFSET, progress=False, **sizes)

@@ -406,10 +406,13 @@ class _RunLock:
         self.file.close()  # releases the lock
 
 
-def train(config: TrainConfig, report=None) -> Path:
+def train(config: TrainConfig, report=None, leo_step_fn=None) -> Path:
     """Start a fresh run in ``config.out`` (refuses a folder that already has a run:
     ``resume`` it instead). Returns the run directory. ``report``, if given, is called with
-    every log row (a dict, plus ``updates``: the planned total) right after it is written."""
+    every log row (a dict, plus ``updates``: the planned total) right after it is written.
+    ``leo_step_fn``: LEO agents only, a replacement for ``agent.goals.leo_step`` (a student's,
+    notebook 07) used for every env step and expert transition (``Agent.learning_step``); it is
+    not saved, so a resumed run uses the library's."""
     config.validate()
     run_dir = Path(config.out)
     if (run_dir / "config.json").exists():
@@ -418,7 +421,7 @@ def train(config: TrainConfig, report=None) -> Path:
     run_dir.mkdir(parents=True, exist_ok=True)
     with _RunLock(run_dir):
         atomic_write_text(run_dir / "config.json", json.dumps(dataclasses.asdict(config), indent=2))
-        return _run(config, run_dir, None, report)
+        return _run(config, run_dir, None, report, leo_step_fn)
 
 
 def updates_done(run_dir) -> int:
@@ -481,7 +484,7 @@ def resume(run_dir, updates: int | None = None, report=None, threads: int | None
         return _run(config, run_dir, loaded, report)
 
 
-def _run(config: TrainConfig, run_dir: Path, loaded, report=None) -> Path:
+def _run(config: TrainConfig, run_dir: Path, loaded, report=None, leo_step_fn=None) -> Path:
     from leo_tutorial import planner
     from leo_tutorial.agent import ReplayBuffer, make_agent
     from leo_tutorial.evaluate import evaluate, make_envs
@@ -512,7 +515,7 @@ def _run(config: TrainConfig, run_dir: Path, loaded, report=None) -> Path:
             episodes = planner.generate(config.task, agent.demos, seed=config.seed + DEMO_SEED_OFFSET,
                                         progress=False, heightmap_size=preset.heightmap_size,
                                         in_hand_size=preset.in_hand_size)
-            buffer.add_expert(agent.expert_transitions(episodes))
+            buffer.add_expert(agent.expert_transitions(episodes, leo_step_fn=leo_step_fn))
         observations = [(o, i) for o, i, _ in pool.reset(range(config.n_envs))]
         returns, losses = [], []  # since the last log row
     else:
@@ -577,19 +580,21 @@ def _run(config: TrainConfig, run_dir: Path, loaded, report=None) -> Path:
         to_reset = []
         for k in range(config.n_envs):
             _, env_reward, terminated, truncated, _ = results[k]
-            reward, done, achieved = agent.learning_reward(goals[k], next_abstract[k], env_reward, terminated,
-                                                           truncated)
+            # goal reward, done, reset and the transition's labels (LEO: agent.goals.leo_step or leo_step_fn)
+            learned = agent.learning_step(abstract[k], goals[k], next_abstract[k], env_reward, terminated, truncated,
+                                          leo_step_fn)
             episode_over = terminated or truncated
             if agent.top is not None and not pretraining:
-                agent.top.learn(abstract[k], goals[k], env_reward, achieved, next_abstract[k], episode_over)
+                agent.top.learn(abstract[k], goals[k], env_reward, learned["achieved"], next_abstract[k],
+                                episode_over)
             for key, value in (("heightmap", obs[k]["heightmap"]), ("in_hand", obs[k]["in_hand"]),
-                               ("holding", obs[k]["holding"]), ("action", actions[k]), ("reward", reward),
+                               ("holding", obs[k]["holding"]), ("action", actions[k]),
                                ("next_heightmap", next_obs[k]["heightmap"]),
-                               ("next_in_hand", next_obs[k]["in_hand"]), ("next_holding", next_obs[k]["holding"]),
-                               ("done", done), ("abstract_state", abstract[k]),
-                               ("next_abstract_state", next_abstract[k]), ("goal", goals[k])):
+                               ("next_in_hand", next_obs[k]["in_hand"]), ("next_holding", next_obs[k]["holding"])):
                 batch[key].append(value)
-            if episode_over or (agent.resets_on_miss and not achieved):
+            for key in ("reward", "done", "abstract_state", "next_abstract_state", "goal"):
+                batch[key].append(learned[key])
+            if learned["reset"]:
                 to_reset.append(k)
         if to_reset:
             for k, (o, i, finished_return) in zip(to_reset, pool.reset(to_reset)):

@@ -24,10 +24,12 @@ import numpy as np
 from leo_tutorial.agent.asr import ASRAgent
 from leo_tutorial.agent.goals import (
     ABSTRACTOR_KINDS,
+    LEO_STEP_KEYS,
     LearnedAbstractState,
     TrueAbstractState,
     goal_reward,
     goal_vectors,
+    leo_step,
     make_abstract_state_source,
     next_goal,
 )
@@ -75,7 +77,7 @@ class Agent:
 
     def __init__(self, name: str, task: str, preset="cpu", demos: int | None = None, abstractor: str = "true",
                  abstractor_path=None, hdqn_reward: str = "modified", equivariant: bool = True,
-                 outlier_detector=None):
+                 outlier_detector=None, dynamic_filter=None):
         from leo_tutorial.env import get_task
 
         self.family, uses_margin = _kind(name)
@@ -93,7 +95,7 @@ class Agent:
         self.abstractor_kind = abstractor
         self.learner = ASRAgent(preset, self.n_classes, goal_conditioned=self.uses_goals,
                                 margin_weight=MARGIN_WEIGHT if uses_margin else 0.0, margin=MARGIN,
-                                equivariant=equivariant)
+                                equivariant=equivariant, dynamic_filter=dynamic_filter)
         self.preset = self.learner.preset
         if self.family == "flat":
             # No goals to check; the true labels only serve the per-goal statistics of the logs.
@@ -135,23 +137,58 @@ class Agent:
             return reward, 1.0, achieved
         return float(env_reward), float(terminated), achieved
 
-    def expert_transitions(self, episodes) -> dict:
+    def learning_step(self, abstract_state: int, goal: int, next_abstract_state: int, env_reward: float,
+                      terminated: bool, truncated: bool, leo_step_fn=None) -> dict:
+        """What the learner keeps of one env step taken for ``goal``: a dict with the transition's
+        ``abstract_state``, ``goal``, ``next_abstract_state``, ``reward``, ``done``, plus
+        ``achieved`` and ``reset`` (reset this env before its next step).
+
+        LEO agents: :func:`~leo_tutorial.agent.goals.leo_step`, or ``leo_step_fn`` with the same
+        signature and result (a student's, notebook 07); its goal is stored. Other agents: the
+        ``goal`` given, :meth:`learning_reward`, and a reset only when the episode is over.
+        """
+        if leo_step_fn is not None and self.family != "leo":
+            raise ValueError(f"leo_step_fn= replaces LEO's step; agent {self.name!r} is not a LEO agent "
+                             "(use leo-dqn or leo-sdqfd, or leave leo_step_fn None)")
+        episode_over = bool(terminated or truncated)
+        if self.family != "leo":
+            reward, done, achieved = self.learning_reward(goal, next_abstract_state, env_reward, terminated, truncated)
+            return {"abstract_state": int(abstract_state), "goal": int(goal),
+                    "next_abstract_state": int(next_abstract_state), "reward": reward, "done": done,
+                    "achieved": achieved, "reset": episode_over}
+        step = (leo_step_fn or leo_step)(int(abstract_state), int(next_abstract_state), float(env_reward),
+                                         bool(terminated), bool(truncated))
+        missing = [k for k in LEO_STEP_KEYS if not isinstance(step, dict) or k not in step]
+        if missing:
+            raise ValueError(f"the LEO step returned {step!r}: it must be a dict with the keys "
+                             f"{list(LEO_STEP_KEYS)} (missing {missing})")
+        if not 0 <= int(step["goal"]) < self.n_classes:
+            raise ValueError(f"the LEO step chose goal {step['goal']!r} for abstract state {abstract_state}; "
+                             f"goals of {self.task} lie in [0, {self.n_classes})")
+        return {"abstract_state": int(step["abstract_state"]), "goal": int(step["goal"]),
+                "next_abstract_state": int(step["next_abstract_state"]), "reward": float(step["reward"]),
+                "done": float(step["done"]), "achieved": bool(step["achieved"]),
+                "reset": bool(step["reset"]) or episode_over}
+
+    def expert_transitions(self, episodes, leo_step_fn=None) -> dict:
         """The demonstrations as replay transitions (dict of arrays, see ``replay``), labelled
-        with the expert's abstract states; goal = label - 1 (so every expert step reaches it)."""
+        with the expert's abstract states; goal = label - 1 (so every expert step reaches it).
+        ``leo_step_fn``: LEO agents only, as in :meth:`learning_step`."""
         rows = {k: [] for k in transition_fields(1, 1) if k != "is_expert"}
         for episode in episodes:
             labels = np.asarray(episode.abstract_states)
             for t in range(len(episode.actions)):
-                goal = int(next_goal(labels[t]))
                 last = t == len(episode.actions) - 1
-                reward, done, _ = self.learning_reward(goal, int(labels[t + 1]), float(episode.rewards[t]),
-                                                       terminated=last, truncated=False)
+                step = self.learning_step(int(labels[t]), int(next_goal(labels[t])), int(labels[t + 1]),
+                                          float(episode.rewards[t]), terminated=last, truncated=False,
+                                          leo_step_fn=leo_step_fn)
                 values = {
                     "heightmap": episode.heightmaps[t], "in_hand": episode.in_hands[t],
-                    "holding": episode.holding[t], "action": episode.actions[t], "reward": reward,
+                    "holding": episode.holding[t], "action": episode.actions[t], "reward": step["reward"],
                     "next_heightmap": episode.heightmaps[t + 1], "next_in_hand": episode.in_hands[t + 1],
-                    "next_holding": episode.holding[t + 1], "done": done, "abstract_state": labels[t],
-                    "next_abstract_state": labels[t + 1], "goal": goal,
+                    "next_holding": episode.holding[t + 1], "done": step["done"],
+                    "abstract_state": step["abstract_state"], "next_abstract_state": step["next_abstract_state"],
+                    "goal": step["goal"],
                 }
                 for key, value in values.items():
                     rows[key].append(value)
@@ -190,16 +227,18 @@ class Agent:
 
 def make_agent(name: str, task: str, preset="cpu", demos: int | None = None, abstractor: str = "true",
                abstractor_path=None, hdqn_reward: str = "modified", equivariant: bool = True,
-               outlier_detector=None) -> Agent:
+               outlier_detector=None, dynamic_filter=None) -> Agent:
     """Build the agent called ``name`` (one of ``AGENT_NAMES``) for ``task``; see the module
-    docstring for the options. Unknown names raise ValueError listing the names."""
+    docstring for the options (``dynamic_filter``: ``networks.build_q_networks``'s). Unknown
+    names raise ValueError listing the names."""
     _kind(name)
-    return Agent(name, task, preset, demos, abstractor, abstractor_path, hdqn_reward, equivariant, outlier_detector)
+    return Agent(name, task, preset, demos, abstractor, abstractor_path, hdqn_reward, equivariant, outlier_detector,
+                 dynamic_filter)
 
 
 __all__ = [
     "ABSTRACTOR_KINDS", "AGENT_NAMES", "ASRAgent", "Agent", "BASELINE_DEMOS", "HDQN_REWARDS", "LEO_DEMOS",
     "LearnedAbstractState", "ReplayBuffer", "TabularTopLevel", "TrueAbstractState", "default_demos",
-    "goal_reward", "goal_vectors", "make_abstract_state_source", "make_agent", "next_goal",
+    "goal_reward", "goal_vectors", "leo_step", "make_abstract_state_source", "make_agent", "next_goal",
     "strict_margin_loss", "td_target", "top_reward", "transition_fields",
 ]

@@ -38,10 +38,12 @@ class ASRAgent:
         margin_weight: weight of the strict margin loss (0 = DQN, 0.1 = SDQfD).
         margin: the margin l (0.1).
         equivariant: D4 / C_{2R} networks (True) or their plain twins.
+        dynamic_filter: None, or ``conv(features, filters)`` for Q_xy's dynamic filters
+            (``networks.build_q_networks``; notebook 05 trains with a student's).
     """
 
     def __init__(self, preset: Preset | str, n_classes: int, goal_conditioned: bool, margin_weight: float = 0.0,
-                 margin: float = 0.1, equivariant: bool = True):
+                 margin: float = 0.1, equivariant: bool = True, dynamic_filter=None):
         self.preset = get_preset(preset) if isinstance(preset, str) else preset
         if margin_weight < 0 or margin < 0:
             raise ValueError(f"margin_weight={margin_weight!r} and margin={margin!r} must be >= 0")
@@ -49,7 +51,8 @@ class ASRAgent:
         self.goal_conditioned = bool(goal_conditioned)
         self.margin_weight, self.margin = float(margin_weight), float(margin)
         self.device = self.preset.torch_device()
-        self.q_xy, self.q_theta = build_q_networks(self.preset, self.n_classes, goal_conditioned, equivariant)
+        self.q_xy, self.q_theta = build_q_networks(self.preset, self.n_classes, goal_conditioned, equivariant,
+                                                  dynamic_filter)
         self.q_xy.to(self.device), self.q_theta.to(self.device)
         self.target_xy, self.target_theta = make_target(self.q_xy), make_target(self.q_theta)
         if self.preset.margin_average not in ("expert", "batch"):

@@ -15,6 +15,8 @@ LEO's rule (per environment, per step; ``s_bar`` = abstract state = optimal step
     LEO resets the environment, after a success it continues with the next goal.
 
 That is the paper's ``R_g(s, a, s', g) = r`` if achieved, ``r - 1`` otherwise.
+:func:`leo_step` puts the rules of one env step together (goal, reward, done, reset, the
+transition's LEO fields); the training loop calls it, or a student's copy (notebook 07).
 """
 from __future__ import annotations
 
@@ -42,6 +44,31 @@ def goal_reward(goal: int, next_abstract_state: int, env_reward: float, truncate
     else:
         achieved = next_abstract_state == goal and not truncated
     return (float(env_reward) if achieved else float(env_reward) - 1.0), bool(achieved)
+
+
+#: what a LEO step returns (see :func:`leo_step`)
+LEO_STEP_KEYS = ("abstract_state", "goal", "next_abstract_state", "reward", "done", "achieved", "reset")
+
+
+def leo_step(abstract_state: int, next_abstract_state: int, env_reward: float, terminated: bool,
+             truncated: bool) -> dict:
+    """LEO's rules for one env step, from the abstract states before and after the action.
+
+    abstract_state, next_abstract_state: ints s_bar = C(s) and s_bar' = C(s'); env_reward: the
+    env's 0.0 / 1.0; terminated / truncated: the env's flags for this step.
+    Returns a dict: ``abstract_state``, ``goal`` (``max(s_bar - 1, 0)``), ``next_abstract_state``
+    (ints), ``reward`` (:func:`goal_reward`, float), ``done`` (1.0: terminal for its goal,
+    always), ``achieved`` and ``reset`` (bools; reset after a miss, and when the episode is
+    over). The first five are what the replay buffer stores with (s, a, s').
+    """
+    for name, value in (("abstract_state", abstract_state), ("next_abstract_state", next_abstract_state)):
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < 0:
+            raise ValueError(f"{name}={value!r} must be an int >= 0 (an abstract state)")
+    goal = max(int(abstract_state) - 1, 0)
+    reward, achieved = goal_reward(goal, next_abstract_state, env_reward, truncated)
+    return {"abstract_state": int(abstract_state), "goal": goal, "next_abstract_state": int(next_abstract_state),
+            "reward": reward, "done": 1.0, "achieved": achieved,
+            "reset": bool(not achieved or terminated or truncated)}
 
 
 def goal_vectors(abstract_states, goals, n_classes: int, device=None) -> torch.Tensor:

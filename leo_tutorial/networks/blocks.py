@@ -130,6 +130,36 @@ _SYMMETRIC_TAPS = torch.tensor([[2, 1, 2], [1, 0, 1], [2, 1, 2]])
 _FREE_TAPS = torch.arange(9).reshape(3, 3)
 
 
+def dynamic_conv3x3(features: torch.Tensor, filters: torch.Tensor) -> torch.Tensor:
+    """Convolve each sample's feature maps with its own 3x3 filters, made D4-symmetric first.
+
+    features: (B, C_in, H, W) scalar (trivial) feature maps, any float dtype.
+    filters: (B, C_out, C_in, 3, 3), one bank of 3x3 kernels per sample (e.g. predicted from
+    the goal vector); not changed.
+    Returns (B, C_out, H, W) in the dtype of ``features``: sample b's maps cross-correlated
+    (zero padding 1, the size kept) with the mean of its kernels over the 8 elements of D4
+    (the 4 quarter turns of the 3 x 3 taps, each with and without a mirror). A kernel that
+    every rotation and flip leaves unchanged commutes with rotating and flipping the maps, so
+    the layer is D4-equivariant whatever the filters are.
+    """
+    if not isinstance(features, torch.Tensor) or not isinstance(filters, torch.Tensor):
+        raise TypeError(f"features and filters must be torch tensors; got {type(features).__name__} and "
+                        f"{type(filters).__name__}")
+    if features.dim() != 4 or filters.dim() != 5 or filters.shape[-2:] != (3, 3):
+        raise ValueError(f"need features (B, C_in, H, W) and filters (B, C_out, C_in, 3, 3); got "
+                         f"{tuple(features.shape)} and {tuple(filters.shape)}")
+    batch, c_in, height, width = features.shape
+    if filters.shape[0] != batch or filters.shape[2] != c_in:
+        raise ValueError(f"filters {tuple(filters.shape)} do not fit features {tuple(features.shape)}: "
+                         f"need ({batch}, C_out, {c_in}, 3, 3)")
+    c_out = filters.shape[1]
+    turns = [torch.rot90(filters, k, dims=(-2, -1)) for k in range(4)]
+    symmetric = torch.stack(turns + [t.flip(-1) for t in turns]).mean(dim=0)
+    out = F.conv2d(features.reshape(1, batch * c_in, height, width),
+                   symmetric.reshape(batch * c_out, c_in, 3, 3).to(features.dtype), padding=1, groups=batch)
+    return out.reshape(batch, c_out, height, width)
+
+
 class DynamicFilter(nn.Module):
     """A 3x3 convolution whose weights are predicted per sample from a condition vector.
 
@@ -145,12 +175,25 @@ class DynamicFilter(nn.Module):
     keeps ``Q_xy`` D4-equivariant whatever the condition is. ``symmetric=False`` (the
     plain twin) predicts all 9 taps. The per-sample convolution is one grouped conv with
     ``groups=B``.
+
+    ``conv``: a function ``conv(features (B, C, H, W), filters (B, C, C, 3, 3)) -> (B, C, H, W)``
+    that symmetrises the filters and applies them (:func:`dynamic_conv3x3`, or a student's copy
+    of it, notebook 05). The layer then predicts all 9 taps of every kernel and leaves the
+    symmetry to ``conv`` (only with ``symmetric=True``); the bias is added after it. None (the
+    default) is the 3-number parametrisation above, which gives the same family of kernels
+    with a third of the outputs.
     """
 
-    def __init__(self, channels: int, condition_dim: int, symmetric: bool):
+    def __init__(self, channels: int, condition_dim: int, symmetric: bool, conv=None):
         super().__init__()
+        if conv is not None and not callable(conv):
+            raise TypeError(f"conv={conv!r} must be a function conv(features, filters) -> features, or None")
+        if conv is not None and not symmetric:
+            raise ValueError("conv= makes the filters D4-symmetric, which only an equivariant network needs: "
+                             "use it with symmetric=True (equivariant=True), or leave it None")
         self.channels = channels
-        taps = _SYMMETRIC_TAPS if symmetric else _FREE_TAPS
+        self.conv = conv
+        taps = _SYMMETRIC_TAPS if symmetric and conv is None else _FREE_TAPS
         self.register_buffer("tap_index", taps.clone(), persistent=False)
         n_taps = int(taps.max()) + 1
         self.n_taps = n_taps
@@ -171,6 +214,13 @@ class DynamicFilter(nn.Module):
         taps = taps + self.static_taps
         bias = predicted[:, n_weights:].reshape(batch * channels)
         kernel = taps[..., self.tap_index]  # (B, C_out, C_in, 3, 3)
+        if self.conv is not None:
+            out = self.conv(x, kernel)
+            if not isinstance(out, torch.Tensor) or tuple(out.shape) != (batch, channels, height, width):
+                shape = tuple(out.shape) if isinstance(out, torch.Tensor) else type(out).__name__
+                raise ValueError(f"the dynamic filter's conv returned {shape}; it must return a tensor "
+                                 f"{(batch, channels, height, width)} (B, C_out, H, W), the size of its input")
+            return out + bias.reshape(batch, channels, 1, 1).to(out.dtype)
         out = F.conv2d(
             x.reshape(1, batch * channels, height, width),
             kernel.reshape(batch * channels, channels, 3, 3).to(x.dtype),

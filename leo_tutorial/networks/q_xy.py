@@ -73,6 +73,10 @@ class QXY(nn.Module):
         channels_last: convert inputs to channels_last (pays with bf16 autocast on CPU).
         goal_pathway: ``"filter"`` or ``"film"`` (see the module docstring).
         head_kernel: 1 or 3, the kernel of the regular-to-head convolution.
+        dynamic_filter: None, or ``conv(features, filters)`` for every dynamic filter of the
+            network (:func:`~leo_tutorial.networks.blocks.dynamic_conv3x3` or a student's copy,
+            notebook 05; see :class:`~leo_tutorial.networks.blocks.DynamicFilter`). Needs
+            ``equivariant=True``.
 
     forward(heightmap, in_hand, goal=None) -> (maps, features):
         maps (B, 2, H, W): channel 0 = pick values, channel 1 = place values.
@@ -91,11 +95,15 @@ class QXY(nn.Module):
         channels_last: bool = False,
         goal_pathway: str = "filter",
         head_kernel: int = 1,
+        dynamic_filter=None,
     ):
         super().__init__()
         widths = tuple(int(w) for w in widths)
         if goal_pathway not in GOAL_PATHWAYS:
             raise ValueError(f"goal_pathway={goal_pathway!r}: choose one of {list(GOAL_PATHWAYS)}")
+        if dynamic_filter is not None and not equivariant:
+            raise ValueError("dynamic_filter= symmetrises the filters of an equivariant Q_xy; the plain twin "
+                             "(equivariant=False) has none to symmetrise: leave dynamic_filter None")
         if head_kernel not in (1, 3):
             raise ValueError(f"head_kernel={head_kernel!r}: use 1 or 3 (pixels)")
         self.goal_pathway = goal_pathway
@@ -128,12 +136,12 @@ class QXY(nn.Module):
         self.to_heads = layers.conv((widths[0], 0), (0, 2 * head_channels), head_kernel)
         symmetric = equivariant
         self.in_hand_encoder = InHandEncoder(condition_dim)
-        self.in_hand_filter = DynamicFilter(head_channels, condition_dim, symmetric)
+        self.in_hand_filter = DynamicFilter(head_channels, condition_dim, symmetric, dynamic_filter)
         if goal_conditioned:
             self.goal_encoder = GoalEncoder(n_classes, condition_dim)
             if goal_pathway == "filter":
-                self.goal_filter_pick = DynamicFilter(head_channels, condition_dim, symmetric)
-                self.goal_filter_place = DynamicFilter(head_channels, condition_dim, symmetric)
+                self.goal_filter_pick = DynamicFilter(head_channels, condition_dim, symmetric, dynamic_filter)
+                self.goal_filter_place = DynamicFilter(head_channels, condition_dim, symmetric, dynamic_filter)
             else:  # one FiLM per level the goal modulates: the bottleneck, then each decoder level
                 film_fields = [widths[-1]] + [widths[i - 1] for i in range(len(widths) - 1, 0, -1)]
                 self.goal_films = nn.ModuleList(
