@@ -317,36 +317,39 @@ def _block_compare(got, expected):
 
 
 # --------------------------------------------------------------------------- 05 the ASR Q-networks
-def greedy_action_from_maps(maps, holding, q_theta_at):
-    chosen = np.asarray(maps)[int(holding)]
-    row, col = np.unravel_index(int(np.argmax(chosen)), chosen.shape)
-    return int(row), int(col), int(np.argmax(np.asarray(q_theta_at(int(row), int(col)))))
+def dynamic_conv3x3(features, filters):
+    """Each sample's maps cross-correlated (zero padding 1) with the D4 mean of its own 3 x 3 kernels."""
+    x, w = np.asarray(features, dtype=np.float64), np.asarray(filters, dtype=np.float64)
+    turns = [np.rot90(w, k, axes=(-2, -1)) for k in range(4)]
+    symmetric = np.mean(turns + [t[..., ::-1] for t in turns], axis=0)  # (B, C_out, C_in, 3, 3)
+    batch, _, height, width = x.shape
+    padded = np.pad(x, ((0, 0), (0, 0), (1, 1), (1, 1)))
+    out = np.zeros((batch, w.shape[1], height, width))
+    for dr in range(3):
+        for dc in range(3):
+            out += np.einsum("boi,bihw->bohw", symmetric[..., dr, dc], padded[:, :, dr:dr + height, dc:dc + width])
+    return out.astype(np.asarray(features).dtype)  # the dtype of the features
 
 
-def greedy_from_table(maps, holding, table):
-    """The reference with Q_theta given as a (H, W, R) table, as the probe hands it to the student."""
-    return greedy_action_from_maps(maps, holding, lambda r, c: np.asarray(table)[int(r), int(c)])
-
-
-def _greedy_cases(rng):
+def _filter_cases(rng):
     cases = []
-    for k in range(8):
-        h, w, r = int(rng.integers(1, 9)), int(rng.integers(1, 9)), int(rng.choice([4, 8, 16]))
-        maps = np.round(rng.uniform(-1, 1, size=(2, h, w)), 2)
-        table = np.round(rng.normal(size=(h, w, r)), 2)
-        if k % 3 == 0:  # ties: the first maximum in row-major order wins (np.argmax)
-            maps[:, rng.integers(h), rng.integers(w)] = maps.max()
-            table[..., rng.integers(r)] = table.max(axis=-1)
-        holding = [0, 1, True, False, np.int64(1)][k % 5]
-        cases.append((maps, holding, table))
+    for k in range(5):
+        batch, c_in, c_out = (int(v) for v in rng.integers(1, 4, 3))
+        height, width = (int(v) for v in rng.integers(3, 9, 2))
+        dtype = np.float64 if k == 4 else np.float32
+        cases.append((rng.normal(size=(batch, c_in, height, width)).astype(dtype),
+                      rng.normal(size=(batch, c_out, c_in, 3, 3)).astype(dtype)))
     return cases
 
 
-def _action_compare(got, expected):
-    if not isinstance(got, (tuple, list)) or len(got) != 3 or not all(
-            isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) for v in got):
-        return "should return three integers (row, col, rot)"
-    return None if tuple(int(v) for v in got) == expected else "wrong action"
+def _filter_compare(got, expected):
+    if not isinstance(got, np.ndarray):
+        return f"should return a torch.Tensor, got {getattr(got, 'name', type(got).__name__)}"
+    if got.shape != expected.shape:
+        return f"expected shape {expected.shape}, got {got.shape}"
+    if got.dtype != expected.dtype:
+        return f"{expected.dtype} features should give {expected.dtype} maps, got {got.dtype}"
+    return None if np.allclose(got, expected, atol=1e-4, rtol=1e-4) else "wrong values"
 
 
 # --------------------------------------------------------------------------- 06 DQN and SDQfD
@@ -387,36 +390,33 @@ def _margin_cases(rng):
 
 
 # --------------------------------------------------------------------------- 07 LEO
-def goal_reward(goal, next_abstract_state, env_reward, truncated=False):
+def leo_step(abstract_state, next_abstract_state, env_reward, terminated, truncated):
     from leo_tutorial.agent import goals
 
-    return goals.goal_reward(goal, next_abstract_state, env_reward, truncated)
+    return goals.leo_step(abstract_state, next_abstract_state, env_reward, terminated, truncated)
 
 
-def _goal_cases(rng):
+def _leo_step_cases(rng):
     cases = []
-    for _ in range(12):
-        goal = int(rng.integers(0, 11))
-        next_state = int(rng.choice([0, max(goal - 1, 0), goal, goal + 1, int(rng.integers(0, 11))]))
-        env_reward = 1.0 if next_state == 0 and rng.random() < 0.5 else 0.0
-        cases.append((goal, next_state, env_reward, bool(rng.random() < 0.3)))
+    for _ in range(16):
+        state = int(rng.integers(0, 19))
+        goal = max(state - 1, 0)
+        next_state = int(rng.choice([goal, goal, state, state + 1, 0, int(rng.integers(0, 19))]))
+        reward = 1.0 if next_state == 0 and rng.random() < 0.6 else 0.0
+        cases.append((state, next_state, reward, reward > 0, bool(rng.random() < 0.3)))
     return cases
 
 
-def _goal_compare(got, expected):
-    from leo_tutorial.checks.nb07 import _compare
-
-    return _compare(got, (float(expected[0]), bool(expected[1])))
-
-
-def next_goal(abstract_state):
-    return max(int(abstract_state) - 1, 0)
-
-
-def _int_compare(got, expected):
-    if not isinstance(got, (int, np.integer)) or isinstance(got, (bool, np.bool_)):
-        return f"should return an int, got {type(got).__name__}"
-    return None if int(got) == expected else "wrong goal"
+def _leo_step_compare(got, expected):
+    if not isinstance(got, dict) or set(expected) - set(got):
+        return f"should return a dict with the keys {sorted(expected)}"
+    for key, value in expected.items():
+        kinds = {bool: (bool, np.bool_), float: (float, np.floating), int: (int, np.integer)}[type(value)]
+        if not isinstance(got[key], kinds) or (type(value) is int and isinstance(got[key], (bool, np.bool_))):
+            return f"{key!r} should be a {type(value).__name__}, got {type(got[key]).__name__}"
+        if got[key] != value:
+            return f"wrong {key!r}"
+    return None
 
 
 # --------------------------------------------------------------------------- 08 the hierarchical baseline
@@ -607,9 +607,9 @@ JUDGES = {
     "04_state_abstractor:check_conv_pool_block": Judge(
         "conv_pool_block", _block_cases, conv_pool_block, compare=_block_compare, prelude=BLOCK_BUILD,
         adapt="lambda *args: _leo_block_output(fn, *args)"),
-    "05_asr_q_networks:check_greedy_action_from_maps": Judge(
-        "greedy_action_from_maps", _greedy_cases, greedy_from_table, compare=_action_compare,
-        adapt="lambda maps, holding, table: fn(maps, holding, lambda r, c: table[int(r), int(c)])"),
+    "05_asr_q_networks:check_dynamic_conv3x3": Judge(
+        "dynamic_conv3x3", _filter_cases, dynamic_conv3x3, compare=_filter_compare,
+        adapt="lambda x, w: fn(__import__('torch').tensor(x), __import__('torch').tensor(w))"),
     "06_dqn_and_sdqfd:check_td_target": Judge(
         "td_target", _td_cases, td_target, rtol=1e-5, atol=1e-6,
         adapt="lambda r, d, v, g: __import__('torch').as_tensor(fn(*[__import__('torch').tensor(x, "
@@ -618,9 +618,7 @@ JUDGES = {
         "strict_margin_loss", _margin_cases, strict_margin_loss, rtol=1e-5, atol=1e-6,
         adapt="lambda q, e, m: float(__import__('torch').as_tensor(fn(__import__('torch').tensor(q, "
               "dtype=__import__('torch').float32), __import__('torch').tensor(e), m)).detach().reshape(()))"),
-    "07_leo:check_goal_reward": Judge("goal_reward", _goal_cases, goal_reward, compare=_goal_compare),
-    "07_leo:check_next_goal": Judge("next_goal", lambda rng: [int(v) for v in rng.integers(0, 30, 8)], next_goal,
-                                    compare=_int_compare),
+    "07_leo:check_leo_step": Judge("leo_step", _leo_step_cases, leo_step, compare=_leo_step_compare),
     "08_hierarchical_baseline:check_top_level_reward": Judge("top_level_reward", _top_cases, top_level_reward,
                                                              atol=1e-12),
     "08_hierarchical_baseline:check_q_learning_step": Judge("q_learning_step", _q_cases, q_learning_step,
@@ -646,9 +644,10 @@ TWINS = {
     # planner.reverse_episode reverses and labels an episode; Agent.expert_transitions pairs (s, a, s')
     "02_expert_observations:check_construction_transitions": ("reverse_episode", "expert_transitions"),
     "04_state_abstractor:check_group_pool": ("group_pool",),  # leo_tutorial.networks.blocks
+    "05_asr_q_networks:check_dynamic_conv3x3": ("dynamic_conv3x3",),  # leo_tutorial.networks.blocks
     "06_dqn_and_sdqfd:check_td_target": ("td_target",),  # leo_tutorial.agent.losses
     "06_dqn_and_sdqfd:check_strict_margin_loss": ("strict_margin_loss",),  # leo_tutorial.agent.losses
-    "07_leo:check_goal_reward": ("goal_reward",),  # leo_tutorial.agent.goals
-    "07_leo:check_next_goal": ("next_goal",),  # leo_tutorial.agent.goals
+    # leo_tutorial.agent.goals (leo_step and its parts), Agent.learning_step / learning_reward (which call them)
+    "07_leo:check_leo_step": ("leo_step", "goal_reward", "next_goal", "learning_step", "learning_reward"),
     "08_hierarchical_baseline:check_top_level_reward": ("top_reward",),  # leo_tutorial.agent.hierarchical
 }

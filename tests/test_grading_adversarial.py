@@ -400,7 +400,7 @@ def test_twin_check_on_the_course_notebooks():
     judges = judge.load_judges(REPO / "solutions" / "judges.py")
     found = twins.load_twins(REPO / "solutions" / "judges.py", {e.column for nb in course for e in course[nb]})
     statics = grading._twin_checks(REPO / "solutions", course, found, judges)
-    assert {"06_dqn_and_sdqfd", "07_leo", "08_hierarchical_baseline"} <= set(statics)
+    assert {"05_asr_q_networks", "06_dqn_and_sdqfd", "07_leo", "08_hierarchical_baseline"} <= set(statics)
 
     def uses(folder, stem, answers=None):
         nb, where = grading._prepare(REPO / folder / f"{stem}.ipynb", course[stem])
@@ -421,9 +421,16 @@ def test_twin_check_on_the_course_notebooks():
     got = uses("solutions", "02_expert_observations", {"construction_transitions": (
         "def construction_transitions(d):\n    return planner.reverse_episode(d['observations'], d['actions'], [])")})
     assert list(got) == ["02_expert_observations:check_construction_transitions"]
-    got = uses("solutions", "07_leo", {"goal_reward": "import importlib\n"
-                                                      "goal_reward = importlib.import_module('leo_tutorial.agent').g"})
-    assert set(got) == {"07_leo:check_goal_reward", "07_leo:check_next_goal"}
-    assert "importlib" in got["07_leo:check_next_goal"]
-    got = uses("solutions", "07_leo", {"next_goal": "import sys\nnext_goal = sys.modules['leo_tutorial.agent'].x"})
-    assert "sys.modules" in got["07_leo:check_goal_reward"]
+    got = uses("solutions", "07_leo", {"leo_step": "import importlib\n"
+                                                   "leo_step = importlib.import_module('leo_tutorial.agent').g"})
+    assert set(got) == {"07_leo:check_leo_step"} and "importlib" in got["07_leo:check_leo_step"]
+    got = uses("solutions", "07_leo", {"leo_step": "def leo_step(s, n, r, t, u):\n"
+                                                   "    return agent.learning_step(s, max(s - 1, 0), n, r, t, u)"})
+    assert got == {"07_leo:check_leo_step": "uses the library's learning_step: write it yourself"}
+    got = uses("solutions", "07_leo", {"leo_step": "from leo_tutorial.agent.goals import goal_reward\n"
+                                                   "def leo_step(s, n, r, t, u):\n"
+                                                   "    return goal_reward(max(s - 1, 0), n, r, u)"})
+    assert list(got) == ["07_leo:check_leo_step"]
+    got = uses("solutions", "05_asr_q_networks",
+               {"dynamic_conv3x3": "from leo_tutorial.networks.blocks import dynamic_conv3x3"})
+    assert list(got) == ["05_asr_q_networks:check_dynamic_conv3x3"]

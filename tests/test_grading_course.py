@@ -52,8 +52,8 @@ def test_stored_values_match_the_grader_references():
         assert action == expected[1] and np.array_equal(turned, np.rot90(case[0], case[2] % 4)), case[1:]
     for case, expected in zip(nb03._ee_cases(), nb03.EE):
         assert ref._equivariance_error(*case) == pytest.approx(expected, rel=1e-5, abs=1e-7), case
-    for case, expected in zip(nb05._cases(), nb05.GREEDY):
-        assert ref.greedy_action_from_maps(*case) == expected
+    features, filters = nb05._integer_case(*nb05.STORED_CASE)
+    assert np.allclose(ref.dynamic_conv3x3(features.numpy(), filters.numpy()) * 8, np.array(nb05.STORED_TIMES_8))
     for case, expected in nb06.MARGIN:
         assert ref.strict_margin_loss(*case) == pytest.approx(expected, abs=1e-6), case
     import torch
@@ -66,10 +66,9 @@ def test_stored_values_match_the_grader_references():
     assert np.allclose(grad.numpy(), nb06.GRADIENT, atol=1e-6)
     for case, expected in nb06.TD:
         assert np.allclose(ref.td_target(*case), expected, atol=1e-9), case
-    for case, expected in nb07.NEXT_GOAL:
-        assert ref.next_goal(*case) == expected
-    for case, expected in nb07.GOAL_REWARD:
-        assert tuple(ref.goal_reward(*case)) == expected, case
+    for case, expected in nb07.LEO_STEP:
+        step = ref.leo_step(*case)
+        assert (step["goal"], step["reward"], step["achieved"], step["reset"]) == expected, case
     for case, expected in nb08.TOP:
         assert ref.top_level_reward(*case) == expected, case
     for case, value in nb08._q_cases():
@@ -104,8 +103,8 @@ def test_no_reference_ships_with_the_checks():
     import leo_tutorial.checks as checks
 
     exercises = _exercise_functions()
-    assert {"pixel_to_world", "rotate_state_action", "group_pool", "conv_pool_block", "greedy_action_from_maps",
-            "strict_margin_loss", "td_target", "next_goal", "goal_reward", "top_level_reward", "q_learning_step",
+    assert {"pixel_to_world", "rotate_state_action", "group_pool", "conv_pool_block", "dynamic_conv3x3",
+            "strict_margin_loss", "td_target", "leo_step", "top_level_reward", "q_learning_step",
             "abstractor_agreement"} <= exercises
     modules = [importlib.import_module(f"leo_tutorial.checks.{p.stem}")
                for p in sorted(Path(checks.__file__).parent.glob("nb*.py"))]
@@ -139,11 +138,12 @@ def test_the_references_pass_their_own_checks():
     assert nb02.check_construction_transitions(ref.construction_transitions, strict=True)
     assert nb03.check_rotate_state_action(ref.rotate_state_action, strict=True)
     assert nb03.check_equivariance_error(ref._equivariance_error, strict=True)
-    assert nb05.check_greedy_action_from_maps(ref.greedy_action_from_maps, strict=True)
+    from leo_tutorial.networks import dynamic_conv3x3  # the library's twin (the check has no reference)
+
+    assert nb05.check_dynamic_conv3x3(dynamic_conv3x3, strict=True)
     assert nb06.check_strict_margin_loss(_torch_margin_loss, strict=True)
     assert nb06.check_td_target(lambda r, d, v, g: r + g * (1 - d) * v, strict=True)
-    assert nb07.check_next_goal(ref.next_goal, strict=True)
-    assert nb07.check_goal_reward(ref.goal_reward, strict=True)
+    assert nb07.check_leo_step(ref.leo_step, strict=True)
     assert nb08.check_top_level_reward(_top_level_reward, strict=True)
     assert nb08.check_q_learning_step(ref.q_learning_step, strict=True)
     assert nb09.check_abstractor_agreement(ref.abstractor_agreement, strict=True)

@@ -1,125 +1,167 @@
-"""Checks for notebook 05, the ASR Q-networks."""
+"""Checks for notebook 05, the ASR Q-networks: the D4-symmetric dynamic filter."""
 from __future__ import annotations
 
-import numpy as np
 import torch
 
-from leo_tutorial.checks._core import call, check, compare_on_table, expect, for_all
+from leo_tutorial.checks._core import _fmt, check, expect, fail
 
 
-class _ThetaAt:
-    """A stand-in for Q_theta at a pixel: R values whose best index depends on (row, col)."""
-
-    def __init__(self, n_rotations=16, tie=False):
-        self.n_rotations, self.tie = n_rotations, tie
-
-    def __call__(self, row, col):
-        best = (3 * int(row) + int(col)) % self.n_rotations
-        values = -np.abs(((np.arange(self.n_rotations) - best + self.n_rotations / 2) % self.n_rotations)
-                         - self.n_rotations / 2).astype(np.float64)
-        if self.tie:
-            values[(best + 2) % self.n_rotations] = values[best]  # two best angles: the lower index wins
-        return values
-
-    def __repr__(self):
-        return (f"q_theta_at (R={self.n_rotations}, best index (3*row + col) mod R"
-                + (", tied with +2)" if self.tie else ")"))
-
-
-def _maps(height, width, pick, place, seed, tie_pick=None):
-    rng = np.random.default_rng(seed)
-    maps = rng.uniform(-1.0, 0.0, size=(2, height, width))
-    maps[0][pick] = 0.5
-    maps[1][place] = 0.5
-    if tie_pick is not None:
-        maps[0][tie_pick] = 0.5
-    return maps
-
-
-def _cases():
-    theta = _ThetaAt()
-    return [
-        (_maps(3, 4, (1, 2), (0, 3), 0), 0, theta),
-        (_maps(3, 4, (1, 2), (0, 3), 0), 1, theta),
-        (_maps(2, 5, (1, 4), (0, 1), 1), True, _ThetaAt(8)),
-        (_maps(2, 5, (1, 4), (0, 1), 1), np.int64(0), _ThetaAt(8)),
-        (_maps(5, 7, (4, 6), (2, 0), 2), 0, theta),
-        (_maps(7, 3, (6, 0), (3, 2), 3), 1, _ThetaAt(16, tie=True)),
-        (_maps(4, 4, (3, 1), (1, 1), 4, tie_pick=(0, 3)), 0, theta),   # a tie: the first in row-major order
-        (_maps(4, 4, (2, 3), (1, 1), 5, tie_pick=(3, 0)), 0, theta),
-        (_maps(16, 16, (9, 4), (12, 13), 6), 1, theta),
-        (np.zeros((2, 3, 3)), 1, theta),                                  # all equal: pixel (0, 0)
-    ]
-
-
-# the greedy action of each case of _cases(), from the grader-only reference in solutions/judges.py
-# (tests/test_grading_course.py keeps them in step); the grader judges on fresh inputs
-GREEDY = [(1, 2, 5), (0, 3, 3), (0, 1, 1), (1, 4, 7), (4, 6, 2), (3, 2, 11), (0, 3, 3), (2, 3, 9), (12, 13, 1), (0, 0, 0)]
-
-
-def _random_states(q_xy, batch, seed):
-    """Random block-like heightmaps (metres), in-hand images, holding flags and goals."""
+def _integer_case(batch, c_out, c_in, height, width, seed):
+    """Small whole-number features (B, C_in, H, W) and filters (B, C_out, C_in, 3, 3), float64."""
     g = torch.Generator().manual_seed(seed)
-    size = 64
-    heightmap = torch.zeros(batch, 1, size, size)
-    for b in range(batch):
-        for _ in range(3):
-            r, c = (int(v) for v in torch.randint(4, size - 12, (2,), generator=g))
-            heightmap[b, 0, r:r + 8, c:c + 8] += 0.03
-    in_hand = torch.rand(batch, 1, 12, 12, generator=g) * 0.03
-    holding = torch.tensor([b % 2 for b in range(batch)])
-    goal = None
-    if getattr(q_xy, "goal_conditioned", False):
-        n = q_xy.n_classes
-        goal = torch.zeros(batch, 2 * n)
-        goal[torch.arange(batch), torch.randint(0, n, (batch,), generator=g)] = 1
-        goal[torch.arange(batch), n + torch.randint(0, n, (batch,), generator=g)] = 1
-    return heightmap, in_hand, holding, goal
+    features = torch.randint(-2, 3, (batch, c_in, height, width), generator=g).double()
+    filters = torch.randint(-3, 4, (batch, c_out, c_in, 3, 3), generator=g).double()
+    return features, filters
 
 
-@check(points=3)
-def check_greedy_action_from_maps(greedy_action_from_maps, q_xy=None, q_theta=None):
-    """greedy_action_from_maps(maps (2, H, W), holding, q_theta_at) -> (row, col, rot) ints.
+def _random_case(batch, c_out, c_in, height, width, seed, dtype=torch.float32):
+    g = torch.Generator().manual_seed(seed)
+    features = torch.randn(batch, c_in, height, width, generator=g).to(dtype)
+    filters = torch.randn(batch, c_out, c_in, 3, 3, generator=g).to(dtype)
+    return features, filters
 
-    With ``q_xy`` and ``q_theta`` (the notebook's networks), the answer is also compared with
-    the library's ``greedy_action`` on random states.
-    """
-    cases = _cases()
-    maps = _maps(3, 4, (1, 2), (0, 3), 0)
-    got = call(greedy_action_from_maps, maps, 0, _ThetaAt())
-    expect(isinstance(got, (tuple, list)) and len(got) == 3,
-           f"greedy_action_from_maps should return (row, col, rot), three numbers; got {got!r}")
-    expect(tuple(int(v) for v in got[:2]) != (0, 3),
-           "with holding=0 the gripper is empty, so it picks: take the argmax of maps[0] (the pick map), "
-           "not maps[1] (the place map)")
-    for_all(greedy_action_from_maps, cases[:2], lambda args, out: all(isinstance(v, (int, np.integer)) for v in out),
-            "return three integers (row, col, rot)")
-    got = call(greedy_action_from_maps, _maps(2, 5, (1, 4), (0, 1), 1), 0, _ThetaAt(8))
-    expect(tuple(int(v) for v in got[:2]) == (1, 4),
-           f"on a 2 x 5 pick map whose best pixel is (row 1, col 4) you returned {tuple(int(v) for v in got[:2])}: "
-           "a flat index of an H x W map is row * W + col (np.unravel_index does it for you)")
-    n = compare_on_table(greedy_action_from_maps, list(zip(cases, GREEDY)),
-                         compare=lambda got, exp: None if tuple(int(v) for v in got) == exp else "wrong action")
-    extra = ""
-    if q_xy is not None and q_theta is not None:
-        from leo_tutorial.networks import crop_patch, greedy_action
 
-        heightmap, in_hand, holding, goal = _random_states(q_xy, 4, seed=7)
-        for b in range(heightmap.shape[0]):
-            # one state at a time, so that Q_theta sees exactly the batch greedy_action gives it
-            hm, ih, g_b = heightmap[b:b + 1], in_hand[b:b + 1], None if goal is None else goal[b:b + 1]
-            with torch.no_grad():
-                maps, features = q_xy(hm, ih, g_b)
-                expected = tuple(int(v) for v in greedy_action(q_xy, q_theta, hm, ih, holding[b:b + 1], g_b))
+# 8 x the output on _integer_case(2, 3, 2, 3, 4, seed=5): whole numbers, since the D4 mean of
+# whole-number kernels is a multiple of 1/8. From the grader-only reference (solutions/judges.py);
+# tests/test_grading_course.py keeps them in step.
+STORED_CASE = (2, 3, 2, 3, 4, 5)
+STORED_TIMES_8 = [
+    [[[-32, -2, 8, 12], [24, 8, 26, -6], [0, -2, -32, 44]],
+     [[-32, 94, 22, -60], [-48, -120, 0, 24], [64, 62, 46, -44]],
+     [[-18, 108, -2, -78], [-30, -98, -18, 50], [6, 40, 52, -116]]],
+    [[[24, 22, 16, 34], [-28, 64, 26, 52], [-40, -12, 36, -12]],
+     [[-40, -46, 42, -110], [-54, 48, -52, 10], [12, -20, 38, 44]],
+     [[22, 14, 8, 24], [22, -34, 46, 24], [-62, 78, -24, -12]]],
+]
 
-            def q_theta_at(r, c, hm=hm, ih=ih, features=features, g_b=g_b):
-                patch = crop_patch(hm, torch.tensor([[int(r), int(c)]]), q_theta.patch_size)
-                with torch.no_grad():
-                    return q_theta(patch, ih, features, g_b)[0].float().numpy()
 
-            got = call(greedy_action_from_maps, maps[0].float().numpy(), int(holding[b]), q_theta_at)
-            expect(tuple(int(v) for v in got) == expected,
-                   f"on the networks' maps for a random state with holding={int(holding[b])}, the library's "
-                   f"greedy_action chooses {expected}, you chose {tuple(int(v) for v in got)}")
-        extra = ", and on the real networks it chooses what greedy_action chooses"
-    return f"{n} cases right{extra}"
+def _d4(x, g):
+    """D4 element g (0..7: flip = g // 4 about the column axis after g % 4 quarter turns) on the last two axes."""
+    x = torch.rot90(x, g % 4, dims=(-2, -1))
+    return x.flip(-1) if g >= 4 else x
+
+
+def _run(fn, features, filters, what):
+    """``fn(features, filters)`` on fresh copies; (output, the names of the inputs it changed)."""
+    given_features, given_filters = features.clone(), filters.clone()
+    try:
+        out = fn(given_features, given_filters)
+    except NotImplementedError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - reported like call() does
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        hint = ""
+        if isinstance(exc, RuntimeError) and "stack" in first:
+            hint = (" (turn the kernels over their two spatial axes, torch.rot90(filters, k, dims=(-2, -1)): "
+                    "the other axes are samples and channels, of other lengths)")
+        elif isinstance(exc, RuntimeError) and ("size" in first or "shape" in first):
+            hint = (" (filters are (B, C_out, C_in, 3, 3): axis 1 is the output channel, axis 2 the input "
+                    "channel; a grouped F.conv2d over (1, B * C_in, H, W) wants weights (B * C_out, C_in, 3, 3))")
+        fail(f"dynamic_conv3x3 on {what} raised {type(exc).__name__}: {first}{hint}")
+    changed = [name for name, before, after in (("features", features, given_features),
+                                                ("filters", filters, given_filters))
+               if after.shape != before.shape or not torch.equal(after, before)]
+    if changed:
+        fail(f"dynamic_conv3x3 changed its input {' and '.join(changed)} in place (on {what}). The network "
+             "uses its filters again (and autograd needs them as they were): build new tensors, e.g. "
+             "torch.rot90(...) and .flip(...) return copies, instead of writing into filters (+=, [...] =, .copy_)")
+    if not isinstance(out, torch.Tensor):
+        fail(f"dynamic_conv3x3 should return a torch.Tensor (B, C_out, H, W); on {what} it returned "
+             f"{type(out).__name__}: keep the computation in torch (training differentiates through it)")
+    return out
+
+
+def _shape_message(got, features, filters):
+    batch, c_in, height, width = features.shape
+    c_out = filters.shape[1]
+    expected = (batch, c_out, height, width)
+    if tuple(got) == expected:
+        return None
+    if tuple(got) == (batch, c_out, height - 2, width - 2):
+        return (f"the output is {tuple(got)}, two pixels short on each side of {expected}: pad by one pixel "
+                "(padding=1), so that the maps keep their size")
+    if tuple(got) == (batch, c_in, height, width):
+        return (f"the output has {c_in} channels, the input's, but filters {tuple(filters.shape)} are "
+                f"(B, C_out, C_in, 3, 3): it should have C_out = {c_out} (axis 1 of the filters is the output "
+                "channel, axis 2 the input channel)")
+    return f"the output should have shape (B, C_out, H, W) = {expected}; got {tuple(got)}"
+
+
+@check(points=4)
+def check_dynamic_conv3x3(dynamic_conv3x3):
+    """dynamic_conv3x3(features (B, C_in, H, W), filters (B, C_out, C_in, 3, 3)) -> (B, C_out, H, W)."""
+    # 1. the shape, on a case where every axis has its own length
+    features, filters = _random_case(2, 3, 2, 5, 6, seed=1)
+    out = _run(dynamic_conv3x3, features, filters, "features (2, 2, 5, 6), filters (2, 3, 2, 3, 3)")
+    why = _shape_message(out.shape, features, filters)
+    expect(why is None, why)
+    # 2. the dtype follows the features
+    features64, filters64 = _random_case(1, 2, 2, 4, 4, seed=2, dtype=torch.float64)
+    out64 = _run(dynamic_conv3x3, features64, filters64, "float64 inputs")
+    expect(out64.dtype == torch.float64,
+           f"on float64 features the output is {out64.dtype}: return the dtype of the features (do not call "
+           ".float() or .to(torch.float32) on the result; under bf16 autocast the network gives bfloat16)")
+    # 3. each sample with its own filters, and only its own
+    alone = [_run(dynamic_conv3x3, features[b:b + 1], filters[b:b + 1], f"sample {b} alone") for b in range(2)]
+    for b in range(2):
+        expect(torch.allclose(out[b:b + 1].float(), alone[b].float(), atol=1e-5, rtol=1e-5),
+               f"in a batch of 2, sample {b}'s output differs from what the same sample gives alone: each sample "
+               "must be convolved with its own filters[b] and nothing else (a grouped convolution with groups=B "
+               "over the (1, B * C_in, H, W) reshaped features, or a loop over the batch)")
+    # 4. equivariance: turning / mirroring the input turns / mirrors the output, whatever the filters
+    features, filters = _random_case(3, 3, 3, 6, 6, seed=3)   # all axes of the filters of length 3
+    base = _run(dynamic_conv3x3, features, filters, "features (3, 3, 6, 6), filters (3, 3, 3, 3, 3)")
+    scale = float(base.abs().max()) or 1.0
+
+    def error(g):
+        turned = _run(dynamic_conv3x3, _d4(features, g), filters, f"the input turned by D4 element {g}")
+        return float((turned - _d4(base, g)).abs().max()) / scale
+
+    errors = [error(g) for g in range(1, 8)]
+    turns_ok, mirrors_ok = max(errors[:3]) < 1e-5, max(errors[3:]) < 1e-5
+    if not turns_ok and not mirrors_ok:
+        fail(f"turning the input by 90 degrees does not turn the output (relative error {errors[0]:.2g}), nor does "
+             "mirroring it: the filters are not symmetrised. Average each 3 x 3 kernel over the 8 elements of "
+             "D4, torch.rot90(filters, k, dims=(-2, -1)) for k = 0..3, each also mirrored (.flip(-1)), before "
+             "the convolution: a kernel no rotation or mirror changes keeps the layer equivariant. If you did, "
+             "check the axes: the kernels' taps are the last two axes (dims=(-2, -1)), not the channels")
+    if not turns_ok:
+        fail(f"mirroring the input mirrors the output, but a quarter turn does not turn it (relative error "
+             f"{max(errors[:3]):.2g}): average over the 4 quarter turns of the taps as well, "
+             "torch.rot90(filters, k, dims=(-2, -1)) for k = 0, 1, 2, 3 (the last two axes are the 3 x 3 taps)")
+    if not mirrors_ok:  # cannot happen for 3 x 3 taps once the turns are averaged, but a wrong flip can do it
+        fail(f"a quarter turn of the input turns the output, but a mirror image does not mirror it (relative "
+             f"error {max(errors[3:]):.2g}): average each kernel over the 8 elements of D4 (4 quarter turns, "
+             "each with and without .flip(-1)), and nothing else")
+    # 5. the values, on whole numbers: exact multiples of 1/8
+    batch, c_out, c_in, height, width, seed = STORED_CASE
+    features, filters = _integer_case(batch, c_out, c_in, height, width, seed)
+    got = _run(dynamic_conv3x3, features, filters, "the stored whole-number case")
+    expected = torch.tensor(STORED_TIMES_8, dtype=torch.float64) / 8
+    why = _shape_message(got.shape, features, filters)
+    expect(why is None, why)
+    got = got.double()
+    if torch.allclose(got, 8 * expected, atol=1e-6):
+        fail("the output is 8 times too large: you summed the 8 turned and mirrored kernels; average them "
+             "(divide by 8, or .mean(dim=0) of the stacked copies)")
+    if torch.allclose(got, 4 * expected, atol=1e-6) or torch.allclose(got, 2 * expected, atol=1e-6):
+        fail(f"the output is {float((got / expected)[expected != 0].mean()):.0f} times too large: average the "
+             "8 copies of each kernel (divide by the number you added up)")
+    if not torch.allclose(got, expected, atol=1e-6):
+        bad = (got - expected).abs() > 1e-6
+        index = tuple(int(i) for i in bad.nonzero()[0])
+        fail(f"on whole-number features {tuple(features.shape)} and filters {tuple(filters.shape)} (seed {seed}), "
+             f"{int(bad.sum())} of {expected.numel()} outputs are wrong, first at index {index}: expected "
+             f"{float(expected[index]):g}, got {float(got[index]):g}. The layer is a cross-correlation "
+             "(F.conv2d) with zero padding 1 and the D4 mean of each kernel; output channel o of sample b sums "
+             f"over the input channels i with filters[b, o, i]. Got: {_fmt(got[0, 0].tolist())}")
+    # 6. the training differentiates through it
+    features, filters = _random_case(2, 2, 2, 4, 4, seed=4)
+    filters.requires_grad_(True)
+    out = dynamic_conv3x3(features, filters)
+    expect(out.requires_grad, "the output does not depend on the filters for autograd (it has no grad_fn): "
+                              "keep it in torch, without .detach(), .numpy() or torch.no_grad()")
+    (grad,) = torch.autograd.grad(out.sum(), filters)
+    expect(torch.isfinite(grad).all() and float(grad.abs().sum()) > 0,
+           "the gradient with respect to the filters is zero or not finite")
+    return "right shape, dtype, samples apart, D4-equivariant for any filters, exact values, differentiable"

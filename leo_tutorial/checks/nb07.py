@@ -1,83 +1,101 @@
-"""Checks for notebook 07, LEO: the goal update and the goal reward."""
+"""Checks for notebook 07, LEO: one step of LEO's fixed top level (goal, reward, done, reset)."""
 from __future__ import annotations
 
 import numpy as np
 
-from leo_tutorial.checks._core import call, check, compare_on_table, expect, for_all
+from leo_tutorial.checks._core import call, check, compare_on_table, expect, fail
 
+KEYS = ("abstract_state", "goal", "next_abstract_state", "reward", "done", "achieved", "reset")
 
-# expected values of fixed cases, from the grader-only reference (solutions/judges.py: the
-# library's goals), which judges on fresh inputs; tests/test_grading_course.py keeps them in step
-NEXT_GOAL = [((0,), 0), ((1,), 0), ((2,), 1), ((3,), 2), ((6,), 5), ((8,), 7), ((12,), 11), ((18,), 17),
-             ((np.int64(5),), 4)]
-# (goal, next_abstract_state, env_reward, truncated) -> (reward, achieved); the env pays 1 only
-# for the finished structure (label 0)
-GOAL_REWARD = [
-    ((0, 0, 0.0, False), (-1.0, False)), ((0, 0, 0.0, True), (-1.0, False)), ((0, 0, 1.0, False), (1.0, True)),
-    ((0, 0, 1.0, True), (1.0, True)), ((0, 1, 0.0, False), (-1.0, False)), ((0, 6, 0.0, True), (-1.0, False)),
-    ((1, 0, 0.0, False), (-1.0, False)), ((1, 0, 1.0, False), (0.0, False)), ((1, 0, 1.0, True), (0.0, False)),
-    ((1, 1, 0.0, False), (0.0, True)), ((1, 1, 0.0, True), (-1.0, False)), ((1, 2, 0.0, False), (-1.0, False)),
-    ((3, 0, 1.0, False), (0.0, False)), ((3, 2, 0.0, False), (-1.0, False)), ((3, 3, 0.0, False), (0.0, True)),
-    ((3, 3, 0.0, True), (-1.0, False)), ((3, 4, 0.0, False), (-1.0, False)), ((3, 6, 0.0, True), (-1.0, False)),
-    ((5, 0, 1.0, True), (0.0, False)), ((5, 4, 0.0, False), (-1.0, False)), ((5, 5, 0.0, False), (0.0, True)),
-    ((5, 5, 0.0, True), (-1.0, False)), ((5, 6, 0.0, False), (-1.0, False)), ((0, 2, 0.0, False), (-1.0, False)),
+# (abstract_state, next_abstract_state, env_reward, terminated, truncated) -> (goal, reward, achieved, reset),
+# from the grader-only reference (solutions/judges.py: the library's agent.goals.leo_step), which judges
+# on fresh inputs; tests/test_grading_course.py keeps them in step. The env pays 1 only for the
+# finished structure (label 0) and then terminates.
+LEO_STEP = [
+    ((6, 5, 0.0, False, False), (5, 0.0, True, False)), ((6, 6, 0.0, False, False), (5, -1.0, False, True)),
+    ((6, 4, 0.0, False, False), (5, -1.0, False, True)), ((5, 4, 0.0, False, False), (4, 0.0, True, False)),
+    ((5, 4, 0.0, False, True), (4, -1.0, False, True)), ((3, 2, 0.0, False, False), (2, 0.0, True, False)),
+    ((3, 6, 0.0, False, False), (2, -1.0, False, True)), ((2, 1, 0.0, False, False), (1, 0.0, True, False)),
+    ((2, 1, 0.0, False, True), (1, -1.0, False, True)), ((1, 0, 1.0, True, False), (0, 1.0, True, True)),
+    ((1, 0, 1.0, True, True), (0, 1.0, True, True)), ((1, 0, 0.0, False, False), (0, -1.0, False, True)),
+    ((1, 2, 0.0, False, False), (0, -1.0, False, True)), ((0, 0, 0.0, False, False), (0, -1.0, False, True)),
+    ((0, 0, 1.0, True, False), (0, 1.0, True, True)), ((0, 0, 0.0, False, True), (0, -1.0, False, True)),
+    ((8, 7, 0.0, False, False), (7, 0.0, True, False)), ((12, 11, 0.0, False, False), (11, 0.0, True, False)),
+    ((12, 12, 0.0, False, True), (11, -1.0, False, True)), ((18, 17, 0.0, False, False), (17, 0.0, True, False)),
+    ((4, 3, 0.0, True, False), (3, 0.0, True, True)),
 ]
 
 
-@check(points=1)
-def check_next_goal(next_goal):
-    """next_goal(abstract_state) -> int."""
-    expect(call(next_goal, 0) == 0, f"next_goal(0) should be 0: the finished structure's goal stays 0 "
-                                    f"(max(0 - 1, 0)); got {call(next_goal, 0)!r}")
-    for_all(next_goal, [case for case, _ in NEXT_GOAL],
-            lambda args, out: isinstance(out, (int, np.integer)) and not isinstance(out, bool), "return an int")
-    n = compare_on_table(next_goal, NEXT_GOAL)
-    return f"{n} states right: one step closer to done, never below 0"
-
-
-def _compare(got, expected):
-    if not isinstance(got, tuple) or len(got) != 2:
-        return "should be a pair (reward, achieved)"
-    reward, achieved = got
-    if not isinstance(achieved, (bool, np.bool_)):
-        return f"achieved should be a bool, got {type(achieved).__name__}"
-    try:
-        reward = float(reward)
-    except (TypeError, ValueError):
-        return f"reward should be a number, got {type(got[0]).__name__}"
-    if bool(achieved) != expected[1]:
-        return "achieved is wrong"
-    if abs(reward - expected[0]) > 1e-9:
-        return "reward is wrong"
+def _why_not(got, case, expected) -> str | None:
+    """None when ``got`` (the student's dict) is right for ``case``; else what is wrong, in words."""
+    s, s_next, r, terminated, truncated = case
+    goal, reward, achieved, reset = expected
+    if not isinstance(got, dict):
+        return f"should return a dict with the keys {list(KEYS)}; got {type(got).__name__}"
+    missing = [k for k in KEYS if k not in got]
+    if missing:
+        return f"the dict lacks the keys {missing} (it needs {list(KEYS)})"
+    for key in ("abstract_state", "goal", "next_abstract_state"):
+        if not isinstance(got[key], (int, np.integer)) or isinstance(got[key], (bool, np.bool_)):
+            return f"{key!r} should be an int (an abstract state), got {type(got[key]).__name__}"
+    for key in ("reward", "done"):
+        if not isinstance(got[key], (float, np.floating)):
+            return f"{key!r} should be a float (the replay buffer stores float32), got {type(got[key]).__name__}"
+    for key in ("achieved", "reset"):
+        if not isinstance(got[key], (bool, np.bool_)):
+            return f"{key!r} should be a bool, got {type(got[key]).__name__}"
+    if (int(got["abstract_state"]), int(got["next_abstract_state"])) == (s_next, s) and s != s_next:
+        return ("'abstract_state' and 'next_abstract_state' are swapped: the buffer needs s̄ (before the action, "
+                "for Q(s, a, ḡ)) and s̄' (after it, for the target's goal vector) in that order")
+    if (int(got["abstract_state"]), int(got["next_abstract_state"])) != (s, s_next):
+        return "'abstract_state' and 'next_abstract_state' should be the two abstract states you were given"
+    if int(got["goal"]) != goal:
+        if int(got["goal"]) == s:
+            return f"the goal of s̄ = {s} is {goal}: one step closer to done, max(s̄ − 1, 0), not s̄ itself"
+        if int(got["goal"]) < 0:
+            return f"the goal of s̄ = {s} came out {got['goal']}: goals never go below 0, max(s̄ − 1, 0)"
+        return f"the goal of s̄ = {s} should be max(s̄ − 1, 0) = {goal}; got {got['goal']}"
+    if float(got["done"]) != 1.0:
+        return ("'done' should be 1.0 for every LEO transition, reached or missed: the transition is terminal for "
+                "its goal (the value of a goal is not bootstrapped past it)")
+    if bool(got["achieved"]) != achieved:
+        if truncated and not r > 0 and goal > 0 and s_next == goal:
+            return ("the goal was reached on the step that truncates the episode: that counts as missed (there is "
+                    "no next step to pursue the next goal), unless the structure is finished (env_reward > 0)")
+        if goal == 0:
+            return ("goal 0 (the finished structure) is achieved exactly when the env pays its reward "
+                    f"(env_reward > 0), whatever the label says; here env_reward = {r}")
+        return f"goal {goal} is achieved when s̄' == {goal} (and the step did not truncate); s̄' = {s_next}"
+    if float(got["reward"]) != reward:
+        if not achieved and float(got["reward"]) == r:
+            return f"a missed goal pays env_reward − 1 = {reward:g}, not env_reward ({r:g}): the −1 is missing"
+        if float(got["reward"]) == -reward:
+            return f"the reward has the wrong sign: expected {reward:g}, got {got['reward']:g}"
+        return f"the reward should be env_reward ({r:g}) if achieved, env_reward − 1 if not: {reward:g}"
+    if bool(got["reset"]) != reset:
+        if not achieved and not (terminated or truncated):
+            return "LEO resets the environment after a missed goal: 'reset' should be True when the goal is missed"
+        if terminated or truncated:
+            return "the episode is over (terminated or truncated): 'reset' should be True"
+        return "after a reached goal LEO continues with the next goal in the same episode: 'reset' should be False"
     return None
 
 
-@check(points=3)
-def check_goal_reward(goal_reward):
-    """goal_reward(goal, next_abstract_state, env_reward, truncated=False) -> (reward, achieved)."""
-    got = call(goal_reward, 3, 3, 0.0, False)
-    expect(isinstance(got, tuple) and len(got) == 2,
-           f"goal_reward should return a pair (reward, achieved); goal_reward(3, 3, 0.0, False) returned {got!r}")
-    expect(_compare(got, (0.0, True)) is None,
-           f"goal 3 reached (next abstract state 3) should give (0.0, True); got {got!r}")
-    got = call(goal_reward, 3, 4, 0.0, False)
-    expect(_compare(got, (-1.0, False)) is None,
-           f"goal 3 missed (next abstract state 4) should give (-1.0, False): reward env_reward - 1; got {got!r}")
-    got = call(goal_reward, 0, 0, 0.0, False)
-    expect(_compare(got, (-1.0, False)) is None,
-           f"goal_reward(0, 0, 0.0) should be (-1.0, False): goal 0 (the finished structure) is achieved only "
-           f"when the env pays its reward (env_reward > 0), not because the label says 0; got {got!r}")
-    got = call(goal_reward, 3, 3, 0.0, True)
-    expect(_compare(got, (-1.0, False)) is None,
-           f"goal_reward(3, 3, 0.0, truncated=True) should be (-1.0, False): a goal reached on the last allowed "
-           f"step counts as missed; got {got!r}")
-    got = call(goal_reward, 0, 0, 1.0, True)
-    expect(_compare(got, (1.0, True)) is None,
-           f"goal_reward(0, 0, 1.0, truncated=True) should be (1.0, True): finishing the structure on the last "
-           f"step is a success; got {got!r}")
-    got = call(goal_reward, 2, 2, 0.0)
-    expect(_compare(got, (0.0, True)) is None,
-           f"goal_reward(2, 2, 0.0) with truncated left out should be (0.0, True): truncated defaults to False; "
-           f"got {got!r}")
-    n = compare_on_table(goal_reward, GOAL_REWARD, compare=_compare)
-    return f"{n} cases right, last-step and finished-structure rules included"
+@check(points=4)
+def check_leo_step(leo_step):
+    """leo_step(abstract_state, next_abstract_state, env_reward, terminated, truncated) -> dict."""
+    got = call(leo_step, 6, 5, 0.0, False, False)
+    expect(isinstance(got, dict), f"leo_step should return a dict with the keys {list(KEYS)}; "
+                                  f"leo_step(6, 5, 0.0, False, False) returned {got!r}")
+    # the targeted tests first, in the order a student would meet the rules
+    for case, expected in LEO_STEP:
+        why = _why_not(call(leo_step, *case), case, expected)
+        if why:
+            s, s_next, r, terminated, truncated = case
+            fail(f"leo_step(abstract_state={s}, next_abstract_state={s_next}, env_reward={r}, "
+                 f"terminated={terminated}, truncated={truncated}): {why}")
+    table = [(case, {"abstract_state": case[0], "goal": e[0], "next_abstract_state": case[1], "reward": e[1],
+                     "done": 1.0, "achieved": e[2], "reset": e[3]}) for case, e in LEO_STEP]
+    n = compare_on_table(leo_step, table, compare=lambda got, exp: None if isinstance(got, dict) and all(
+        got.get(k) == v for k, v in exp.items()) else "wrong step")
+    return f"{n} steps right: goal, reward, done, reset and the stored labels"
