@@ -5,10 +5,29 @@ cells = [
     md("""
     # 05 · ASR: the Q-networks Q_xy and Q_θ
 
-    LEO learns a goal-conditioned Q-function Q(s, a, g). The action a = (row, col, rot) has
-    H × W × R values — 128 × 128 × 16 = 262 144 in the paper's setting (the primitive, pick or
-    place, follows from the holding flag). One network output per action is far too many, so
-    LEO uses the **augmented state representation (ASR)** and splits the choice in two:
+    **You will learn** how LEO chooses one action out of a million: the augmented state
+    representation (ASR) that splits it into *where* (Q_xy, a value per pixel) and *which angle*
+    (Q_θ, a value per rotation), why both may be symmetric networks (the transition division and
+    its invariance argument), and how inputs that must *not* turn with the scene (the goal, the
+    held block) get into an equivariant network: **you write the D4-symmetric dynamic filter**
+    and train the Q-networks with it.
+
+    **Time:** about 60 minutes of reading and writing. Measured with one torch thread per
+    process on the course's 2-core CPU machine while it ran about ten other jobs (load average
+    9-10, so these are pessimistic): the whole notebook in quick mode (`LEO_QUICK=1`) in 48 s;
+    the short training run (the `imitation_probe` cell below) at 13.9 s per update, 525 s for
+    30 updates, so its default of 300 updates takes over an hour on a machine that busy. On the
+    quiet machine one training update of these networks took 134 ms (2 threads; README,
+    `python benchmarks/models_speed.py --presets cpu`). The training cell prints its own time.
+
+    LEO learns a goal-conditioned Q-function Q(s, a, ḡ). In the paper an action
+    a = (p, x, y, θ) is a primitive p ∈ {pick, place}, a pixel (x, y) of the 128 × 128 heightmap
+    and one of 32 gripper angles θ ∈ {0, π/16, ..., 31π/16}: **2 × 128 × 128 × 32 = 1,048,576**
+    actions (the paper's own count). The holding flag k decides p (empty: pick; holding: place).
+    This course's `cpu` preset uses a 64 × 64 heightmap and R = 16 angles over [0, π): a
+    parallel-jaw gripper turned by π is the same grasp, so the 32 angles of the circle fold into
+    16 (below). That leaves 2 × 64 × 64 × 16 = 131,072 actions, 65,536 for a given k.
+    One network output per action is far too many, so LEO uses ASR and splits the choice in two:
 
     1. **Q_xy(s, g)**: a value for every pixel — two maps over the heightmap, one for *pick*
        (used when the gripper is empty, k = 0) and one for *place* (k = 1). The greedy pixel is
@@ -17,27 +36,67 @@ cells = [
        the **patch** of the heightmap around the pixel. The greedy angle is its argmax.
 
     Both are trained towards the same target (notebook 06); here we build them, look inside,
-    and act with them. They are the symmetric networks of notebook 03: Q_xy is D4-equivariant
-    (its maps turn with the heightmap) and Q_θ is C_{2R}-equivariant (its values shift when the
-    patch turns).
+    write their dynamic filter and train them briefly. They are the symmetric networks of
+    notebook 03: Q_xy is D4-equivariant (its maps turn with the heightmap) and Q_θ is
+    C_{2R}-equivariant (its values shift when the patch turns).
     """),
     code("""
+    import time
     import numpy as np
     import matplotlib.pyplot as plt
     import torch
     from leo_tutorial import checks, planner, plots, quick
+    from leo_tutorial.diagram import system_diagram
     from leo_tutorial.networks import (PICK, PLACE, build_q_networks, crop_patch, d4_transform_image,
                                        d4_transform_pixel, get_preset, greedy_action, rotate_patch_quarter_turns,
                                        rotate_rotation_index)
+    from leo_tutorial.probe import imitation_probe
 
+    notebook_started = time.perf_counter()
     preset = get_preset("cpu")
-    preset.apply_threads()
+    torch.set_num_threads(1)   # one torch thread: the times quoted here were measured so
     print(preset)
+    """),
+    md("""
+    Where this notebook sits in the system: the state goes to the abstractor C(s) (notebook
+    04), its label s̄ gives the goal (notebook 07), and the two Q-networks of this notebook turn
+    (state, goal) into an action.
+    """),
+    code("""
+    fig = system_diagram()
+    """),
+    md("""
+    ## The transition division, and why the networks may be symmetric
+
+    ASR (the paper's Section on goal-conditioned ASR, after Wang et al. 2020) divides one
+    transition of the goal-conditioned MDP, s, ḡ →(a)→ s', into two:
+
+    $$s, \\bar g \\xrightarrow{a_{xy}} \\tilde s, \\qquad \\tilde s, \\bar g \\xrightarrow{\\theta} s'.$$
+
+    s̃ is the state the action would lead to with the angle fixed at θ = 0 (a = (p, a_xy, 0));
+    the second transition only turns the gripper. Learning Q(s, a, ḡ) then becomes learning a
+    **position** function Q_xy(s, a_xy, ḡ) and a **rotation** function Q_θ(s̃, θ, ḡ), which in
+    practice sees only what decides the angle: the in-hand image H and a patch P of the
+    heightmap around (x, y).
+
+    Why may both be equivariant networks? The paper's argument: treat the **augmented state**
+    (s, ḡ) as the state of an ordinary MDP. Its reward R'_g((s, ḡ), a_xy, (s', ḡ)) is
+    *invariant*: whether the abstract goal ḡ is reached does not depend on where on the table,
+    or at what orientation, the scene is built. Its transitions are *invariant* too: turn or
+    shift the scene and the action by the same element of SE(2), and the outcome is the turned
+    or shifted outcome. With an invariant reward and invariant transitions, the optimal Q is
+    invariant (notebook 03): Q_xy(g·s, g·a_xy, ḡ) = Q_xy(s, a_xy, ḡ), so its maps turn with the
+    heightmap. Because s̃ is itself a state, the same argument with the augmented state
+    (s̃, ḡ) makes Q_θ invariant under rotations of the patch. Note what does *not* turn: the
+    goal ḡ (an abstract label) and the in-hand image H (α s = (α I, H, k)). They must enter the
+    networks in a way that keeps the symmetry: that is the dynamic filter you write below.
     """),
     md("""
     The `cpu` preset is the paper's architecture at half the resolution and with few feature
     fields, so that it trains on a laptop: a 64 × 64 heightmap (4.7 mm per pixel), a 12 × 12
-    patch and in-hand image, R = 16 angles over [0, π). An expert episode of HB1 (7 abstract
+    patch and in-hand image, R = 16 angles over [0, π). It is also the preset whose goal enters
+    through dynamic filters (the course's default, `cpu-film`, uses FiLM for the goal; below).
+    An expert episode of HB1 (7 abstract
     states) at that resolution gives us real states to look at.
 
     Is that too small to learn as fast as the paper's network? The course measured it
@@ -95,13 +154,8 @@ cells = [
     bottleneck and at every decoder level, `h * (1 + gamma(goal)) + beta(goal)`. The group only
     permutes the channels *within* a regular field, so a number per field commutes with every
     rotation and flip: still exactly equivariant. On HB4 this imitated held-out expert episodes
-    far better (`results/probe/README.md`).
-
-    > **Paper vs this course.** The authors (`hmhuy2000/LEO`) feed the goal through an
-    > *equivariant* dynamic filter over the 16 regular fields before both heads (its weights
-    > predicted from [s̄, ḡ] by an MLP and a CNN), and their Q_θ does not see the goal. We use
-    > the cheaper symmetric filter (`cpu`) or FiLM (`cpu-film`, whose Q_θ does not see the goal
-    > either), because on a 2-core CPU a per-sample convolution over 128 channels costs too much.
+    far better (`results/probe/README.md`). Even there the in-hand image still enters the place
+    branch through a dynamic filter.
     """),
     code("""
     with torch.no_grad():
@@ -166,55 +220,143 @@ cells = [
     axes[1].legend(fontsize=8); fig.tight_layout()
     """),
     md("""
-    ## Exercise · the greedy action from the maps
+    ## Exercise · the D4-symmetric dynamic filter
 
-    Write `greedy_action_from_maps(maps, holding, q_theta_at)`:
+    A dynamic filter is a 3 × 3 convolution whose weights are not fixed: a small network (here
+    a linear layer on the goal embedding) predicts them **per sample**, so each state in the
+    batch is filtered with the kernels of its own goal. The library's `DynamicFilter` predicts
+    the kernels and adds a bias; **you write the layer that applies them**, and the Q-networks
+    below are built with your layer inside (`build_q_networks(..., dynamic_filter=...)`).
 
-    * `maps`: a NumPy array (2, H, W) — `maps[0]` the pick values, `maps[1]` the place values;
-    * `holding`: 0 (empty: pick) or 1 (holding: place); it may come as an int, a bool or a NumPy
-      integer;
-    * `q_theta_at`: a function; `q_theta_at(row, col)` returns the R values of Q_θ (an array
-      (R,)) for the patch at that pixel.
+    Applying an arbitrary kernel would break the symmetry: turn the heightmap by 90° and the
+    maps should turn with it, but a kernel that "looks to the right" would then look the wrong
+    way. The fix is to make every kernel **D4-symmetric**, the same under all 8 turns and
+    mirrors: average it over the group,
 
-    Return `(row, col, rot)` as Python ints: the pixel with the highest value in the right map,
-    then the rotation index with the highest Q_θ value at that pixel. On ties take the first
-    maximum (what `np.argmax` does: the first in row-major order, the lowest index).
+    $$\\bar w = \\frac{1}{8} \\sum_{g \\in D_4} g \\cdot w,$$
+
+    with g acting on the 3 × 3 taps (the last two axes). A kernel that no rotation or mirror
+    changes gives the same answer on a turned image as the turned answer: the layer is
+    equivariant for *any* predicted w, so the goal can change the maps without breaking the
+    symmetry. (The features it filters are scalar, invariant channels; for regular fields the
+    kernel would also have to permute channels.)
+
+    Write `dynamic_conv3x3(features, filters)`:
+
+    * `features`: a float tensor (B, C_in, H, W), the scalar feature maps;
+    * `filters`: a tensor (B, C_out, C_in, 3, 3), one bank of kernels per sample (axis 1 the
+      output channel, axis 2 the input channel); do not change it;
+    * return (B, C_out, H, W) in the dtype of `features`: sample b cross-correlated (what
+      `F.conv2d` computes) with the D4 mean of `filters[b]`, zero padding 1 so the maps keep
+      their size. Each sample only with its own filters. Keep it in torch (training
+      differentiates through it).
+
+    Hints: `torch.rot90(w, k, dims=(-2, -1))` turns the taps by k quarter turns and
+    `.flip(-1)` mirrors them; `torch.stack([...]).mean(dim=0)` averages. One grouped
+    convolution does all samples at once: reshape the features to (1, B · C_in, H, W), the
+    kernels to (B · C_out, C_in, 3, 3), and call `F.conv2d(..., padding=1, groups=B)`
+    (a loop over the batch is fine too).
     """),
     solution("""
-    def greedy_action_from_maps(maps, holding, q_theta_at):
-        \"\"\"(row, col, rot): argmax of the pick (holding=0) or place (holding=1) map, then of Q_theta there.\"\"\"
+    import torch.nn.functional as F
+
+    def dynamic_conv3x3(features, filters):
+        \"\"\"Per-sample 3x3 convolution with D4-symmetrised filters.
+
+        features (B, C_in, H, W); filters (B, C_out, C_in, 3, 3) -> (B, C_out, H, W), features' dtype.
+        \"\"\"
         ### BEGIN SOLUTION
-        chosen = np.asarray(maps)[int(holding)]
-        row, col = np.unravel_index(int(np.argmax(chosen)), chosen.shape)
-        rot = int(np.argmax(np.asarray(q_theta_at(int(row), int(col)))))
-        return int(row), int(col), rot
+        turns = [torch.rot90(filters, k, dims=(-2, -1)) for k in range(4)]
+        symmetric = torch.stack(turns + [t.flip(-1) for t in turns]).mean(dim=0)
+        batch, c_in, height, width = features.shape
+        c_out = filters.shape[1]
+        out = F.conv2d(features.reshape(1, batch * c_in, height, width),
+                       symmetric.reshape(batch * c_out, c_in, 3, 3).to(features.dtype), padding=1, groups=batch)
+        return out.reshape(batch, c_out, height, width)
         ### END SOLUTION
-    """, grade_id="greedy_action_from_maps"),
-    check("checks.nb05.check_greedy_action_from_maps(greedy_action_from_maps, q_xy, q_theta)",
-          grade_id="check_greedy_action_from_maps", points=3, hidden="""
-          m = np.zeros((2, 2, 3)); m[0, 1, 2] = 1; m[1, 0, 1] = 1
-          assert tuple(greedy_action_from_maps(m, 0, lambda r, c: np.eye(4)[r + c])) == (1, 2, 3)
-          assert tuple(greedy_action_from_maps(m, 1, lambda r, c: np.eye(4)[r + c])) == (0, 1, 1)
+    """, grade_id="dynamic_conv3x3"),
+    check("checks.nb05.check_dynamic_conv3x3(dynamic_conv3x3)", grade_id="check_dynamic_conv3x3", points=4,
+          hidden="""
+          _g = torch.Generator().manual_seed(11)
+          _x, _w = torch.randn(2, 3, 5, 7, generator=_g), torch.randn(2, 4, 3, 3, 3, generator=_g)
+          _y = dynamic_conv3x3(_x, _w)
+          assert _y.shape == (2, 4, 5, 7) and _y.dtype == torch.float32
+          assert torch.allclose(dynamic_conv3x3(torch.rot90(_x, 1, dims=(-2, -1)), _w), torch.rot90(_y, 1, dims=(-2, -1)),
+                                atol=1e-5)
+          assert torch.allclose(dynamic_conv3x3(_x.flip(-1), _w), _y.flip(-1), atol=1e-5)
+          assert torch.allclose(dynamic_conv3x3(_x[1:], _w[1:]), _y[1:], atol=1e-5)
           """),
     md("""
-    With the real networks: `q_theta_at` crops the patch and runs Q_θ. Your function and the
-    library's batched `greedy_action` choose the same action in every state of the episode.
+    ### Your layer inside Q_xy
+
+    `build_q_networks(preset, n_classes, dynamic_filter=dynamic_conv3x3)` builds the `cpu`
+    networks with **your** layer in every dynamic filter of Q_xy (the in-hand filter of the
+    place branch and the goal filters of both branches). The layer then predicts all 9 taps of
+    each kernel and leaves the symmetry to your function. (The library's default predicts the 3
+    numbers of a symmetric kernel directly, centre, edge and corner: the same family of kernels,
+    since the D4 mean of a 3 × 3 kernel is exactly such a kernel.) Turn the heightmap: do the
+    maps turn with it, for every goal?
     """),
     code("""
-    def make_q_theta_at(heightmap, in_hand, features, goal):
-        def q_theta_at(row, col):
-            patch = crop_patch(heightmap, torch.tensor([[row, col]]), preset.patch_size)
-            with torch.no_grad():
-                return q_theta(patch, in_hand, features, goal)[0].numpy()
-        return q_theta_at
+    torch.manual_seed(0)
+    your_xy, your_theta = build_q_networks(preset, n_classes=n_classes, dynamic_filter=dynamic_conv3x3)
+    your_xy.eval()
+    with torch.no_grad():
+        base, _ = your_xy(heightmap, in_hand, goal)
+        for g in range(8):
+            turned, _ = your_xy(d4_transform_image(heightmap, g), in_hand, goal)
+            err = float((turned - d4_transform_image(base, g)).abs().max() / base.abs().max())
+            print(f"D4 element {g} (flip={g // 4}, quarter turns={g % 4}): maps error {err:.1e}")
+    """),
+    md("""
+    ### A short training run with your layer
 
-    for t in range(len(episode.actions)):
-        hm, ih, k, gl = state(t)
-        with torch.no_grad():
-            m, f = q_xy(hm, ih, gl)
-            library = tuple(int(v) for v in greedy_action(q_xy, q_theta, hm, ih, torch.tensor([k]), gl))
-        yours = greedy_action_from_maps(m[0].numpy(), k, make_q_theta_at(hm, ih, f, gl))
-        print(f"state {t} (holding={k}): yours {yours}, greedy_action {library}, same: {yours == library}")
+    Does the network learn with your layer? `imitation_probe` (`leo_tutorial.probe`) trains a
+    LEO-SDQfD learner on 5 HB1 expert episodes only (the agent's own TD + strict margin loss,
+    notebook 06; no RL, no exploration), then asks, on **held-out** expert episodes it never
+    saw, whether the greedy action for each (state, goal) is the expert's (pixel within 1 px,
+    same angle), whether that action, executed in the simulator from the expert's scene,
+    reaches the goal, and whether the greedy agent builds the whole house. Before training,
+    random networks agree with the expert on almost nothing.
+
+    Measured here with one torch thread while the machine ran about ten other jobs: 30 updates
+    (and 2 held-out episodes) in 525 s, 13.9 s per update; on the quiet machine an update of
+    these networks took 134 ms (2 threads, `benchmarks/models_speed.py`). The cell prints its
+    own time. By default it trains 300 updates and scores 10 held-out episodes; in quick mode
+    (CI) 3 updates on a 32 × 32 heightmap: it only shows the code runs.
+    """),
+    code("""
+    budget = quick.pick(full=dict(updates=300, heldout=10),
+                        quick=dict(updates=3, heldout=1,
+                                   overrides=dict(heightmap_size=32, patch_size=8, in_hand_size=8)))
+    started = time.perf_counter()
+    result = imitation_probe("HB1", preset="cpu", threads=1, progress=False, dynamic_filter=dynamic_conv3x3, **budget)
+    held = result["heldout"]
+    print(f"{result['updates']} updates in {time.perf_counter() - started:.0f} s "
+          f"({result['seconds_per_update']:.2f} s per update), on {result['heldout_episodes']} held-out episodes:")
+    print(f"  greedy pixel within 1 px of the expert's: {held['pixel_within_1px']:.2f}, same angle too: "
+          f"{held['pixel_and_rotation']:.2f}")
+    print(f"  one-step goal success (the action reaches its goal): {held['one_step_goal_success']:.2f}")
+    print(f"  whole house built by the greedy agent: {held['whole_episode_success']:.2f}")
+    fig, ax = plt.subplots(figsize=(6, 2.6))
+    goals_seen = sorted(held["goal_success"])
+    ax.bar([str(g) for g in goals_seen], [held["goal_success"][g] for g in goals_seen])
+    ax.set_xlabel("goal ḡ"); ax.set_ylabel("one-step success"); ax.set_ylim(0, 1.05)
+    ax.set_title(f"HB1, held-out expert states, after {result['updates']} updates with your filter", fontsize=9)
+    fig.tight_layout()
+    """),
+    md("""
+    ## The greedy action
+
+    Acting is the argmax of the right map (pick if k = 0, place if k = 1), then the argmax of
+    Q_θ on the patch at that pixel: `networks.greedy_action` does both for a batch.
+    """),
+    code("""
+    with torch.no_grad():
+        for t in range(len(episode.actions)):
+            hm, ih, k, gl = state(t)
+            action = tuple(int(v) for v in greedy_action(q_xy, q_theta, hm, ih, torch.tensor([k]), gl))
+            print(f"state {t} (holding={k}): greedy action (row, col, rot) {action}, expert {tuple(episode.actions[t])}")
     """),
     md("""
     ## The symmetry, in the networks
@@ -250,7 +392,34 @@ cells = [
         print(f"{90 * k:3d}°: greedy pixel {turned[:2]}, turned greedy pixel {expected_pixel}, "
               f"same: {turned[:2] == expected_pixel}")
     """),
+    code("""
+    print(f"this notebook ran in {time.perf_counter() - notebook_started:.0f} s")
+    """),
     md("""
+    ## Paper vs this course
+
+    | | the paper (and the authors' code, `hmhuy2000/LEO`) | this course | why |
+    |---|---|---|---|
+    | action space | 2 × 128 × 128 × 32 = 1,048,576 (32 angles over the full circle) | `cpu`: 2 × 64 × 64 × 16 (16 angles over [0, π); Q_θ's 32 full-circle values folded in pairs) | half the resolution for a CPU; a parallel-jaw grasp turned by π is the same grasp |
+    | goal input | the abstract goal; the authors' code feeds [s̄, ḡ] (one-hot state and goal) | [one-hot s̄, one-hot ḡ], as the authors' code | the paper's text speaks of ḡ only; the state's own label tells the network where it stands |
+    | how the goal enters Q_xy | an *equivariant* dynamic filter over the 16 regular fields before both heads (weights from an MLP and a CNN on [s̄, ḡ]) | `cpu`: the D4-symmetric 3 × 3 filter you wrote, on the invariant head channels; `cpu-film` (default): FiLM, a scale and shift per regular field at the bottleneck and every decoder level | a per-sample convolution over 128 channels costs too much on 2 CPU cores; FiLM imitated HB4 far better (`results/probe/`) |
+    | Q_θ and the goal | does not see the goal | `cpu`: sees it; `cpu-film`: does not, as the authors' | the `cpu` preset is the first course version |
+    | network widths, resolution | D4 widths 16-32-64-128, 128 px, 24 px patch, batch 32, lr 1e-4 | `cpu`: 2-4-8-8, 64 px, 12 px patch, batch 16, lr 1e-4 (`cpu-film`: 1e-3) | 243 × cheaper per update (README, *Measured here*) |
+    """),
+    md("""
+    ## Questions
+
+    1. On a 3 × 3 grid, averaging a kernel over the 4 quarter turns alone already gives a
+       kernel that every mirror leaves unchanged. Why? Would that still hold for a 5 × 5
+       kernel?
+    2. Your layer is equivariant for any filters. What would go wrong if the dynamic filter
+       acted on *regular* fields (channels the group permutes) with the same symmetric kernel
+       for every channel, and what would the authors' equivariant dynamic filter have to do
+       instead?
+    3. The transition division makes Q_θ a function of (s̃, θ, ḡ). Why is it enough, in
+       practice, to show Q_θ only the patch around (x, y) and the in-hand image, and when could
+       that be too little?
+
     Next: **06**, training these networks from expert observations and the agent's own
     experience.
     """),
