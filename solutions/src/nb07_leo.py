@@ -12,22 +12,46 @@ cells = [
     into a sequence of small goals: from a state with s̄ = 6, reach a state with s̄ = 5, then
     4, and so on down to 0, the finished structure.
 
-    This notebook covers the goal-conditioned MDP, its reward and reset rule, how expert
-    transitions are labelled, your exercise (the goal update and the goal reward), a short HB1
-    run of LEO-SDQfD and SDQfD on the same budget, and the runs recorded on this course's
-    CPU machine.
+    **You will learn** the goal-conditioned MDP LEO builds from the expert's observations, its
+    goal reward R_g, when LEO resets, and what goes into the replay buffer; **you write the LEO
+    step**, the rule applied after every env step, and then train LEO-SDQfD on HB1 **with your
+    step** beside SDQfD on the same budget. The recorded longer runs close the notebook.
+
+    **Time:** about 45 minutes of reading and writing, plus the short training run. On the
+    quiet course machine `leo demo`, a LEO-SDQfD-5 run of 300 updates on HB1 at `cpu-film`
+    (2 torch threads, 20 evaluation episodes every 100 updates), took 107 s after set-up
+    (README, `results/demo/`); the training cell below runs it with one thread, then SDQfD-5 on
+    the same budget, and prints each run's wall time. An earlier session measured 4.4 s per
+    update with the preset's 2 threads on a machine busy with other runs: oversubscribed
+    threads crawl, hence `threads=1` here. (This session's machine ran about ten other jobs,
+    load average 9-10, so the full-mode cell was not re-timed: the `cpu` networks of notebook 05
+    took 13.9 s per update there.)
     """),
     code("""
     import glob
     import pathlib
     import tempfile
+    import time
     import numpy as np
     import matplotlib.pyplot as plt
+    import torch
     import leo_tutorial
     from leo_tutorial import checks, planner, plots, quick
-    from leo_tutorial.agent import goal_reward as library_goal_reward, make_agent
+    from leo_tutorial.agent import make_agent
+    from leo_tutorial.diagram import system_diagram
     from leo_tutorial.env import make_env
     from leo_tutorial.train import TrainConfig, curves_of, load_config, read_log, train
+
+    notebook_started = time.perf_counter()
+    torch.set_num_threads(1)   # one torch thread per process: the times quoted here were measured so
+    """),
+    md("""
+    The whole system in one picture. This notebook is about the top row's last box, the goal,
+    and about what happens after the action: the abstractor reads the next state, and the LEO
+    step decides the reward, the reset and what the replay buffer keeps.
+    """),
+    code("""
+    fig = system_diagram()
     """),
     md("""
     ## The goal-conditioned MDP
@@ -75,93 +99,96 @@ cells = [
               f"goal {t['goal'].tolist()}  reward {t['reward'].tolist()}  done {t['done'].tolist()}")
     """),
     md("""
-    ## Exercise · the goal update and the goal reward
+    ## Exercise · the LEO step
 
-    Write the two rules of LEO's fixed top level:
+    After every env step the training loop (`leo_tutorial.train`) asks one question per
+    environment: *what did that step mean for LEO?* Write the answer,
+    `leo_step(abstract_state, next_abstract_state, env_reward, terminated, truncated)`:
 
-    * `next_goal(abstract_state)`: the goal for a state with label `abstract_state` (an int
-      ≥ 0): max(s̄ − 1, 0), returned as a Python int.
-    * `goal_reward(goal, next_abstract_state, env_reward, truncated=False)`: the pair
-      `(reward, achieved)` for one step taken for `goal`. `goal` and `next_abstract_state` are
-      ints, `env_reward` the env's 0.0 / 1.0 reward, `truncated` True when this step was the
-      last one the episode allows. Return `reward` as a float and `achieved` as a bool, with
-      the rules above: goal 0 is achieved exactly when env_reward > 0, whatever the label; a
-      goal ḡ > 0 is achieved when next_abstract_state == ḡ and the step did not truncate the
-      episode; the reward is env_reward if achieved, env_reward − 1 otherwise.
+    * `abstract_state`, `next_abstract_state`: ints, s̄ = C(s) before the action and
+      s̄' = C(s') after it; `env_reward`: the env's 0.0 / 1.0; `terminated`, `truncated`: the
+      env's flags for this step (truncated: this was the last step the episode allows).
+    * Return a dict with seven keys:
+      - `"goal"`: the goal the action was taken for, ḡ = max(s̄ − 1, 0) (an int);
+      - `"achieved"` (a bool): goal 0 is achieved exactly when env_reward > 0, whatever the
+        label says; a goal ḡ > 0 when s̄' == ḡ and the step did not truncate the episode;
+      - `"reward"` (a float): R_g, env_reward if achieved, env_reward − 1 if not;
+      - `"done"` (a float): 1.0, for reached and missed goals alike (terminal for its goal);
+      - `"reset"` (a bool): reset this env before its next step: after a missed goal (LEO's
+        rule), and whenever the episode is over (terminated or truncated);
+      - `"abstract_state"`, `"next_abstract_state"`: s̄ and s̄' as given (ints). With `"goal"`,
+        `"reward"` and `"done"` they are what the replay buffer stores beside (s, a, s'): the
+        online values use the goal vector [s̄, ḡ], the TD target [s̄', ḡ].
     """),
     solution("""
-    def next_goal(abstract_state):
-        \"\"\"LEO's goal for abstract state s: max(s - 1, 0), an int.\"\"\"
+    def leo_step(abstract_state, next_abstract_state, env_reward, terminated, truncated):
+        \"\"\"LEO's rules for one env step: goal, goal reward, done, reset and the labels the buffer stores.\"\"\"
         ### BEGIN SOLUTION
-        return max(int(abstract_state) - 1, 0)
-        ### END SOLUTION
-    """, grade_id="next_goal"),
-    check("checks.nb07.check_next_goal(next_goal)", grade_id="check_next_goal", points=1, hidden="""
-          assert next_goal(6) == 5 and next_goal(1) == 0 and next_goal(0) == 0
-          """),
-    solution("""
-    def goal_reward(goal, next_abstract_state, env_reward, truncated=False):
-        \"\"\"(reward, achieved) of one step taken for goal: env_reward if achieved, env_reward - 1 if not.\"\"\"
-        ### BEGIN SOLUTION
-        finished = float(env_reward) > 0
-        if int(goal) == 0:
-            achieved = finished
+        goal = max(int(abstract_state) - 1, 0)
+        if goal == 0:
+            achieved = float(env_reward) > 0
         else:
-            achieved = int(next_abstract_state) == int(goal) and not truncated
-        return (float(env_reward) if achieved else float(env_reward) - 1.0), bool(achieved)
+            achieved = int(next_abstract_state) == goal and not truncated
+        reward = float(env_reward) if achieved else float(env_reward) - 1.0
+        return {"abstract_state": int(abstract_state), "goal": goal, "next_abstract_state": int(next_abstract_state),
+                "reward": reward, "done": 1.0, "achieved": bool(achieved),
+                "reset": bool(not achieved or terminated or truncated)}
         ### END SOLUTION
-    """, grade_id="goal_reward"),
-    check("checks.nb07.check_goal_reward(goal_reward)", grade_id="check_goal_reward", points=3, hidden="""
-          assert goal_reward(0, 0, 1.0) == (1.0, True)
-          assert goal_reward(0, 0, 0.0) == (-1.0, False)
-          assert goal_reward(3, 3, 0.0) == (0.0, True)
-          assert goal_reward(3, 4, 0.0) == (-1.0, False)
-          assert goal_reward(3, 3, 0.0, True) == (-1.0, False)
-          assert goal_reward(0, 0, 1.0, True) == (1.0, True)
+    """, grade_id="leo_step"),
+    check("checks.nb07.check_leo_step(leo_step)", grade_id="check_leo_step", points=4, hidden="""
+          assert leo_step(6, 5, 0.0, False, False)["goal"] == 5 and leo_step(0, 0, 0.0, False, False)["goal"] == 0
+          assert leo_step(3, 2, 0.0, False, False)["reward"] == 0.0 and not leo_step(3, 2, 0.0, False, False)["reset"]
+          assert leo_step(3, 3, 0.0, False, False)["reward"] == -1.0 and leo_step(3, 3, 0.0, False, False)["reset"]
+          assert leo_step(3, 2, 0.0, False, True)["achieved"] is False
+          assert leo_step(1, 0, 1.0, True, True)["achieved"] is True and leo_step(1, 0, 1.0, True, True)["reward"] == 1.0
+          assert all(leo_step(s, n, 0.0, False, False)["done"] == 1.0 for s, n in [(4, 3), (4, 4), (0, 0)])
           """),
     md("""
-    ## LEO's loop on one episode
+    ## Your step on one episode
 
-    Here the rules are applied to a short rollout of random actions in HB1, the way an untrained
+    Here your rules are applied to a short rollout of random actions in HB1, the way an untrained
     agent starts (with the true labels as C(s)). A random pick almost always misses its goal:
     reward −1 and a reset. This is how LEO stops wasting steps in hopeless states. Then the
-    expert's actions for the same kind of scene: every goal is reached, one after the other,
-    and the last step earns the structure's reward.
+    expert's episode, labelled the way the replay buffer stores it (`expert_transitions` with
+    your step): every goal is reached, one after the other, and the last step earns the
+    structure's reward.
     """),
     code("""
     env = make_env("HB1", heightmap_size=32, in_hand_size=8)
     rng = np.random.default_rng(0)
     obs, info = env.reset(seed=0)
     for step in range(4):
-        s, g = info["abstract_state"], max(info["abstract_state"] - 1, 0)
+        s = info["abstract_state"]
         action = (int(rng.integers(32)), int(rng.integers(32)), int(rng.integers(16)))
         obs, r, terminated, truncated, info = env.step(action)
-        reward, achieved = library_goal_reward(g, info["abstract_state"], r, truncated)
-        print(f"random step {step}: s̄ {s} -> goal {g}, s̄' {info['abstract_state']}: reward {reward:+.0f}, "
-              f"{'achieved' if achieved else 'missed -> reset'}")
-        if not achieved or terminated or truncated:
+        out = leo_step(s, info["abstract_state"], r, terminated, truncated)
+        print(f"random step {step}: s̄ {s} -> goal {out['goal']}, s̄' {out['next_abstract_state']}: "
+              f"reward {out['reward']:+.0f}, done {out['done']:.0f}, "
+              f"{'achieved' if out['achieved'] else 'missed'}{' -> reset' if out['reset'] else ''}")
+        if out["reset"]:
             obs, info = env.reset(seed=step + 1)
     env.close()
 
-    labels = episode.abstract_states
-    for t in range(len(episode.actions)):
-        g = max(int(labels[t]) - 1, 0)
-        reward, achieved = library_goal_reward(g, int(labels[t + 1]), float(episode.rewards[t]))
-        print(f"expert step {t}: s̄ {labels[t]} -> goal {g}, s̄' {labels[t + 1]}: reward {reward:+.0f}, "
-              f"{'achieved' if achieved else 'missed'}")
+    agent = make_agent("leo-sdqfd", "HB1", "cpu", demos=1)
+    yours = agent.expert_transitions([episode], leo_step_fn=leo_step)
+    library = agent.expert_transitions([episode])
+    print("expert goals  ", yours["goal"].tolist(), " rewards", yours["reward"].tolist(), " done", yours["done"].tolist())
+    print("the same as the library's step:", all(np.array_equal(yours[k], library[k]) for k in library))
     """),
     md("""
-    ## A short HB1 run: LEO-SDQfD vs SDQfD on the same budget
+    ## A short HB1 run: LEO-SDQfD with your step vs SDQfD on the same budget
 
-    `train(TrainConfig(...))` runs the whole loop of `leo_tutorial.train`: 5 environments in
-    lockstep, epsilon-greedy actions, one update per vector step on a half-expert batch, hard
-    target updates every 100 updates, greedy evaluation every `eval_every` updates. Both
-    agents get **5 demonstrations** and the same number of updates. The only difference is
-    LEO's goals (goal-conditioned networks, goal reward, reset on a miss).
+    `train(TrainConfig(...), leo_step_fn=leo_step)` runs the whole loop of `leo_tutorial.train`
+    with **your** `leo_step` deciding every LEO transition (the expert's and the agent's own):
+    5 environments in lockstep, epsilon-greedy actions, one update per vector step on a
+    half-expert batch, hard target updates every 100 updates, greedy evaluation every
+    `eval_every` updates. Both agents get **5 demonstrations** and the same number of updates.
+    The only difference is LEO's goals (goal-conditioned networks, goal reward, reset on a miss).
 
     By default (a student's run) each agent trains for 300 updates at the course's default
-    preset (`cpu-film`: the goal as FiLM on every regular field, Adam lr 1e-3; notebook 05), which
-    takes a few minutes per agent on a laptop. In quick mode (`LEO_QUICK=1`, CI) the run is
+    preset (`cpu-film`: the goal as FiLM on every regular field, Adam lr 1e-3; notebook 05) with
+    one torch thread (`threads=1`); the cell prints each run's wall time (the measured figures
+    are at the top of this notebook). In quick mode (`LEO_QUICK=1`, CI) the run is
     cut to 3 updates on 32 × 32 heightmaps with 4-step episodes, so it only checks that the
     code runs; its curves are flat at 0. These short runs use the true labels as the abstractor
     (`abstractor="true"`, the perfect classifier). The recorded runs below use the trained
@@ -175,8 +202,9 @@ cells = [
     workdir = pathlib.Path(tempfile.mkdtemp(prefix="leo07_"))
     short_runs = []
     for agent in ("leo-sdqfd", "sdqfd"):
-        run_dir = train(TrainConfig(task="HB1", agent=agent, demos=5, abstractor="true", seed=0,
-                                    out=str(workdir / agent), progress=False, **budget))
+        config = TrainConfig(task="HB1", agent=agent, demos=5, abstractor="true", seed=0, threads=1,
+                             out=str(workdir / agent), progress=False, **budget)
+        run_dir = train(config, leo_step_fn=leo_step if agent.startswith("leo") else None)
         short_runs.append(run_dir)
         last = read_log(run_dir)[-1]
         print(f"{agent:9s}: {last['step']} updates, eval success {last['eval_success']:.2f}, "
@@ -236,6 +264,36 @@ cells = [
     sub-step of the house is learned as a one-step problem and a mistake ends the episode at
     once instead of wasting the remaining steps. The expert's 5 episodes give all 6 goals
     positive examples.
+
+    """),
+    code("""
+    print(f"this notebook ran in {time.perf_counter() - notebook_started:.0f} s")
+    """),
+    md("""
+    ## Paper vs this course
+
+    | | the paper | this course | why |
+    |---|---|---|---|
+    | goal | ḡ = the next expert observation's index, s̄ − 1 | the same, ḡ = max(s̄ − 1, 0) | the `max(·, 0)` (goal 0 at the finished structure) is ours: the paper does not say what the goal of a finished state is |
+    | goal 0 | reached when C(s') = 0 | reached exactly when the env pays its reward (r > 0) | ours: the label of the last step is not trusted, the env's success check is |
+    | truncation | not discussed | a goal reached on the truncating step counts as missed, unless the structure is finished | ours: no next step is left in which to pursue the next goal |
+    | done | not stated | done = 1 on **every** LEO transition, reached or missed | ours: Q(s, a, ḡ) answers "does this action reach ḡ now?", values in [−1, 1] |
+    | reset | LEO resets the environment when a goal is missed | the same | |
+    | R_g | r if achieved, r − 1 otherwise | the same | |
+    | expert transitions | expert observations label the goals; SDQfD's margin needs the expert's actions too | every expert step stored with ḡ = s̄ − 1, reward 0 (1 on the last), done 1 | LEO-DQN-0 (no expert actions at all) is the agent `leo-dqn` with `demos=0` |
+    | networks, budget | 128 px, 24 px patch, lr 1e-4, batch 32, 4 seeds | `cpu-film`: 64 px, 12 px patch, lr 1e-3, batch 16; 300 updates here, 1 or 2 seeds recorded | a 2-core CPU (notebook 05) |
+    """),
+    md("""
+    ## Questions
+
+    1. Why must a goal reached on the truncating step count as missed? What would Q(s, a, ḡ)
+       learn for the last allowed step if it counted as reached, and why does finishing the
+       structure on that step still count?
+    2. LEO stores done = 1 for every transition. What would change in the TD target
+       (notebook 06) and in the range of the Q-values if a reached goal bootstrapped into the
+       next goal instead?
+    3. Resetting after a miss throws away the rest of the episode. When could that hurt, for
+       example with an abstractor that mislabels some states the agent visits (notebook 09)?
 
     Next: **08**, the hierarchical baselines h-DQN / h-SDQfD, whose top level has to *learn*
     the goals that LEO reads from the expert.
