@@ -26,11 +26,27 @@ cells = [
     | **Original** | the environment reward r ∈ {0, 1} only (1 when the structure is finished) |
     | **Modified** | r + 0 when the bottom reached ḡ, r − 1 when it missed |
 
-    The Original fails in every task; the Modified learns. This notebook shows why, with
-    numbers, and you write the two pieces of the top level: its reward and its Q-learning step.
+    In the paper (Fig. 6) the Original fails in every task and the Modified learns. This
+    notebook shows why, with numbers, and you write the two pieces of the top level: its reward
+    and its Q-learning step.
+
+    **Learning goals.** After this notebook you can say what h-DQN's top level learns and from
+    which reward; why an environment reward that arrives only at the end of a chain of goals
+    starves the top level (the Original), and how a reward on every goal fixes it (the
+    Modified); write a tabular Q-learning step; and read a hierarchical agent's training log.
+
+    **Time:** about 45 minutes of reading and the two exercises. Running every cell in quick
+    mode (`LEO_QUICK=1`): 7–11 minutes (406 s and 656 s in two runs; the two toy trainings
+    took 230 s of the first).
+    In full mode the training cell alone runs two 600-update HB1 trainings (plus an evaluation
+    of 20 episodes every 100 updates), which have not been run or timed on the course machine:
+    budget for a long run (see *A real h-SDQfD run*). Times measured with one torch thread per
+    process on the course's 2-core machine while it was busy with two training runs and other
+    notebooks (load average about 12 on 2 cores): expect less on a quiet machine.
     """),
     code("""
     import tempfile
+    import time
     import numpy as np
     import matplotlib.pyplot as plt
     from leo_tutorial import checks, quick
@@ -215,18 +231,21 @@ cells = [
     learn. The log has one row per evaluation (greedy top and bottom, separate seeds):
     `eval_success`, the per-goal success `goal_success_<g>` of the bottom, the loss.
 
-    In quick mode (CI) this is a toy — 32 × 32 heightmaps, 4-step episodes, a handful of
-    updates — just to show the machinery and the log. In full mode it trains HB1 at the `cpu`
-    preset for 600 updates (200 pre-training) with 20 expert episodes instead of the paper's 100
-    (planning 100 episodes takes long on a laptop): on a 2-core CPU an update costs about one
-    to several seconds plus the evaluations, so expect around an hour per scheme. Notebook 09
-    measures the speed on your machine before a long run.
+    In quick mode (CI) this is a toy — 32 × 32 heightmaps, 4-step episodes, 4 updates — just
+    to show the machinery and the log; its numbers say nothing about the two schemes. In full
+    mode it trains HB1 at the `cpu` preset for 600 updates (200 pre-training) with 20 expert
+    episodes instead of the paper's 100. **No full run of this cell has been recorded** on the
+    course machine, so this notebook makes no claim about its outcome: the evidence for the
+    Original's failure here is the simulation above, and the paper's Fig. 6 (10,000 steps, 4
+    seeds). The cell prints its own wall time; notebook 09 shows how to measure the cost of an
+    update before a long run.
     """),
     code("""
     tiny = dict(heightmap_size=32, patch_size=8, in_hand_size=8, n_envs=2, max_steps=4, demos=1, updates=4,
                 pretrain_updates=2, eval_every=2, eval_episodes=1, checkpoint_every=4, target_update=2, threads=1)
     full = dict(demos=20, updates=600, pretrain_updates=200, eval_every=100, eval_episodes=20, checkpoint_every=100)
     settings = quick.pick(full=full, quick=tiny)
+    started = time.perf_counter()
     out = tempfile.mkdtemp(prefix="hsdqfd_")
     run_dirs = {}
     for scheme in ("original", "modified"):
@@ -240,10 +259,13 @@ cells = [
                      for k, v in row.items() if k.startswith("goal_success_")}
             print(f"step {row['step']:4d}  eval_success {row['eval_success']:.2f}  loss {row['loss']}  "
                   f"per-goal success {goals}  wall {row['wall_time']} s")
+    print(f"both trainings: {time.perf_counter() - started:.0f} s on this machine")
     """),
     md("""
-    And the learned top-level tables of the two runs (after a toy run they are still near
-    zero; after a full run the Modified's rows prefer ḡ = s̄ − 1, the Original's stay flat):
+    And the learned top-level tables of the two runs. After the quick toy run they are still
+    (near) zero; what a full run gives is exactly the question the simulation above answers
+    for a coin-flip bottom level, and one you can answer for the real one by running this
+    notebook in full mode.
     """),
     code("""
     for scheme, run_dir in run_dirs.items():
@@ -252,9 +274,46 @@ cells = [
         print(f"{scheme}: Q_top {q.shape}, max |Q| {np.abs(q).max():.3f}, greedy goals {q.argmax(axis=1).tolist()}")
     """),
     md("""
-    In the paper (Fig. 5) both Original agents fail on every task, the Modified ones learn
-    but stay below LEO, which needs no top level to learn at all and 4–20 times fewer expert
-    actions. Next: **09**, the full HB4 training run.
+    ## The trained agent, step by step
+
+    One greedy episode of the Modified agent just trained (`leo_tutorial.pictures.agent_strip`
+    plays it with `evaluate`, the same code that scores the runs): each panel is the scene
+    before an action, the red cross the chosen pixel, the title the true abstract state s̄ and
+    the goal g the **learned top level** asked for. After the quick toy run expect no house
+    and goals that are not s̄ − 1: this is the picture to look at again after a full run.
+    """),
+    code("""
+    from leo_tutorial.pictures import agent_strip
+
+    trained, config = load_agent(run_dirs["modified"])
+    fig = agent_strip(trained, "HB1", seed=1_000_000, max_steps=config.max_steps,
+                      title=f"h-SDQfD (Modified) after {config.updates} updates, greedy")
+    """),
+    md("""
+    ## Paper vs this course
+
+    | | the paper | this notebook | why |
+    |---|---|---|---|
+    | top level | h-DQN's top level, learned concurrently (the paper does not say tabular or network) | a table Q_top (n × n, float64), one-step Q-learning, α = 0.1, γ = 0.95, ε from 0.5 | the top sees only s̄ (at most 11 values): a table has the same fixed point as a network on one-hot(s̄) and no hyperparameters of its own |
+    | one top-level step | not stated | one bottom-level step (each expert goal is one action away) | the simplest reading of "the bottom attempts to achieve" a one-step goal |
+    | missed goal | not stated for h-DQN | no reset: the top chooses again from where the bottom left it (LEO resets) | h-DQN has no reset rule; the episode ends only by success, an invalid scene or the step limit |
+    | demonstrations | 100 episodes | 100 in the `make_agent` call above; 20 in the full-mode training cell | an earlier choice of the course, not a need: the planner takes about 0.2 s per HB1 episode here (notebook 02), so 100 would cost some 20 s more |
+    | pre-training | the bottom on random goals first (h-DQN's practice) | `pretrain_updates` = 200 of 600 (full mode) | the paper gives no number |
+    | budget and evidence | 10,000 steps on HB1, 4 seeds, Fig. 6 | full mode 600 updates, 1 seed, **not recorded**; quick mode a 4-update toy; the argument rests on the simulation | a full run did not fit the session that wrote this notebook (see *Time*) |
+    | networks | equivariant ASR at 128 px | the `cpu` preset (64 px; 32 px in quick mode) | CPU cost (notebook 05) |
+    | simulation of the top | — | a coin-flip bottom level (`simulate`) | ours, to show the mechanism in seconds |
+
+    ## Questions
+
+    1. In the simulation, the Original's table is almost all zeros and its greedy goal is 0
+       everywhere. Why goal 0, and why does that choice never get corrected?
+    2. The Modified reward is r + 0 or r − 1. LEO's bottom level gets the same reward for its
+       goal. What is then left for the Modified top level to learn that LEO fixes by rule, and
+       what is the cost of learning it (compare the number of goals per state)?
+    3. The top's ε decays from 0.5. What would happen to the Modified's table with ε = 0 from
+       the start, given that ties go to the lowest index?
+
+    Next: **09**, the full HB4 training run.
     """),
 ]
 
