@@ -14,7 +14,8 @@ cells = [
 
     **Time:** about 60 minutes of reading and writing. Measured with one torch thread per
     process on the course's 2-core CPU machine while it ran about ten other jobs (load average
-    9-10, so these are pessimistic): the whole notebook in quick mode (`LEO_QUICK=1`) in 48 s;
+    6-10, so these are pessimistic): the whole notebook in quick mode (`LEO_QUICK=1`) in 48 s
+    and, in a second run at load 10, 320 s;
     the short training run (the `imitation_probe` cell below) at 13.9 s per update, 525 s for
     30 updates, so its default of 300 updates takes over an hour on a machine that busy. On the
     quiet machine one training update of these networks took 134 ms (2 threads; README,

@@ -25,7 +25,8 @@ cells = [
     update with the preset's 2 threads on a machine busy with other runs: oversubscribed
     threads crawl, hence `threads=1` here. (This session's machine ran about ten other jobs,
     load average 9-10, so the full-mode cell was not re-timed: the `cpu` networks of notebook 05
-    took 13.9 s per update there.)
+    took 13.9 s per update there; in quick mode, `LEO_QUICK=1`, this whole notebook ran in
+    387 s, 16 s for each 3-update run.)
     """),
     code("""
     import glob
