@@ -511,6 +511,38 @@ def load_abstractor(path, task: str | None = None, preset: str | None = None) ->
 
 
 # --------------------------------------------------------------------------- training
+def supervised_step(model: nn.Module, optimizer: torch.optim.Optimizer, heightmaps: torch.Tensor,
+                    in_hands: torch.Tensor, labels: torch.Tensor) -> float:
+    """One supervised step of C(s) on a batch; returns the batch's loss *before* the step (float).
+
+    heightmaps (B, 1, H, W) float32, metres; in_hands (B, 1, h, h) float32, metres; labels (B,)
+    int64 abstract states in [0, n_classes). The step: ``model.train()`` (evaluation leaves the
+    model in eval mode, where escnn's layers cache their filters and a second backward fails),
+    logits (B, n_classes) ``= model(heightmaps, in_hands)``, the mean cross-entropy of the
+    logits against the labels, gradients zeroed, backward, ``optimizer.step()``. The inputs are
+    not modified. The default ``training_step`` of :func:`train_abstractor`.
+    """
+    model.train()
+    loss = F.cross_entropy(model(heightmaps, in_hands), labels)
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    optimizer.step()
+    return float(loss.detach())
+
+
+def _step_loss(value, step: int) -> float:
+    """The float loss a ``training_step`` returned at ``step``, or a TypeError / ValueError naming it."""
+    if isinstance(value, torch.Tensor) and value.numel() == 1:
+        value = float(value.detach())
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)):
+        raise TypeError(f"training_step must return the batch loss as a float; at step {step} it returned "
+                        f"{type(value).__name__}: end it with `return float(loss.detach())`")
+    if not math.isfinite(float(value)):
+        raise ValueError(f"training_step returned the loss {value!r} at step {step}: the training diverged "
+                         "(check the learning rate and that the loss is the cross-entropy of the logits)")
+    return float(value)
+
+
 def _batch(data: dict, idx: np.ndarray):
     return (torch.from_numpy(data["heightmaps"][idx].astype(np.float32)),
             torch.from_numpy(data["in_hands"][idx].astype(np.float32)),
@@ -521,7 +553,7 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
                      steps: int = 12000, batch_size: int = 32, lr: float = 1e-3, val_fraction: float = 0.1,
                      seed: int = 0, out=None, progress: bool = True, data=None, test_data=None,
                      widths: dict | None = None, eval_every: int | None = None, cache_dir=None,
-                     near_miss: int = 0, perturbed: int = 0):
+                     near_miss: int = 0, perturbed: int = 0, training_step=None):
     """Train C(s) for ``task``; returns ``(abstractor, report)``, the abstractor at its best
     validation loss, in eval mode.
 
@@ -541,8 +573,9 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
     makes from that many more expert episodes (random picks and places, the wild states of an
     exploring agent), labelled by the task's checks; also not in the paper.
 
-    Training: Adam(lr), cross-entropy, ``steps`` batches of ``batch_size`` drawn by shuffled
-    epochs; validation every ``eval_every`` steps (default steps // 40, at least 25); the best
+    Training: Adam(lr), ``steps`` batches of ``batch_size`` drawn by shuffled epochs, each one
+    ``training_step(model, optimizer, heightmaps, in_hands, labels) -> float loss`` (default
+    :func:`supervised_step`, the cross-entropy step; notebook 04 passes the student's own); validation every ``eval_every`` steps (default steps // 40, at least 25); the best
     weights by validation loss are kept and, with ``out``, written atomically each time they
     improve. ``report`` (JSON-able): task, preset, invariant, steps, best_step, seconds,
     train/val sizes, val (and test) accuracy, per-class accuracy and confusion, checkpoint.
@@ -559,6 +592,11 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
             raise ValueError(f"{name}={value!r}: use a positive int")
     if not lr > 0:
         raise ValueError(f"lr={lr!r}: use a positive learning rate, e.g. 1e-3")
+    if training_step is None:
+        training_step = supervised_step
+    elif not callable(training_step):
+        raise TypeError(f"training_step={training_step!r}: pass a function (model, optimizer, heightmaps, "
+                        "in_hands, labels) -> float loss, or None for supervised_step")
     t0 = time.perf_counter()
     if data is None:
         n = samples_per_class if samples_per_class is not None else PAPER_SAMPLES_PER_CLASS[spec.name]
@@ -608,14 +646,10 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
         idx = order[pos:pos + batch_size]
         pos += batch_size
         hm, ih, y = _batch(train, idx)
-        model.train()
-        loss = F.cross_entropy(model(hm, ih), y)
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
+        loss = _step_loss(training_step(model, opt, hm, ih, y), step)
         if step % eval_every == 0 or step == steps:
             v = evaluate(model, val)
-            history.append({"step": step, "train_loss": float(loss.detach()), "val_loss": v["loss"], "val_accuracy": v["accuracy"]})
+            history.append({"step": step, "train_loss": loss, "val_loss": v["loss"], "val_accuracy": v["accuracy"]})
             if v["loss"] < best["loss"]:
                 best = {"loss": v["loss"], "step": step, "accuracy": v["accuracy"],
                         "state": _train_mode_state(model)}

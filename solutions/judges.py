@@ -257,63 +257,53 @@ def _tensor_compare(got, expected):
     return None if np.allclose(got, expected, atol=1e-5, rtol=1e-5) else "wrong values"
 
 
-# builds the input field type, seeds torch, calls the block: in the grader and in the probe
-BLOCK_BUILD = """
-def _leo_block_output(fn, kind, n_in, out_fields, seed, x):
+# the student's step on a TinyAbstractor built from the case's plain values: in the grader and in the probe
+STEP_BUILD = """
+def _leo_step_output(fn, weight, bias, heightmaps, in_hands, labels, lr, stale):
     import torch
-    from escnn import gspaces, nn as enn
-    gs = gspaces.flipRot2dOnR2(N=4)
-    in_type = enn.FieldType(gs, n_in * [gs.trivial_repr if kind == "trivial" else gs.regular_repr])
-    torch.manual_seed(seed)
-    block = fn(in_type, out_fields)
-    block.eval()
-    with torch.no_grad():
-        y = block(enn.GeometricTensor(torch.tensor(x, dtype=torch.float32), in_type))
-    return int(block.out_type.size), y.tensor.numpy()
+    from leo_tutorial.checks.nb04 import TinyAbstractor
+    model = TinyAbstractor(weight, bias)
+    model.eval()
+    optimizer = torch.optim.SGD(model.parameters(), lr=lr)
+    for parameter in model.parameters():
+        parameter.grad = torch.full_like(parameter, stale)
+    loss = fn(model, optimizer, torch.tensor(heightmaps, dtype=torch.float32),
+              torch.tensor(in_hands, dtype=torch.float32), torch.tensor(labels, dtype=torch.int64))
+    loss = float(loss.detach().reshape(())) if isinstance(loss, torch.Tensor) else loss
+    return loss, model.linear.weight.detach().numpy().copy(), model.linear.bias.detach().numpy().copy()
 """
-_block: dict = {}
-exec(compile(BLOCK_BUILD, "<conv_pool_block inputs>", "exec"), _block)  # noqa: S102 - our own text
-_torch_seed_lock = __import__("threading").Lock()  # torch's global RNG: one reference at a time
+_step: dict = {}
+exec(compile(STEP_BUILD, "<supervised_step inputs>", "exec"), _step)  # noqa: S102 - our own text
 
 
-def _conv_pool_block(in_type, out_fields):
-    from escnn import nn as enn
+def supervised_step(weight, bias, heightmaps, in_hands, labels, lr, stale):
+    """(loss before the step, weight, bias after one SGD step) of the library's supervised_step."""
+    from leo_tutorial.abstractor import supervised_step as library_step
 
-    out_type = enn.FieldType(in_type.gspace, out_fields * [in_type.gspace.regular_repr])
-    return enn.SequentialModule(enn.R2Conv(in_type, out_type, kernel_size=3, padding=1),
-                                enn.ReLU(out_type), enn.PointwiseMaxPool2D(out_type, 2))
-
-
-def conv_pool_block(kind, n_in, out_fields, seed, x):
-    """(out_type size, output on x) of the block built after torch.manual_seed(seed)."""
-    import torch
-
-    with _torch_seed_lock:
-        state = torch.get_rng_state()
-        try:
-            return _block["_leo_block_output"](_conv_pool_block, kind, n_in, out_fields, seed, x)
-        finally:
-            torch.set_rng_state(state)
+    return _step["_leo_step_output"](library_step, weight, bias, heightmaps, in_hands, labels, lr, stale)
 
 
-def _block_cases(rng):
+def _step_cases(rng):
     cases = []
-    for kind in ("trivial", "regular"):
-        n_in = int(rng.integers(1, 3))
-        size = int(rng.choice([8, 12]))
-        x = rng.normal(size=(2, n_in * (1 if kind == "trivial" else 8), size, size)).astype(np.float32)
-        cases.append((kind, n_in, int(rng.integers(1, 4)), int(rng.integers(0, 2**31)), x))
+    for _ in range(4):
+        n_classes, b = int(rng.integers(2, 6)), int(rng.integers(1, 7))
+        cases.append((np.round(rng.normal(0.0, 0.3, (n_classes, 13)), 3), np.round(rng.normal(0.0, 0.2, n_classes), 3),
+                      rng.uniform(0.0, 1.0, (b, 1, 3, 3)).astype(np.float32),
+                      rng.uniform(0.0, 1.0, (b, 1, 2, 2)).astype(np.float32), rng.integers(0, n_classes, b),
+                      float(rng.choice([0.1, 0.5, 1.0])), float(rng.choice([0.0, 0.1, -0.3]))))
     return cases
 
 
-def _block_compare(got, expected):
-    if not isinstance(got, tuple) or len(got) != 2:
-        return "the block did not give an output"
-    if got[0] != expected[0]:
-        return f"out_type should have {expected[0]} channels ({expected[0] // 8} regular fields), got {got[0]}"
-    why = _tensor_compare(got[1], expected[1])
-    return None if why is None else (f"output {why}: build R2Conv(kernel_size=3, padding=1), then ReLU, then "
-                                     "PointwiseMaxPool2D(kernel_size=2), with escnn's default initialisation")
+def _step_compare(got, expected):
+    if not isinstance(got, tuple) or len(got) != 3:
+        return "the step did not run"
+    loss, weight, bias = got
+    if not isinstance(loss, (int, float)) or isinstance(loss, bool):
+        return "should return the loss as a float"
+    if not (isinstance(weight, np.ndarray) and isinstance(bias, np.ndarray)
+            and np.allclose(weight, expected[1], atol=1e-5) and np.allclose(bias, expected[2], atol=1e-5)):
+        return "the parameters after the step are wrong (zero the gradients, cross-entropy, backward, step)"
+    return None if abs(loss - expected[0]) <= 1e-5 else "wrong loss (the batch's cross-entropy before the step)"
 
 
 # --------------------------------------------------------------------------- 05 the ASR Q-networks
@@ -353,18 +343,52 @@ def _filter_compare(got, expected):
 
 
 # --------------------------------------------------------------------------- 06 DQN and SDQfD
-def td_target(reward, done, next_value, gamma):
-    return (np.asarray(reward, np.float64) + gamma * (1.0 - np.asarray(done, np.float64))
-            * np.asarray(next_value, np.float64))
+# the student's target on the check's stand-in networks, built from the case's plain values
+TD_BUILD = """
+def _leo_td_output(fn, reward, done, next_heightmap, next_in_hand, next_holding, next_goal, gamma, patch_size):
+    import torch
+    from leo_tutorial.checks.nb06 import FakeNets
+    def tensor(x, dtype=torch.float32):
+        return None if x is None else torch.tensor(x, dtype=dtype)
+    batch = {"reward": tensor(reward), "done": tensor(done), "next_heightmap": tensor(next_heightmap),
+             "next_in_hand": tensor(next_in_hand), "next_holding": tensor(next_holding, torch.int64),
+             "next_goal": tensor(next_goal)}
+    with torch.no_grad():
+        y = fn(FakeNets(), batch, gamma, patch_size)
+    return (str(y.dtype), y.detach().double().numpy()) if isinstance(y, torch.Tensor) else y
+"""
+_td: dict = {}
+exec(compile(TD_BUILD, "<asr_td_target inputs>", "exec"), _td)  # noqa: S102 - our own text
+
+
+def asr_td_target(reward, done, next_heightmap, next_in_hand, next_holding, next_goal, gamma, patch_size):
+    """(dtype, y) of the library's asr_td_target on the check's stand-in online / target networks."""
+    from leo_tutorial.agent.asr import asr_td_target as library_target
+
+    return _td["_leo_td_output"](library_target, reward, done, next_heightmap, next_in_hand, next_holding,
+                                 next_goal, gamma, patch_size)
 
 
 def _td_cases(rng):
     cases = []
-    for _ in range(5):
-        b = int(rng.integers(1, 9))
-        cases.append((np.round(rng.normal(size=b), 3).tolist(), rng.integers(0, 2, b).astype(float).tolist(),
-                      np.round(rng.normal(size=b), 3).tolist(), float(rng.choice([0.0, 0.5, 0.9, 0.95, 1.0]))))
+    for k in range(5):
+        b, height, width = int(rng.integers(1, 7)), int(rng.integers(3, 9)), int(rng.integers(3, 9))
+        goal = rng.integers(0, 2, (b, 2)).astype(np.float32) if k % 2 else None
+        cases.append((rng.choice([-1.0, 0.0, 1.0], b).astype(np.float32), rng.integers(0, 2, b).astype(np.float32),
+                      rng.uniform(0.0, 0.1, (b, 1, height, width)).astype(np.float32),
+                      rng.uniform(0.0, 0.05, (b, 1, 2, 2)).astype(np.float32), rng.integers(0, 2, b), goal,
+                      float(rng.choice([0.5, 0.9, 0.95, 1.0])), 3))
     return cases
+
+
+def _td_compare(got, expected):
+    if not isinstance(got, tuple) or len(got) != 2:
+        return "should return a torch tensor of targets"
+    if got[0] != expected[0]:
+        return f"targets should be {expected[0]}, got {got[0]}"
+    if not isinstance(got[1], np.ndarray) or got[1].shape != expected[1].shape:
+        return f"should return one target per sample, shape {expected[1].shape}"
+    return None if np.allclose(got[1], expected[1], atol=1e-5) else "wrong targets"
 
 
 def strict_margin_loss(q_values, expert_index, margin):
@@ -604,16 +628,15 @@ JUDGES = {
     "04_state_abstractor:check_group_pool": Judge(
         "group_pool", _pool_cases, group_pool, compare=_tensor_compare,
         adapt="lambda x, n: (lambda out: getattr(out, 'tensor', out))(fn(__import__('torch').tensor(x), n))"),
-    "04_state_abstractor:check_conv_pool_block": Judge(
-        "conv_pool_block", _block_cases, conv_pool_block, compare=_block_compare, prelude=BLOCK_BUILD,
-        adapt="lambda *args: _leo_block_output(fn, *args)"),
+    "04_state_abstractor:check_supervised_step": Judge(
+        "supervised_step", _step_cases, supervised_step, compare=_step_compare, prelude=STEP_BUILD,
+        adapt="lambda *args: _leo_step_output(fn, *args)"),
     "05_asr_q_networks:check_dynamic_conv3x3": Judge(
         "dynamic_conv3x3", _filter_cases, dynamic_conv3x3, compare=_filter_compare,
         adapt="lambda x, w: fn(__import__('torch').tensor(x), __import__('torch').tensor(w))"),
-    "06_dqn_and_sdqfd:check_td_target": Judge(
-        "td_target", _td_cases, td_target, rtol=1e-5, atol=1e-6,
-        adapt="lambda r, d, v, g: __import__('torch').as_tensor(fn(*[__import__('torch').tensor(x, "
-              "dtype=__import__('torch').float32) for x in (r, d, v)], g)).detach().double().numpy()"),
+    "06_dqn_and_sdqfd:check_asr_td_target": Judge(
+        "asr_td_target", _td_cases, asr_td_target, compare=_td_compare, prelude=TD_BUILD,
+        adapt="lambda *args: _leo_td_output(fn, *args)"),
     "06_dqn_and_sdqfd:check_strict_margin_loss": Judge(
         "strict_margin_loss", _margin_cases, strict_margin_loss, rtol=1e-5, atol=1e-6,
         adapt="lambda q, e, m: float(__import__('torch').as_tensor(fn(__import__('torch').tensor(q, "
@@ -645,7 +668,8 @@ TWINS = {
     "02_expert_observations:check_construction_transitions": ("reverse_episode", "expert_transitions"),
     "04_state_abstractor:check_group_pool": ("group_pool",),  # leo_tutorial.networks.blocks
     "05_asr_q_networks:check_dynamic_conv3x3": ("dynamic_conv3x3",),  # leo_tutorial.networks.blocks
-    "06_dqn_and_sdqfd:check_td_target": ("td_target",),  # leo_tutorial.agent.losses
+    "04_state_abstractor:check_supervised_step": ("supervised_step",),  # leo_tutorial.abstractor
+    "06_dqn_and_sdqfd:check_asr_td_target": ("asr_td_target", "td_target"),  # leo_tutorial.agent
     "06_dqn_and_sdqfd:check_strict_margin_loss": ("strict_margin_loss",),  # leo_tutorial.agent.losses
     # leo_tutorial.agent.goals (leo_step and its parts), Agent.learning_step / learning_reward (which call them)
     "07_leo:check_leo_step": ("leo_step", "goal_reward", "next_goal", "learning_step", "learning_reward"),

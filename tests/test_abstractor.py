@@ -255,3 +255,25 @@ def test_near_miss_scenes_are_seeded_labelled_and_train(tmp_path):
     assert both["n_train"] + both["n_val"] > report["n_train"] + report["n_val"] and both["perturbed_episodes"] == 2
     with pytest.raises(ValueError, match="near_miss=-1"):
         train_abstractor("HB2", data=data, steps=2, widths=TINY, near_miss=-1, progress=False)
+
+
+def test_training_step_hook_runs_the_given_step_and_defaults_to_supervised_step(hb2_data):
+    """train_abstractor(training_step=...) calls the given step on every batch (notebook 04's);
+    the library's supervised_step given explicitly trains exactly like the default."""
+    from leo_tutorial.abstractor import supervised_step
+
+    calls = []
+
+    def counting(model, optimizer, heightmaps, in_hands, labels):
+        calls.append((tuple(heightmaps.shape), labels.dtype))
+        return supervised_step(model, optimizer, heightmaps, in_hands, labels)
+
+    runs = [train_abstractor("HB2", data=hb2_data, steps=3, widths=TINY, seed=0, progress=False, eval_every=1,
+                             training_step=step)[1] for step in (None, counting)]
+    assert [h["train_loss"] for h in runs[0]["history"]] == [h["train_loss"] for h in runs[1]["history"]]
+    assert len(calls) == 3 and calls[0][1] == torch.int64 and calls[0][0][1:] == (1, 64, 64)
+    with pytest.raises(TypeError, match="training_step must return the batch loss"):
+        train_abstractor("HB2", data=hb2_data, steps=1, widths=TINY, progress=False,
+                         training_step=lambda *args: None)
+    with pytest.raises(TypeError, match="training_step="):
+        train_abstractor("HB2", data=hb2_data, steps=1, widths=TINY, progress=False, training_step="step")

@@ -287,3 +287,30 @@ def test_committee_abstractor_answers_only_where_all_agree(monkeypatch):
         make_abstract_state_source("invariant", "a.pt,b.pt", "HB1", TINY, detector_path="d.npz")
     with pytest.raises(ValueError, match="at least 2"):
         CommitteeAbstractState([single])
+
+
+def test_td_target_fn_hook_gives_the_same_update_and_refuses_bad_targets(expert_episodes):
+    """ASRAgent(td_target_fn=...) computes y with the given function (notebook 06's); the default is
+    asr_td_target, and passing it explicitly changes nothing."""
+    from leo_tutorial.agent.asr import ASRAgent, asr_td_target
+
+    buffer = ReplayBuffer(32, 8)
+    buffer.add_expert(make_agent("sdqfd", "HB1", TINY, demos=1).expert_transitions(expert_episodes))
+    batch = buffer.expert.take(np.arange(6))
+    results, calls = [], []
+
+    def counting(nets, b, gamma, patch_size):
+        calls.append((gamma, patch_size, sorted(b)))
+        return asr_td_target(nets, b, gamma, patch_size)
+
+    for fn in (None, counting):
+        torch.manual_seed(0)
+        learner = ASRAgent(TINY, 7, goal_conditioned=False, margin_weight=0.1, td_target_fn=fn)
+        results.append(learner.update(batch))
+    assert results[0] == results[1]
+    assert calls == [(0.95, 8, ["done", "next_goal", "next_heightmap", "next_holding", "next_in_hand", "reward"])]
+    learner = ASRAgent(TINY, 7, goal_conditioned=False, td_target_fn=lambda nets, b, g, p: b["reward"][:, None])
+    with pytest.raises(ValueError, match=r"one target per sample, shape \(6,\)"):
+        learner.update(batch)
+    with pytest.raises(TypeError, match="td_target_fn"):
+        ASRAgent(TINY, 7, goal_conditioned=False, td_target_fn="asr")

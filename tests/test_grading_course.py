@@ -64,8 +64,6 @@ def test_stored_values_match_the_grader_references():
     (grad,) = torch.autograd.grad(losses.strict_margin_loss(q, torch.tensor(nb06.GRADIENT_CASE[1]),
                                                             nb06.GRADIENT_CASE[2]), q)
     assert np.allclose(grad.numpy(), nb06.GRADIENT, atol=1e-6)
-    for case, expected in nb06.TD:
-        assert np.allclose(ref.td_target(*case), expected, atol=1e-9), case
     for case, expected in nb07.LEO_STEP:
         step = ref.leo_step(*case)
         assert (step["goal"], step["reward"], step["achieved"], step["reset"]) == expected, case
@@ -103,8 +101,8 @@ def test_no_reference_ships_with_the_checks():
     import leo_tutorial.checks as checks
 
     exercises = _exercise_functions()
-    assert {"pixel_to_world", "rotate_state_action", "group_pool", "conv_pool_block", "dynamic_conv3x3",
-            "strict_margin_loss", "td_target", "leo_step", "top_level_reward", "q_learning_step",
+    assert {"pixel_to_world", "rotate_state_action", "group_pool", "supervised_step", "dynamic_conv3x3",
+            "strict_margin_loss", "asr_td_target", "leo_step", "top_level_reward", "q_learning_step",
             "abstractor_agreement"} <= exercises
     modules = [importlib.import_module(f"leo_tutorial.checks.{p.stem}")
                for p in sorted(Path(checks.__file__).parent.glob("nb*.py"))]
@@ -142,7 +140,7 @@ def test_the_references_pass_their_own_checks():
 
     assert nb05.check_dynamic_conv3x3(dynamic_conv3x3, strict=True)
     assert nb06.check_strict_margin_loss(_torch_margin_loss, strict=True)
-    assert nb06.check_td_target(lambda r, d, v, g: r + g * (1 - d) * v, strict=True)
+    assert nb06.check_asr_td_target(_library_target(), strict=True)
     assert nb07.check_leo_step(ref.leo_step, strict=True)
     assert nb08.check_top_level_reward(_top_level_reward, strict=True)
     assert nb08.check_q_learning_step(ref.q_learning_step, strict=True)
@@ -156,17 +154,6 @@ def test_the_escnn_references_pass_their_own_checks():
     import torch
 
     assert nb04.check_group_pool(lambda x, n: torch.as_tensor(ref.group_pool(x, n)), strict=True)
-    assert nb04.check_conv_pool_block(ref._conv_pool_block, strict=True)
-
-    def wrong_order(in_type, out_fields):
-        from escnn import nn as enn
-
-        out_type = enn.FieldType(in_type.gspace, out_fields * [in_type.gspace.regular_repr])
-        return enn.SequentialModule(enn.R2Conv(in_type, out_type, kernel_size=3, padding=1),
-                                    enn.PointwiseMaxPool2D(out_type, 2), enn.ReLU(out_type))
-
-    result = nb04.check_conv_pool_block(wrong_order)
-    assert not result.passed and "['R2Conv', 'PointwiseMaxPool2D', 'ReLU']" in result.message
     result = nb04.check_group_pool(lambda x, n: x.reshape(x.shape[0], n, 8, *x.shape[2:]).mean(dim=2))
     assert not result.passed and "averaged" in result.message
 
@@ -469,7 +456,8 @@ def _notebook_09_kernel_side(tmp_path):
 def test_every_course_judge_accepts_its_reference_and_refuses_a_wrong_answer(tmp_path):
     ref = _judges()
     rng = np.random.default_rng(0)
-    student_side = {"equivariance_error": ref._equivariance_error, "conv_pool_block": ref._conv_pool_block}
+    student_side = {"equivariance_error": ref._equivariance_error, "supervised_step": _library_step(),
+                    "asr_td_target": _library_target()}
     special = _notebook_09_kernel_side(tmp_path)
     for column, judge in ref.JUDGES.items():
         cases = judge.draw(rng, True)
@@ -611,3 +599,166 @@ def test_notebook_09_run_is_judged_on_the_courses_config_not_on_finishing(tmp_pa
     assert cheat["check_config"][0] == 0 and cheat["check_run_complete"][0] == 0
     assert "updates=4 (the course's run: 25000)" in cheat["check_config"][1]
     assert cheat["check_run_complete"][1].startswith("hidden test: ")
+
+
+# --------------------------------------------------------------------------- 04 and 06: the core exercises
+def _library_step():
+    from leo_tutorial.abstractor import supervised_step
+
+    return supervised_step
+
+
+def _library_target():
+    from leo_tutorial.agent.asr import asr_td_target
+
+    return asr_td_target
+
+
+def test_supervised_step_stored_values_are_the_librarys():
+    import torch
+    import torch.nn.functional as F
+
+    from leo_tutorial.checks import nb04
+
+    weight, bias, hm, ih, labels, lr, stale = nb04._step_case()
+    loss, w, b = _judges().supervised_step(weight, bias, hm.numpy(), ih.numpy(), labels.numpy(), lr, stale)
+    assert loss == pytest.approx(nb04.STEP_LOSS, abs=1e-6)
+    assert np.allclose(b, nb04.STEP_BIAS, atol=1e-6) and np.allclose(w[0], nb04.STEP_WEIGHT_ROW0, atol=1e-6)
+    model = nb04.TinyAbstractor(weight, bias)
+    logits = model(hm, ih).detach()
+    after = nb04.TinyAbstractor(w.tolist(), b.tolist())
+    assert float(F.cross_entropy(after(hm, ih).detach(), labels)) == pytest.approx(nb04.STEP_LOSS_AFTER, abs=1e-6)
+    wrong = {"nll_on_logits": [F.nll_loss(logits, labels)],
+             "double_softmax": [F.cross_entropy(logits.softmax(dim=1), labels)],
+             "sum": [F.cross_entropy(logits, labels, reduction="sum")],
+             "labels_off_by_one": [F.cross_entropy(logits, (labels + 1) % 3), F.cross_entropy(logits, (labels - 1) % 3)]}
+    assert set(wrong) == set(nb04.WRONG_LOSSES)
+    for kind, values in wrong.items():
+        assert [float(v) for v in values] == pytest.approx(nb04.WRONG_LOSSES[kind], abs=1e-6), kind
+    assert torch.equal(labels, torch.tensor([0, 2, 1, 2]))
+
+
+def _wrong_step(kind):
+    """supervised_step with one of the usual mistakes."""
+    import torch.nn.functional as F
+
+    def supervised_step(model, optimizer, heightmaps, in_hands, labels):
+        if kind != "no_train":
+            model.train()
+        if kind == "in_place":
+            heightmaps.mul_(0.5)
+        logits = model(heightmaps, in_hands)
+        if kind == "double_softmax":
+            logits = logits.softmax(dim=1)
+        target = (labels + 1) % logits.shape[1] if kind == "off_by_one" else labels
+        if kind == "wrong_dtype":
+            target = labels.float()
+        if kind == "nll":
+            loss = F.nll_loss(logits, target)
+        else:
+            loss = F.cross_entropy(logits, target, reduction="sum" if kind == "sum" else "mean")
+        if kind == "wrong_sign":
+            loss = -loss
+        if kind != "no_zero_grad":
+            optimizer.zero_grad()
+        loss.backward()
+        if kind == "zero_between":
+            optimizer.zero_grad()
+        optimizer.step()
+        if kind == "loss_after":
+            return float(F.cross_entropy(model(heightmaps, in_hands), labels))
+        return -float(loss.detach()) if kind == "wrong_sign" else float(loss.detach())
+
+    return supervised_step
+
+
+@pytest.mark.parametrize("kind, message", [
+    ("no_train", "call model.train() first"), ("no_zero_grad", "optimizer.zero_grad() before"),
+    ("zero_between", "did not change"), ("wrong_sign", "moved uphill"), ("nll", "F.nll_loss expects log-probabilities"),
+    ("double_softmax", "softmax before F.cross_entropy"), ("sum", "you summed"), ("off_by_one", "shifted by one"),
+    ("loss_after", "you returned the loss after it"), ("in_place", "changed heightmaps in place"),
+    ("wrong_dtype", "dtype"),
+])
+def test_supervised_step_check_names_each_wrong_answer(kind, message):
+    from leo_tutorial.checks import nb04
+
+    result = nb04.check_supervised_step(_wrong_step(kind))
+    assert not result.passed and message in result.message, (kind, result.message)
+
+
+def test_supervised_step_reference_passes_and_trains_the_abstractor():
+    from leo_tutorial.checks import nb04
+
+    assert nb04.check_supervised_step(_library_step(), strict=True)
+    with pytest.raises(AssertionError):
+        nb04.check_supervised_step(_wrong_step("no_zero_grad"), strict=True)
+
+
+def _td_variant(kind):
+    """asr_td_target with one of the usual mistakes (kind), or right (None)."""
+    import torch
+
+    from leo_tutorial.networks import crop_patch
+
+    def asr_td_target(nets, batch, gamma, patch_size):
+        xy, theta = (nets.q_xy, nets.q_theta) if kind == "online" else (nets.target_xy, nets.target_theta)
+        goal = None if kind == "no_goal" else batch["next_goal"]
+        heightmap, in_hand = batch["next_heightmap"], batch["next_in_hand"]
+        maps, features = xy(heightmap, in_hand, goal)
+        holding = batch["next_holding"].long()
+        if kind == "other_map":
+            holding = 1 - holding
+        chosen = maps[torch.arange(len(holding)), holding].flatten(1)
+        flat, width = chosen.argmax(dim=1), maps.shape[-1]
+        pixel = torch.stack([flat % width, flat // width] if kind == "swapped_axes" else [flat // width, flat % width], 1)
+        values = theta(crop_patch(heightmap, pixel, patch_size), in_hand, features, goal)
+        next_value = values.mean(dim=1) if kind == "mean_angles" else values.amax(dim=1)
+        if kind == "xy_value":
+            next_value = chosen.amax(dim=1)
+        reward, done = batch["reward"], batch["done"]
+        discount = 1.0 if kind == "no_gamma" else gamma
+        keep = 1.0 if kind == "no_done" else done if kind == "done_inverted" else 1.0 - done
+        y = reward + (-1.0 if kind == "wrong_sign" else 1.0) * discount * keep * next_value
+        if kind == "float64":
+            return y.double()
+        if kind == "column":
+            return y[:, None]
+        if kind == "in_place":
+            batch["done"].mul_(2.0)
+        return y
+
+    return asr_td_target
+
+
+def test_asr_td_target_stored_values_are_the_librarys_and_the_wrong_answers():
+    import torch
+
+    from leo_tutorial.checks import nb06
+
+    for key in nb06.TD_CASES:
+        want = _library_target()(*nb06.td_case(*key))
+        assert want.tolist() == pytest.approx(nb06.TD_TARGET[key], abs=1e-6), key
+        assert _td_variant(None)(*nb06.td_case(*key)).tolist() == pytest.approx(nb06.TD_TARGET[key], abs=1e-6)
+        judged = _judges().asr_td_target(*[None if v is None else v.numpy() for v in (
+            nb06.td_case(*key)[1][k] for k in ("reward", "done", "next_heightmap", "next_in_hand", "next_holding",
+                                               "next_goal"))], 0.9, 3)
+        assert judged[0] == "torch.float32" and judged[1].tolist() == pytest.approx(nb06.TD_TARGET[key], abs=1e-6)
+        for kind, values in nb06.TD_WRONG[key].items():
+            got = _td_variant(kind)(*nb06.td_case(*key))
+            assert got.tolist() == pytest.approx(values, abs=1e-6), (key, kind)
+            assert not torch.allclose(got, want, atol=1e-5), (key, kind)
+    assert set().union(*nb06.TD_WRONG.values()) == set(nb06.TD_WRONG_MESSAGES)
+
+
+@pytest.mark.parametrize("kind, message", [
+    ("online", "online networks"), ("other_map", "other primitive's map"), ("swapped_axes", "row and column swapped"),
+    ("no_done", "not bootstrapped"), ("done_inverted", "other way round"), ("no_gamma", "discounted"),
+    ("wrong_sign", "not subtracted"), ("mean_angles", "not the mean"), ("xy_value", "not the largest value of the Q_xy'"),
+    ("no_goal", "next_goal"), ("float64", "float32"), ("column", "shape (4,)"), ("in_place", "in place"),
+])
+def test_asr_td_target_check_names_each_wrong_answer(kind, message):
+    from leo_tutorial.checks import nb06
+
+    result = nb06.check_asr_td_target(_td_variant(kind))
+    assert not result.passed and message in result.message, (kind, result.message)
+    assert nb06.check_asr_td_target(_td_variant(None), strict=True)

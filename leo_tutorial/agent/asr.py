@@ -3,7 +3,7 @@ SDQfD's strict margin loss switched on by ``margin_weight > 0``.
 
 One update on a batch (B transitions, see :mod:`leo_tutorial.agent.replay`):
 
-1. TD target from the *target* networks: at the next state pick the map of the next
+1. TD target from the *target* networks (:func:`asr_td_target`): at the next state pick the map of the next
    holding flag (pick map if ``next_holding == 0`` else place map), take its argmax pixel,
    crop the patch there, ``next_value = max_theta Q_theta'(patch)``, and
    ``y = r + gamma * (1 - done) * next_value`` (:func:`~leo_tutorial.agent.losses.td_target`).
@@ -28,6 +28,51 @@ from leo_tutorial.networks import build_q_networks, copy_to_target, crop_patch, 
 from leo_tutorial.networks.presets import Preset
 
 
+def asr_td_target(nets, batch: dict, gamma: float, patch_size: int) -> torch.Tensor:
+    """The ASR TD target y (B,) float32 of a batch, from the *target* networks, one level after the other.
+
+    ``nets`` holds the target networks ``nets.target_xy`` and ``nets.target_theta`` (an
+    :class:`ASRAgent`; its online ``q_xy`` / ``q_theta`` are not used here). ``batch`` holds
+    tensors: ``reward`` (B,) float, ``done`` (B,) float 0/1, ``next_heightmap`` (B, 1, H, W) and
+    ``next_in_hand`` (B, 1, h, h) float (metres), ``next_holding`` (B,) long 0/1, ``next_goal``
+    (B, 2 n_classes) float or None (goal-conditioned networks). At s':
+
+    1. ``maps, features = target_xy(next_heightmap, next_in_hand, next_goal)``, maps (B, 2, H, W);
+       the map of the next primitive, ``maps[i, next_holding[i]]`` (pick map if 0, place map if 1);
+    2. its argmax pixel (row, col) = (flat // W, flat % W);
+    3. the patch of s' around that pixel (:func:`~leo_tutorial.networks.crop_patch`, ``patch_size``);
+    4. ``next_value = max_theta target_theta(patch, next_in_hand, features, next_goal)``;
+    5. ``y = reward + gamma * (1 - done) * next_value`` (:func:`~leo_tutorial.agent.losses.td_target`).
+
+    Call it under ``torch.no_grad()`` (``ASRAgent.update`` does). The default ``td_target_fn``
+    of :class:`ASRAgent`; notebook 06 passes the student's own.
+    """
+    next_heightmap, next_in_hand = batch["next_heightmap"], batch["next_in_hand"]
+    next_goal = batch.get("next_goal")
+    next_maps, next_features = nets.target_xy(next_heightmap, next_in_hand, next_goal)
+    width = next_maps.shape[-1]
+    index = torch.arange(next_maps.shape[0], device=next_maps.device)
+    next_flat = next_maps[index, batch["next_holding"].long()].flatten(1).float().argmax(dim=1)
+    next_pixel = torch.stack([next_flat // width, next_flat % width], dim=1)
+    next_patch = crop_patch(next_heightmap, next_pixel, patch_size)
+    next_value = nets.target_theta(next_patch, next_in_hand, next_features, next_goal)
+    return td_target(batch["reward"], batch["done"], next_value.float().amax(dim=1), gamma)
+
+
+def _checked_target(target, batch_size: int) -> torch.Tensor:
+    """A ``td_target_fn``'s output as a detached float32 (B,) tensor, or a clear error."""
+    if not isinstance(target, torch.Tensor):
+        raise TypeError(f"td_target_fn must return a torch tensor y of shape ({batch_size},); "
+                        f"got {type(target).__name__}")
+    if tuple(target.shape) != (batch_size,):
+        raise ValueError(f"td_target_fn must return one target per sample, shape ({batch_size},); got "
+                         f"{tuple(target.shape)} (take the max over the angles, dim=1, of Q_theta's (B, R) values)")
+    if not target.is_floating_point() or not bool(torch.isfinite(target).all()):
+        raise ValueError(f"td_target_fn must return finite float targets; got dtype {target.dtype}, "
+                         f"values {target.tolist()[:8]}")
+    return target.detach().float()
+
+
 class ASRAgent:
     """Q_xy + Q_theta, their targets and one Adam optimiser.
 
@@ -40,16 +85,23 @@ class ASRAgent:
         equivariant: D4 / C_{2R} networks (True) or their plain twins.
         dynamic_filter: None, or ``conv(features, filters)`` for Q_xy's dynamic filters
             (``networks.build_q_networks``; notebook 05 trains with a student's).
+        td_target_fn: ``(nets, batch, gamma, patch_size) -> (B,) targets`` used by :meth:`update`
+            (None: :func:`asr_td_target`; notebook 06 passes the student's own).
     """
 
     def __init__(self, preset: Preset | str, n_classes: int, goal_conditioned: bool, margin_weight: float = 0.0,
-                 margin: float = 0.1, equivariant: bool = True, dynamic_filter=None):
+                 margin: float = 0.1, equivariant: bool = True, dynamic_filter=None,
+                 td_target_fn=None):
         self.preset = get_preset(preset) if isinstance(preset, str) else preset
         if margin_weight < 0 or margin < 0:
             raise ValueError(f"margin_weight={margin_weight!r} and margin={margin!r} must be >= 0")
         self.n_classes = int(n_classes)
         self.goal_conditioned = bool(goal_conditioned)
         self.margin_weight, self.margin = float(margin_weight), float(margin)
+        if td_target_fn is not None and not callable(td_target_fn):
+            raise TypeError(f"td_target_fn={td_target_fn!r}: pass a function (nets, batch, gamma, patch_size) -> "
+                            "(B,) targets, or None for asr_td_target")
+        self.td_target_fn = asr_td_target if td_target_fn is None else td_target_fn
         self.device = self.preset.torch_device()
         self.q_xy, self.q_theta = build_q_networks(self.preset, self.n_classes, goal_conditioned, equivariant,
                                                   dynamic_filter)
@@ -123,14 +175,10 @@ class ASRAgent:
         index = torch.arange(len(reward), device=self.device)
         patch_size, gamma = self.preset.patch_size, self.preset.gamma
 
+        next_batch = {"reward": reward, "done": done, "next_heightmap": images["next_heightmap"],
+                      "next_in_hand": images["next_in_hand"], "next_holding": next_holding, "next_goal": next_goal}
         with torch.no_grad(), self.preset.autocast(self.device):
-            next_maps, next_features = self.target_xy(images["next_heightmap"], images["next_in_hand"], next_goal)
-            width = next_maps.shape[-1]
-            next_flat = next_maps[index, next_holding].flatten(1).float().argmax(dim=1)
-            next_pixel = torch.stack([next_flat // width, next_flat % width], dim=1)
-            next_patch = crop_patch(images["next_heightmap"], next_pixel, patch_size)
-            next_value = self.target_theta(next_patch, images["next_in_hand"], next_features, next_goal)
-            target = td_target(reward, done, next_value.float().amax(dim=1), gamma)
+            target = _checked_target(self.td_target_fn(self, next_batch, gamma, patch_size), len(reward))
 
         with self.preset.autocast(self.device):
             maps, features = self.q_xy(images["heightmap"], images["in_hand"], goal)

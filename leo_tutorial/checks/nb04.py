@@ -1,4 +1,4 @@
-"""Checks for notebook 04, the state abstractor: group pooling and one escnn conv + pool block."""
+"""Checks for notebook 04, the state abstractor: group pooling and the abstractor's training step."""
 from __future__ import annotations
 
 import torch
@@ -61,56 +61,136 @@ def check_group_pool(group_pool):
     return "each regular field became one invariant scalar map"
 
 
-def _expect_layers(block, in_type, out_type):
-    """The block's escnn layers, in order: R2Conv(3x3, padding 1), ReLU, 2x2 PointwiseMaxPool2D."""
-    from escnn import nn as enn
+class TinyAbstractor(torch.nn.Module):
+    """A stand-in for C(s) small enough to check by hand: logits = W [flat(heightmap), flat(in_hand)] + b.
 
-    layers = [m for m in block.modules() if isinstance(m, (enn.R2Conv, enn.ReLU, enn.PointwiseMaxPool2D,
-                                                           enn.PointwiseAvgPool2D, enn.NormMaxPool, enn.ELU))]
-    names = [type(m).__name__ for m in layers]
-    asked = "build R2Conv(kernel_size=3, padding=1), then ReLU, then PointwiseMaxPool2D(kernel_size=2), in that order"
-    expect(names == ["R2Conv", "ReLU", "PointwiseMaxPool2D"],
-           f"equivariant with the right shapes, but not the block asked for: its layers are {names}; {asked}")
-    conv, _, pool = layers
-    expect(conv.in_type == in_type and conv.out_type == out_type,
-           "the R2Conv should map in_type to the out_fields regular fields")
-    expect(conv.kernel_size == 3 and conv.padding in (1, (1, 1)),
-           f"the R2Conv should have kernel_size=3 and padding=1, got kernel_size={conv.kernel_size}, "
-           f"padding={conv.padding}")
-    expect(pool.kernel_size in (2, (2, 2)), f"the pooling should be 2 x 2, got kernel_size={pool.kernel_size}")
+    heightmap (B, 1, 3, 3), in_hand (B, 1, 2, 2) -> logits (B, n_classes). ``weight``
+    (n_classes, 13) and ``bias`` (n_classes,) are given as nested lists; ``train_modes``
+    records ``self.training`` at every forward pass (the step must train in train mode).
+    """
+
+    def __init__(self, weight, bias):
+        super().__init__()
+        weight = torch.tensor(weight, dtype=torch.float32)
+        self.linear = torch.nn.Linear(weight.shape[1], weight.shape[0])
+        with torch.no_grad():
+            self.linear.weight.copy_(weight)
+            self.linear.bias.copy_(torch.tensor(bias, dtype=torch.float32))
+        self.train_modes: list[bool] = []
+
+    def forward(self, heightmap, in_hand):
+        self.train_modes.append(self.training)
+        return self.linear(torch.cat([heightmap.flatten(1), in_hand.flatten(1)], dim=1))
+
+
+def _step_case():
+    """The fixed case of the check: weights, inputs, labels (B = 4, 3 classes), SGD lr, stale gradient."""
+    k = torch.arange(3 * 13, dtype=torch.float32).reshape(3, 13)
+    weight = (0.3 * torch.sin(1.7 * k + 0.4)).tolist()
+    bias = [0.1, -0.2, 0.05]
+    b = torch.arange(4 * 13, dtype=torch.float32).reshape(4, 13)
+    x = 0.5 * (1.0 + torch.cos(2.3 * b))  # heights (as the net sees them), 0 .. 1
+    heightmaps, in_hands = x[:, :9].reshape(4, 1, 3, 3), x[:, 9:].reshape(4, 1, 2, 2)
+    return weight, bias, heightmaps, in_hands, torch.tensor([0, 2, 1, 2]), 0.5, 0.1
+
+
+# Stored values of the fixed case (grader-only reference: solutions/judges.py; the library's
+# supervised_step; tests/test_grading_course.py keeps them in step): the loss before the step,
+# the parameters after one SGD step (lr 0.5) with the gradients zeroed first, and the loss the
+# usual wrong answers give on the same batch.
+STEP_LOSS = 1.1208984
+STEP_BIAS = [0.02253456, -0.17796038, 0.1054258]
+STEP_WEIGHT_ROW0 = [0.14485043, 0.17146096, -0.22406036, -0.19926657, 0.133007, 0.1488744, -0.29891005,
+                    -0.17719698, 0.32107422, -0.06029949, -0.36723301, 0.10048606, 0.18416777]
+STEP_LOSS_AFTER = 0.9618112
+WRONG_LOSSES = {
+    "nll_on_logits": [-0.0733537],              # F.nll_loss(logits, labels): no log-softmax
+    "double_softmax": [1.0964321],              # F.cross_entropy(logits.softmax(dim=1), labels)
+    "sum": [4.4835935],                         # reduction="sum"
+    "labels_off_by_one": [1.0756886, 1.2427956],  # labels + 1, labels - 1 (modulo n_classes)
+}
+
+
+def _returned_loss(value):
+    if isinstance(value, torch.Tensor):
+        expect(value.numel() == 1, f"supervised_step should return the batch's loss, one number; got a tensor of "
+                                   f"shape {tuple(value.shape)} (take the mean over the batch)")
+        return float(value.detach().reshape(()))
+    expect(isinstance(value, (int, float)) and not isinstance(value, bool),
+           f"supervised_step should return the batch's loss as a float (float(loss.detach())); got "
+           f"{type(value).__name__}")
+    return float(value)
+
+
+def _run_step(supervised_step, model, optimizer, heightmaps, in_hands, labels):
+    """The student's step on this model and optimiser (not deep-copied: they share parameters)."""
+    def one_step():
+        return supervised_step(model, optimizer, heightmaps, in_hands, labels)
+
+    one_step.__name__ = "supervised_step"
+    return call(one_step)
 
 
 @check(points=3)
-def check_conv_pool_block(conv_pool_block):
-    """conv_pool_block(in_type, out_fields) -> escnn module: 3x3 R2Conv, ReLU, 2x2 max pool."""
-    from escnn import nn as enn
+def check_supervised_step(supervised_step):
+    """supervised_step(model, optimizer, heightmaps, in_hands, labels) -> float loss before the step."""
+    weight, bias, heightmaps, in_hands, labels, lr, stale = _step_case()
+    model = TinyAbstractor(weight, bias)
+    model.eval()  # as evaluation leaves it
+    optimizer = torch.optim.SGD(model.parameters(), lr=lr)
+    for parameter in model.parameters():  # the previous step's gradients, still there
+        parameter.grad = torch.full_like(parameter, stale)
+    inputs = [t.clone() for t in (heightmaps, in_hands, labels)]
+    before = [p.detach().clone() for p in (model.linear.weight, model.linear.bias)]
+    loss = _returned_loss(_run_step(supervised_step, model, optimizer, heightmaps, in_hands, labels))
 
-    gs = _d4()
-    cases = [(enn.FieldType(gs, [gs.trivial_repr]), 3), (enn.FieldType(gs, 2 * [gs.regular_repr]), 2)]
-    for in_type, out_fields in cases:
-        torch.manual_seed(0)
-        block = call(conv_pool_block, in_type, out_fields)
-        expect(isinstance(block, enn.EquivariantModule),
-               f"conv_pool_block should return an escnn module (e.g. enn.SequentialModule); got {type(block).__name__}")
-        want_type = enn.FieldType(gs, out_fields * [gs.regular_repr])
-        expect(block.in_type == in_type, "the block's in_type should be the in_type you were given")
-        expect(block.out_type == want_type,
-               f"out_type should be {out_fields} regular fields of flipRot2dOnR2(4) ({8 * out_fields} channels); "
-               f"got {block.out_type.size} channels")
-        block.eval()
-        gen = torch.Generator().manual_seed(1)
-        x = enn.GeometricTensor(torch.randn(2, in_type.size, 16, 16, generator=gen), in_type)
-        with torch.no_grad():
-            y = call(block, x)
-            expect(isinstance(y, enn.GeometricTensor), "calling the block should return a GeometricTensor")
-            expect(tuple(y.shape) == (2, want_type.size, 8, 8),
-                   f"a 16 x 16 input should give (2, {want_type.size}, 8, 8) (3x3 conv with padding 1 keeps "
-                   f"the size, the 2x2 pooling halves it); got {tuple(y.shape)}")
-            expect(float(y.tensor.min()) >= 0.0, "outputs should be >= 0: a ReLU comes before the pooling")
-            for element in gs.fibergroup.elements:
-                moved = block(x.transform(element)).tensor
-                expect(torch.allclose(moved, y.transform(element).tensor, atol=1e-4),
-                       f"the block is not equivariant under {element}: only escnn layers that respect "
-                       "the field types keep the symmetry")
-        _expect_layers(block, in_type, want_type)
-    return "an equivariant conv + pool stage, exactly as the abstractor's"
+    expect(model.train_modes, "supervised_step never called model(heightmaps, in_hands)")
+    expect(model.train_modes[0], "the model was in eval mode during your forward pass: call model.train() first. "
+                                 "Evaluation leaves the model in eval mode, and the abstractor's escnn layers then "
+                                 "cache their filters (the second step fails: 'backward through the graph a second "
+                                 "time')")
+    for name, got, was in zip(("heightmaps", "in_hands", "labels"), (heightmaps, in_hands, labels), inputs):
+        expect(torch.equal(got, was), f"supervised_step changed {name} in place; leave the inputs as they are")
+    w, b = model.linear.weight.detach(), model.linear.bias.detach()
+    want_b = torch.tensor(STEP_BIAS)
+    if torch.equal(w, before[0]) and torch.equal(b, before[1]):
+        fail("the parameters did not change: compute the loss, call loss.backward(), then optimizer.step(). "
+             "Zero the gradients before backward, not between backward and step (that erases them)")
+    if torch.allclose(b, want_b - lr * stale, atol=1e-5):
+        fail("the step used the previous step's gradients as well: call optimizer.zero_grad() before "
+             "loss.backward() (backward adds to what .grad already holds)")
+    if torch.allclose(b, 2 * before[1] - want_b, atol=1e-5):
+        fail("the parameters moved uphill, making the loss larger: minimise the cross-entropy itself "
+             "(no minus sign in front of it)")
+    if not torch.allclose(b, want_b, atol=1e-5):
+        for kind, values in WRONG_LOSSES.items():
+            if any(abs(loss - value) < 1e-4 for value in values):
+                fail({"nll_on_logits": "F.nll_loss expects log-probabilities; on raw logits it is not the "
+                                       "cross-entropy. Use F.cross_entropy(logits, labels), which applies "
+                                       "log-softmax itself",
+                      "double_softmax": "you took the softmax before F.cross_entropy, which applies log-softmax "
+                                        "itself: pass the raw logits",
+                      "sum": "you summed the losses of the batch; take the mean (F.cross_entropy's default)",
+                      "labels_off_by_one": "your loss is the cross-entropy against labels shifted by one: the "
+                                           "labels are the classes themselves (0 .. n_classes - 1), use them as "
+                                           "they are"}[kind])
+        fail(f"after one SGD step (lr {lr}) the bias should be {[round(v, 4) for v in STEP_BIAS]}, got "
+             f"{[round(v, 4) for v in b.tolist()]}: the step should minimise F.cross_entropy(model(heightmaps, "
+             "in_hands), labels)")
+    expect(torch.allclose(w[0], torch.tensor(STEP_WEIGHT_ROW0), atol=1e-5),
+           "the bias is right after the step but the weights are not: let the optimiser update every parameter")
+    if abs(loss - STEP_LOSS_AFTER) < 1e-4 and abs(loss - STEP_LOSS) > 1e-4:
+        fail(f"return the loss of the batch before the step ({STEP_LOSS:.4f}); you returned the loss after it")
+    expect(abs(loss - STEP_LOSS) < 1e-4, f"the step is right but the returned loss is {loss:.4f}; return the "
+                                         f"cross-entropy of the batch before the step, {STEP_LOSS:.4f}")
+
+    # the property that matters: repeated steps learn (Adam, as train_abstractor), in train mode each time
+    model = TinyAbstractor(weight, bias)
+    optimizer = torch.optim.Adam(model.parameters(), lr=0.05)
+    losses = []
+    for _ in range(40):
+        model.eval()
+        losses.append(_returned_loss(_run_step(supervised_step, model, optimizer, heightmaps, in_hands, labels)))
+    expect(losses[-1] < 0.25 * losses[0], f"40 steps on one batch should fit it (loss {losses[0]:.3f} -> "
+                                          f"{losses[-1]:.3f}); the loss should fall steadily")
+    return f"one step is exactly right, and 40 steps fit a batch (loss {losses[0]:.2f} -> {losses[-1]:.3f})"

@@ -1,4 +1,4 @@
-"""Checks for notebook 06, DQN and SDQfD: the strict margin loss and the TD target."""
+"""Checks for notebook 06, DQN and SDQfD: the strict margin loss and the ASR TD target."""
 from __future__ import annotations
 
 import numpy as np
@@ -95,34 +95,148 @@ def check_strict_margin_loss(strict_margin_loss):
     return f"{n} cases and the gradient match, ties and the expert's own action included"
 
 
-# ((reward, done, next_value, gamma), target) of fixed cases (same source as MARGIN)
-TD = [(([0.0], [0.0], [0.8], 0.95), [0.76]), (([1.0], [1.0], [0.5], 0.95), [1.0]),
-      (([-1.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.3, -0.2, 0.9], 0.95), [-1.0, -0.19, 1.855]),
-      (([0.0, 0.0], [0.0, 0.0], [0.5, 1.0], 0.0), [0.0, 0.0]), (([0.0, -1.0], [0.0, 0.0], [0.5, 1.0], 1.0), [0.5, 0.0]),
-      (([0.0, 0.0, 0.0, 1.0], [0.0, 1.0, 0.0, 1.0], [0.1, 0.2, 0.3, 0.4], 0.5), [0.05, 0.0, 0.15, 1.0])]
+class FakeQXY(torch.nn.Module):
+    """A stand-in for Q_xy whose values can be checked by hand: ``(maps (B, 2, H, W), features (B, 1))``.
+
+    pick map = ``a * heightmap + goal term``, place map = ``a * (0.1 - heightmap) + 0.01 * column``
+    (so the two maps peak at different pixels), features = ``c * sum(in_hand)``; the goal term is
+    ``0.05 * goal[:, 0]`` (0 when goal is None).
+    """
+
+    def __init__(self, a, c):
+        super().__init__()
+        self.a, self.c = float(a), float(c)
+
+    def forward(self, heightmap, in_hand, goal=None):
+        h = heightmap[:, 0].float()
+        goal_term = 0.0 if goal is None else 0.05 * goal[:, :1, None].float()
+        columns = torch.arange(h.shape[-1], dtype=torch.float32)
+        maps = torch.stack([self.a * h + goal_term, self.a * (0.1 - h) + 0.01 * columns], dim=1)
+        return maps, self.c * in_hand.flatten(1).float().sum(dim=1, keepdim=True)
 
 
-def _wrap_td(student_fn):
-    def on_lists(reward, done, next_value, gamma):
-        out = student_fn(torch.tensor(reward, dtype=torch.float32), torch.tensor(done, dtype=torch.float32),
-                         torch.tensor(next_value, dtype=torch.float32), gamma)
-        expect(isinstance(out, torch.Tensor), f"td_target should return a torch tensor; got {type(out).__name__}")
-        return out.detach().double().numpy()
+class FakeQTheta(torch.nn.Module):
+    """A stand-in for Q_theta: (B, 4) values ``k * sum(patch * K_j) + features + goal term``, K_j the
+    kernel ``[[1, 2, 3], ...]`` turned by j quarter turns (3 x 3 patches)."""
 
-    on_lists.__name__ = "td_target"  # how failing cases are shown
-    return on_lists
+    def __init__(self, k):
+        super().__init__()
+        self.k = float(k)
+        base = torch.tensor([[1.0, 2.0, 0.0], [0.0, 1.0, 3.0], [0.5, 0.0, 0.0]])
+        self.register_buffer("kernels", torch.stack([torch.rot90(base, j) for j in range(4)]))
+
+    def forward(self, patch, in_hand, xy_features, goal=None):
+        goal_term = 0.0 if goal is None else 0.02 * goal[:, 1:2].float()
+        return (self.k * torch.einsum("bhw,jhw->bj", patch[:, 0].float(), self.kernels)
+                + xy_features.float() + goal_term)
 
 
-@check(points=1)
-def check_td_target(td_target):
-    """td_target(reward, done, next_value, gamma) -> (B,) float tensor."""
-    wrapped = _wrap_td(td_target)
-    got = call(wrapped, [0.0], [1.0], [0.8], 0.95)
-    expect(got.shape == (1,), f"td_target should return one value per sample, shape (B,); got shape {got.shape}")
-    expect(abs(got[0] - 0.76) > 1e-6, "where done = 1 the next state is not bootstrapped: y = r (here 0), "
-                                      "not r + gamma * next_value")
-    got = call(wrapped, [0.0], [0.0], [0.8], 0.95)
-    expect(abs(got[0]) > 1e-6, "where done = 0 the target bootstraps: y = r + gamma * next_value (here 0.76); "
-                               "you returned 0 -- is (1 - done) the other way round?")
-    n = compare_on_table(wrapped, [(case, np.array(want)) for case, want in TD], rtol=1e-5, atol=1e-6)
-    return f"{n} cases right"
+class FakeNets:
+    """Online and target stand-ins, as an ASRAgent holds them (``q_xy``, ``q_theta``, ``target_xy``,
+    ``target_theta``); online and target have different weights, as between two hard updates."""
+
+    def __init__(self):
+        self.q_xy, self.q_theta = FakeQXY(-1.0, 0.3), FakeQTheta(-2.0)
+        self.target_xy, self.target_theta = FakeQXY(1.0, 0.1), FakeQTheta(1.5)
+
+
+def td_case(height: int, width: int, with_goal: bool):
+    """A fixed batch (B = 4) of next states: the dict asr_td_target receives, gamma 0.9, patch 3."""
+    cells = torch.arange(4 * height * width, dtype=torch.float32).reshape(4, 1, height, width)
+    batch = {
+        "reward": torch.tensor([0.0, 1.0, -1.0, 0.0]), "done": torch.tensor([0.0, 1.0, 0.0, 0.0]),
+        "next_heightmap": 0.05 * (1.0 + torch.sin(1.3 * cells + 0.2 * height)),
+        "next_in_hand": 0.01 * torch.arange(4 * 4, dtype=torch.float32).reshape(4, 1, 2, 2),
+        "next_holding": torch.tensor([0, 1, 1, 0]),
+        "next_goal": (torch.tensor([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [0.0, 0.0]]) if with_goal else None),
+    }
+    return FakeNets(), batch, 0.9, 3
+
+
+# (height, width, with_goal) -> y of the fixed batch, and what the usual wrong answers give on it
+# (grader-only reference: solutions/judges.py, the library's asr_td_target; tests/test_grading_course.py
+# recomputes every row, the wrong ones from the wrong answers they name).
+TD_CASES = [(6, 6, False), (5, 7, True)]
+TD_TARGET = {
+    (6, 6, False): [0.679106, 1.0, -0.590985, 0.680085],
+    (5, 7, True): [0.488689, 1.0, -0.416243, 0.532757],
+}
+TD_WRONG = {
+    (6, 6, False): {
+        'online': [-0.442571, 1.0, -1.080849, 0.144228],
+        'other_map': [0.385886, 1.0, -0.291305, 0.282888],
+        'swapped_axes': [0.824799, 1.0, -0.492699, 0.732381],
+        'no_done': [0.679106, 1.338032, -0.590985, 0.680085],
+        'done_inverted': [0.0, 1.338032, -1.0, 0.0],
+        'no_gamma': [0.754562, 1.0, -0.545539, 0.75565],
+        'wrong_sign': [-0.679106, 1.0, -1.409015, -0.680085],
+        'mean_angles': [0.634614, 1.0, -0.724486, 0.51397],
+        'xy_value': [0.089911, 1.0, -0.873041, 0.089901],
+    },
+    (5, 7, True): {
+        'online': [-0.515643, 1.0, -1.111546, -0.577344],
+        'other_map': [0.566129, 1.0, -0.502384, 0.585917],
+        'no_done': [0.488689, 1.675014, -0.416243, 0.532757],
+        'done_inverted': [0.0, 1.675014, -1.0, 0.0],
+        'no_gamma': [0.542988, 1.0, -0.351382, 0.591952],
+        'wrong_sign': [-0.488689, 1.0, -1.583756, -0.532757],
+        'mean_angles': [0.438925, 1.0, -0.501983, 0.482148],
+        'xy_value': [0.134857, 1.0, -0.856812, 0.089844],
+        'no_goal': [0.488689, 1.0, -0.434244, 0.532757],
+    },
+}
+TD_WRONG_MESSAGES = {
+    "online": "you used the online networks q_xy / q_theta: the target comes from the frozen copies "
+              "nets.target_xy and nets.target_theta (that is what keeps it from chasing itself)",
+    "other_map": "you took the other primitive's map: at s' use the pick map (channel 0) where next_holding == 0 "
+                 "and the place map (channel 1) where next_holding == 1",
+    "swapped_axes": "the argmax pixel has row and column swapped: for a flat index k of an H x W map, "
+                    "row = k // W and column = k % W",
+    "no_done": "where done = 1 the next state is not bootstrapped: y = r + gamma * (1 - done) * next_value",
+    "done_inverted": "(1 - done) is the other way round: bootstrap where done = 0, not where done = 1",
+    "no_gamma": "the next state's value is discounted: y = r + gamma * (1 - done) * next_value",
+    "wrong_sign": "the discounted next value is added to the reward, not subtracted",
+    "mean_angles": "take the max over the angles of Q_theta'(patch), not the mean: the greedy next action",
+    "xy_value": "next_value is the target Q_theta' at the best angle, on the patch around the argmax pixel, "
+                "not the largest value of the Q_xy' map",
+    "no_goal": "pass batch['next_goal'] to both target networks (goal-conditioned networks need it)",
+}
+
+
+def _student_target(run, batch):
+    """The student's y (B,) from ``run()`` as a float64 array, after checking type, shape and dtype."""
+    out = call(run)
+    expect(isinstance(out, torch.Tensor), f"asr_td_target should return a torch tensor; got {type(out).__name__}")
+    b = batch["reward"].shape[0]
+    expect(tuple(out.shape) == (b,), f"asr_td_target should return one target per sample, shape ({b},); got "
+                                     f"{tuple(out.shape)} (take the max over the angles, dim=1)")
+    expect(out.dtype == torch.float32, f"asr_td_target should return float32 targets, as the networks' values; "
+                                       f"got {out.dtype}")
+    return out.detach().double().numpy()
+
+
+@check(points=4)
+def check_asr_td_target(asr_td_target):
+    """asr_td_target(nets, batch, gamma, patch_size) -> (B,) float32 targets from the target networks."""
+    for key in TD_CASES:
+        nets, batch, gamma, patch_size = td_case(*key)
+        kept = {k: (None if v is None else v.clone()) for k, v in batch.items()}
+
+        def on_case():  # no arguments: call() would deep-copy them; we want to see in-place changes
+            return asr_td_target(nets, batch, gamma, patch_size)
+
+        on_case.__name__ = "asr_td_target"
+        got = _student_target(on_case, batch)
+        for name, value in batch.items():
+            expect(value is None or torch.equal(value, kept[name]),
+                   f"asr_td_target changed batch[{name!r}] in place; compute new tensors instead")
+        want = np.array(TD_TARGET[key])
+        if np.allclose(got, want, atol=1e-5):
+            continue
+        for kind, values in TD_WRONG[key].items():
+            if np.allclose(got, np.array(values), atol=1e-5):
+                fail(f"on a batch of {key[0]} x {key[1]} next heightmaps: " + TD_WRONG_MESSAGES[kind])
+        fail(f"on a batch of {key[0]} x {key[1]} next heightmaps (next_holding {batch['next_holding'].tolist()}, "
+             f"done {batch['done'].tolist()}, gamma {gamma}) y should be {np.round(want, 5).tolist()}, got "
+             f"{np.round(got, 5).tolist()}")
+    return "targets from the target networks, the right map, pixel, patch and angle, on both batches"

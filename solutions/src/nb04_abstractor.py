@@ -24,12 +24,35 @@ cells = [
     five [conv + ReLU + max-pool] stages on I (escnn, D4 regular fields) → group pooling →
     global max; three [conv + ReLU + max-pool] stages on H; concatenate; three fully connected
     layers; softmax over the 2N − 1 classes.
+
+    **You will:** see why C(s) must be invariant and how group pooling turns D4-equivariant
+    features into invariant ones (exercise 1); write the abstractor's training step, the one
+    `train_abstractor` then runs with *your* function (exercise 2); train the invariant
+    abstractor and its CNN twin on the same small data, read their confusion matrices, and test
+    both on turned scenes and on scenes that are no class.
+
+    **Time:** about 60 minutes of reading and exercises. Running it all took 82 s and 279 s in
+    two quick-mode runs (`LEO_QUICK=1`), measured on the course's 2-core machine with one torch
+    thread while two training runs and other jobs kept it fully loaded (load average about 10,
+    varying). Full mode is
+    dominated by the training cell: more than 25 minutes on that loaded machine (below).
+
+    | | paper | this course |
+    |---|---|---|
+    | classifier | "equivariant CNNs using the group D4" on I, a CNN on H, fully connected layers, a softmax | the same; five conv stages on I, three on H, three FC layers (the paper gives no layer sizes) |
+    | how invariance is reached | not said | **group pooling** (max over each regular field's 8 channels), then a global max: a course choice |
+    | loss, optimiser | cross-entropy; 12,000 steps, batch 32, lr 1e-3 | the same in `leo abstractor train`; this notebook trains 600 steps (30 in quick mode) with Adam |
+    | samples per class | 250 (BS, HB1), 500 (HB2, HB3), 1000 (HB4) | the same for `results/abstractors/`; 100 HB2 episodes here |
+    | image size | 128 × 128 heightmaps | 64 × 64 (the `cpu` preset) |
+    | validation, best weights | not said | 10 % of the episodes held back; the weights of the best validation loss are kept |
+    | scenes that are no class | proper outlier handling left to future work | a softmax threshold maps them to 2N − 2 (a course choice) |
     """),
     code("""
     import time
     import numpy as np
     import matplotlib.pyplot as plt
     import torch
+    import torch.nn.functional as F
     from escnn import gspaces
     from escnn import nn as enn
     from leo_tutorial import abstractor, checks, plots, quick
@@ -79,43 +102,31 @@ cells = [
           assert group_pool(x, 2).flatten().tolist() == [7.0, 15.0]
           """),
     md("""
-    ## Exercise 2 · one equivariant [conv + max-pool] stage
+    ## One equivariant [conv + max-pool] stage, in escnn
 
-    Build one stage of the heightmap encoder with escnn: given an input `FieldType` and a number
-    of output regular fields, return an `enn.SequentialModule` of
-
-    1. `enn.R2Conv(in_type, out_type, kernel_size=3, padding=1)` (the steerable convolution),
-    2. `enn.ReLU(out_type)` (pointwise: commutes with permuting channels),
-    3. `enn.PointwiseMaxPool2D(out_type, 2)` (2 × 2 max pooling, channel by channel),
-
-    where `out_type` is `out_fields` regular fields of the same gspace
-    (`in_type.gspace.regular_repr`). Max pooling is fine for regular fields because the group only
-    permutes their channels; for other representations one would pool norms instead.
+    One stage of the heightmap encoder written with escnn's layers (given code): a 3 × 3
+    steerable convolution `enn.R2Conv` into `out_fields` regular fields, a ReLU (pointwise, so it
+    commutes with permuting channels), and 2 × 2 max pooling channel by channel. Max pooling is
+    fine for regular fields because the group only permutes their channels; for other
+    representations one would pool norms instead. (The library's `HeightmapEncoder` builds the
+    same stages through `leo_tutorial.networks.blocks`, which also makes the plain-CNN twin.)
     """),
-    solution("""
+    code("""
     def conv_pool_block(in_type, out_fields):
         \"\"\"One D4 stage: 3x3 R2Conv -> ReLU -> 2x2 max pool; out: out_fields regular fields.\"\"\"
-        ### BEGIN SOLUTION
         out_type = enn.FieldType(in_type.gspace, out_fields * [in_type.gspace.regular_repr])
         return enn.SequentialModule(
             enn.R2Conv(in_type, out_type, kernel_size=3, padding=1),
             enn.ReLU(out_type),
             enn.PointwiseMaxPool2D(out_type, 2),
         )
-        ### END SOLUTION
-    """, grade_id="conv_pool_block"),
-    check("checks.nb04.check_conv_pool_block(conv_pool_block)", grade_id="check_conv_pool_block", points=3,
-          hidden="""
-          _gs = gspaces.flipRot2dOnR2(4)
-          _b = conv_pool_block(enn.FieldType(_gs, [_gs.trivial_repr]), 2)
-          assert _b.out_type.size == 16
-          """),
+    """),
     md("""
     ### Where the grid centre bites
 
     A quarter turn of an image turns it about its centre. A 2 × 2 pooling grid over an **even**
     side is mapped onto itself by that turn; over an **odd** side the last row and column are
-    dropped, on one side only, and the symmetry breaks. Two of your stages, then group pooling and
+    dropped, on one side only, and the symmetry breaks. Two of these stages, then your group pooling and
     a global max, on a 12 × 12 input (12 → 6 → 3) and on a 10 × 10 one (10 → 5 → 2, the 5 is odd):
     """),
     code("""
@@ -160,12 +171,62 @@ cells = [
               f"({sum(p.numel() for p in net.parameters())} parameters)")
     """),
     md("""
-    ## Training both on the same small data
+    ## Exercise 2 · the training step
+
+    C(s) is trained as the paper says, by minimising the cross-entropy between its predicted
+    class probabilities and the expert's labels,
+
+    $$\\mathcal{L}_{CE} = -\\frac{1}{B}\\sum_{i=1}^{B} \\log \\mathcal{C}(s_i)_{\\bar s_i},$$
+
+    one batch at a time. Write `supervised_step(model, optimizer, heightmaps, in_hands, labels)`,
+    one step on one batch:
+
+    * `model`: the abstractor (`model(heightmaps, in_hands)` gives logits (B, 2N − 1), *before*
+      the softmax); `optimizer`: a torch optimiser over its parameters;
+    * `heightmaps` (B, 1, H, W) and `in_hands` (B, 1, h, h), float32, metres; `labels` (B,) int64
+      abstract states;
+    * put the model in train mode (`model.train()`: the validation between steps leaves it in
+      eval mode, where escnn's layers cache their filters and the next backward fails), compute
+      the logits and the mean cross-entropy (`F.cross_entropy(logits, labels)` applies the
+      log-softmax itself), zero the old gradients, backpropagate, take the optimiser step;
+    * return the batch's loss before the step as a Python float; leave the inputs unchanged.
+
+    `train_abstractor(..., training_step=supervised_step)` then calls your function for every
+    batch (its default is the library's own step).
+    """),
+    solution("""
+    def supervised_step(model, optimizer, heightmaps, in_hands, labels):
+        \"\"\"One cross-entropy step of the abstractor on a batch; returns the loss before the step (float).\"\"\"
+        ### BEGIN SOLUTION
+        model.train()
+        loss = F.cross_entropy(model(heightmaps, in_hands), labels)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        return float(loss.detach())
+        ### END SOLUTION
+    """, grade_id="supervised_step"),
+    check("checks.nb04.check_supervised_step(supervised_step)", grade_id="check_supervised_step", points=3,
+          hidden="""
+          _m = checks.nb04.TinyAbstractor([[0.0] * 13] * 3, [0.0, 0.0, 0.0])   # zero logits: loss ln 3
+          _loss = supervised_step(_m, torch.optim.SGD(_m.parameters(), lr=1.0), torch.ones(2, 1, 3, 3),
+                                  torch.ones(2, 1, 2, 2), torch.tensor([0, 0]))
+          assert abs(float(_loss) - float(np.log(3.0))) < 1e-6
+          assert torch.allclose(_m.linear.bias.detach(), torch.tensor([2 / 3, -1 / 3, -1 / 3]), atol=1e-6)
+          """),
+    md("""
+    ## Training both on the same small data, with your step
 
     `abstractor.train_abstractor` holds back 10 % of the expert *episodes* for validation (no
-    scene of a validation episode is trained on), trains with Adam (lr 1e-3, batch 32) and keeps
-    the weights of the best validation loss. The paper trains 12,000 steps on 500 samples per class
-    for HB2; here a few hundred steps on fewer samples show the difference.
+    scene of a validation episode is trained on), draws batches of 32, calls the training step
+    on each (here: yours, with Adam at lr 1e-3) and keeps the weights of the best validation
+    loss. The paper trains 12,000 steps on 500 samples per class for HB2; here 600 steps on 100
+    episodes show the difference (30 steps in quick mode, which only shows that it runs).
+
+    Measured time of this cell, one torch thread, on the loaded machine above: 21 s in quick mode.
+    In full mode the invariant abstractor's 600 steps took 220 s; the CNN twin's were still
+    running 21 minutes later, when that measurement was stopped, so on a machine that busy plan
+    on more than 25 minutes for this cell (a quiet one is several times faster).
     """),
     code("""
     steps = quick.pick(full=600, quick=30)
@@ -173,10 +234,30 @@ cells = [
     for name, invariant in (("invariant", True), ("CNN", False)):
         t = time.perf_counter()
         model, report = abstractor.train_abstractor(TASK, invariant=invariant, data=data, test_data=held_out,
-                                                    steps=steps, seed=0, progress=False)
+                                                    steps=steps, seed=0, progress=False,
+                                                    training_step=supervised_step)
         results[name] = (model, report)
         print(f"{name:9s}: val {report['val']['accuracy']:.3f}, held-out {report['test']['accuracy']:.3f} "
               f"(best step {report['best_step']}, {time.perf_counter() - t:.0f} s)")
+    """),
+    md("Your step at work: the training loss it returned and the validation accuracy, every few steps:"),
+    code("""
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3))
+    for name, (model, report) in results.items():
+        steps_seen = [h["step"] for h in report["history"]]
+        axes[0].plot(steps_seen, [h["train_loss"] for h in report["history"]], marker="o", label=name)
+        axes[1].plot(steps_seen, [h["val_accuracy"] for h in report["history"]], marker="o", label=name)
+    axes[0].set(xlabel="step", ylabel="training loss (your supervised_step)")
+    axes[1].set(xlabel="step", ylabel="validation accuracy", ylim=(0, 1.02))
+    axes[1].legend()
+    fig.tight_layout()
+    """),
+    md("""
+    In full mode (600 steps, measured with the library's step, which computes the same) the
+    invariant abstractor reached validation and held-out accuracy 1.000 (best step 575); the
+    CNN twin's full run was not measured to its end (above), and the comparison at a quarter of
+    the paper's data at the end of this notebook is the recorded one. In quick mode 30 steps are
+    too few for either to learn; the numbers above then only show that the pipeline runs.
     """),
     md("Rows are the true abstract states, columns the predictions (numbers: counts, colour: row fraction):"),
     code("""
@@ -206,10 +287,15 @@ cells = [
     The expert only shows tidy scenes. A toppled house or a block at the edge is none of them,
     and a classifier still has to answer. `predict` maps a scene whose largest class probability
     is below `outlier_threshold` (default 0.5, no clear majority) to the **furthest** class 2N − 2,
-    "nothing built", so an unrecognised scene never counts as progress.
+    "nothing built", so an unrecognised scene never counts as progress. Here with the full-size
+    HB2 abstractor the course ships (`results/abstractors/HB2_cpu_invariant.pt`, trained by
+    `leo abstractor train`):
     """),
     code("""
-    model = results["invariant"][0]
+    import json, pathlib, leo_tutorial
+    results_dir = pathlib.Path(leo_tutorial.__file__).resolve().parents[1] / "results" / "abstractors"
+    model = abstractor.load_abstractor(results_dir / "HB2_cpu_invariant.pt", task="HB2", preset="cpu")
+    torch.manual_seed(0)
     odd = torch.rand(3, 1, 64, 64) * 0.1          # noise: nothing like a block scene
     proba = model.predict_proba(odd, torch.zeros(3, 1, 12, 12))
     print("max probabilities:", proba.max(axis=1).round(2))
@@ -218,8 +304,8 @@ cells = [
     """),
     md("""
     Look at the probabilities before trusting this: a *trained* network can be confidently wrong
-    on noise it has never seen (on the full-size run here, two of the three noise scenes get more
-    than 0.7). Thresholding the softmax is the simplest outlier detector, not a reliable one; the
+    on noise it has never seen (compare the largest probabilities printed above with the
+    threshold 0.5). Thresholding the softmax is the simplest outlier detector, not a reliable one; the
     paper lists proper outlier handling as future work.
 
     ## The full-size abstractors
@@ -230,8 +316,6 @@ cells = [
     checkpoint of another task or preset. Their measured accuracies:
     """),
     code("""
-    import json, pathlib, leo_tutorial
-    results_dir = pathlib.Path(leo_tutorial.__file__).resolve().parents[1] / "results" / "abstractors"
     for path in sorted(results_dir.glob("*_cpu_invariant.json")):
         r = json.loads(path.read_text())
         print(f"{r['task']:4s} held-out {r.get('held_out_accuracy', float('nan')):.4f}  "
@@ -253,7 +337,19 @@ cells = [
             print(f"{r['task']:4s} {n:4d} samples/class {kind:9s} held-out {r['held_out_accuracy']:.4f}  "
                   f"worst class {min(r['held_out_per_class']):.3f}")
     """),
-    md("Next: **05 · ASR Q-networks**, where C(s) decides which goals the agent reached."),
+    md("""
+    ## Questions
+
+    1. Group pooling takes the *max* over a field's 8 channels. Would the mean keep the features
+       invariant as well? What would you lose without the global max over space at the end?
+    2. Your step returns the loss *before* the optimiser step. Why is that the number to log, and
+       why does `train_abstractor` choose its weights by the validation loss rather than by it?
+    3. The invariant abstractor is exactly right on turned scenes, yet notebook 09 finds it wrong
+       on many states the agent visits. Which states does the expert's data never show, and what
+       can the outlier threshold do (or fail to do) about them?
+
+    Next: **05 · ASR Q-networks**, where C(s) decides which goals the agent reached.
+    """),
 ]
 
 if __name__ == "__main__":

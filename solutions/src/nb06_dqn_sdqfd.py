@@ -16,21 +16,40 @@ cells = [
     3. **SDQfD's strict margin loss.** On expert samples, every other action whose value comes
        too close to the expert's action is pushed down.
 
-    You write the strict margin loss (exercise 1) and the TD target (exercise 2). Then we run
-    one real update of the library's `ASRAgent` on a batch built from expert episodes.
+    **You will:** write SDQfD's strict margin loss (exercise 1) and the ASR TD target with target
+    networks and the patch crop (exercise 2), the function the agent's every update calls; then
+    train the library's `ASRAgent` with *your* target on batches from a replay buffer with a
+    permanent expert store, and watch its losses fall.
+
+    **Time:** about 60 minutes of reading and exercises. Running it all took 306 s in quick mode
+    (`LEO_QUICK=1`) and 840 s in full mode, measured on the course's 2-core machine with one
+    torch thread while two training runs and other jobs kept it fully loaded (load average about
+    10); the imports alone took 78 s there. A quiet machine is several times faster.
+
+    | | paper | this course |
+    |---|---|---|
+    | TD target of the factored Q | not written out: the paper adopts ASR (Wang et al. 2020) and cites it | y = r + γ (1 − done) max_θ Q_θ'(patch at argmax Q_xy'), from target networks; Q_xy and Q_θ both regressed on this one y (the library's choice) |
+    | target networks | not in the paper's text | frozen copies, hard update every 100 updates (`TrainConfig.target_update`) |
+    | TD loss | not said | smooth-L1 (Huber) |
+    | strict margin loss | the formula, penalty l(a, a_E) "positive when a is non-expert" | the same formula, on Q_xy's map and on Q_θ |
+    | margin l and its weight | **not given** | l = 0.1 and weight 0.1: the authors' code defaults |
+    | margin averaged over | not said | the expert samples (the authors' code: the whole batch; `margin_average="batch"`) |
+    | demonstrations | stored permanently in the replay buffer | a separate expert store; half of every batch is drawn from it (not said in the paper) |
+    | lr, batch, γ | 1e-4, 32, 0.95 | `cpu` preset: 1e-4, 16, 0.95; the default `cpu-film` networks: lr 1e-3 (see the box at the end) |
+    | heightmap, patch | 128 × 128 | 64 × 64, patch 12 × 12 (`cpu` presets) |
     """),
     code("""
-    import dataclasses
+    import time
     import numpy as np
     import matplotlib.pyplot as plt
     import torch
     from leo_tutorial import checks, planner, quick
     from leo_tutorial.agent import ReplayBuffer, losses, make_agent
     from leo_tutorial.env import make_env
-    from leo_tutorial.networks import get_preset
+    from leo_tutorial.networks import crop_patch, get_preset
 
-    preset = get_preset("cpu")
-    preset.apply_threads()
+    preset = get_preset("cpu")   # bf16 autocast only where the CPU has native bf16 kernels, else fp32
+    torch.set_num_threads(1)  # one thread: the times below were measured so
     print(f"heightmap {preset.heightmap_size} px, patch {preset.patch_size} px, R = {preset.n_rotations} angles, "
           f"gamma = {preset.gamma}, batch {preset.batch_size}, Adam lr {preset.lr}")
     """),
@@ -79,7 +98,7 @@ cells = [
     episodes = planner.generate("HB1", n_demos, seed=0, progress=False,
                                 heightmap_size=preset.heightmap_size, in_hand_size=preset.in_hand_size)
     torch.manual_seed(0)
-    agent = make_agent("sdqfd", "HB1", preset, demos=n_demos)   # SDQfD: DQN + strict margin (weight 0.1)
+    agent = make_agent("sdqfd", "HB1", preset, demos=n_demos)   # SDQfD: DQN + strict margin (l 0.1, weight 0.1)
     buffer = ReplayBuffer(preset.heightmap_size, preset.in_hand_size, capacity=1000)
     buffer.add_expert(agent.expert_transitions(episodes))
 
@@ -132,9 +151,10 @@ cells = [
     $$\\mathcal{L}_{SM} = \\frac{1}{|A^{s, a_E}|} \\sum_{a \\in A^{s, a_E}} [Q(s, a) + l - Q(s, a_E)],$$
 
     and 0 when there are no violators (the expert's action already leads by at least l). The
-    paper uses l = 0.1 and adds the loss with weight 0.1, on Q_xy's map (A = H·W pixels of the
-    primitive used) and on Q_θ (A = R angles). Every term is positive, so each violator gets
-    a gradient of +1/|A| (pushed down) and the expert's action gets −1 (pushed up).
+    paper gives neither l nor the loss's weight; the authors' code uses l = 0.1 and weight 0.1,
+    and so does the course, on Q_xy's map (A = H·W pixels of the primitive used) and on Q_θ
+    (A = R angles). Every term is positive, so each violator gets a gradient of +1/|A| (pushed
+    down) and the expert's action gets −1 (pushed up).
     """),
     md("""
     ## Exercise 1 · the strict margin loss
@@ -205,30 +225,65 @@ cells = [
     print("actions pushed down by SDQfD: ", (strict_grad[0] > 0).nonzero().flatten().tolist())
     """),
     md("""
-    ## Exercise 2 · the TD target
+    ## Exercise 2 · the ASR TD target
 
-    Write `td_target(reward, done, next_value, gamma)`. All three tensors are float (B,):
-    `reward` the reward the agent learns from, `done` 1.0 where the next state must not be
-    bootstrapped (the episode ended, or in LEO the goal was reached or missed) and 0.0
-    otherwise, `next_value` = max_θ Q_θ'(patch at argmax Q_xy') at s'. `gamma` is a float in
-    [0, 1]. Return y = r + γ (1 − done) · next_value, a float tensor (B,).
+    Back to the target of section 1, now in full. Write `asr_td_target(nets, batch, gamma,
+    patch_size)`, the function `ASRAgent.update` calls for every batch:
+
+    * `nets` holds the networks: `nets.target_xy`, `nets.target_theta` (the frozen target
+      copies) and `nets.q_xy`, `nets.q_theta` (the online ones, which the target must *not* use);
+    * `batch` is a dict of tensors: `reward` (B,) float, `done` (B,) float 0/1, `next_heightmap`
+      (B, 1, H, W) and `next_in_hand` (B, 1, h, h) float, metres, `next_holding` (B,) long 0/1,
+      `next_goal`: None here (LEO's goal vectors in notebook 07; pass it on to both networks);
+    * `nets.target_xy(heightmap, in_hand, goal)` returns `(maps, features)`: maps (B, 2, H, W),
+      channel 0 the pick map and 1 the place map, and features Q_θ needs;
+      `nets.target_theta(patch, in_hand, features, goal)` returns (B, R) values, one per angle;
+      `crop_patch(heightmap, pixels, patch_size)` cuts (B, 1, p, p) patches around `pixels`
+      (B, 2) long (row, col).
+
+    The steps, at s': take the map of the next primitive (pick if `next_holding == 0`, place if
+    1), find its argmax pixel (flatten the map: flat index k is row k // W, column k % W), crop
+    the patch of s' there, run the target Q_θ' on it and take the max over the angles, then
+    y = r + γ (1 − done) · that value. Return y as a float32 tensor (B,), and leave `batch`
+    unchanged. The agent calls it under `torch.no_grad()`.
     """),
     solution("""
-    def td_target(reward, done, next_value, gamma):
-        \"\"\"y = reward + gamma * (1 - done) * next_value, all (B,) float.\"\"\"
+    def asr_td_target(nets, batch, gamma, patch_size):
+        \"\"\"y (B,) float32 = r + gamma (1 - done) max_theta Q_theta'(patch at the argmax of Q_xy' of the next primitive).\"\"\"
         ### BEGIN SOLUTION
-        return reward.float() + gamma * (1.0 - done.float()) * next_value.float()
+        heightmap, in_hand, goal = batch["next_heightmap"], batch["next_in_hand"], batch["next_goal"]
+        maps, features = nets.target_xy(heightmap, in_hand, goal)                 # (B, 2, H, W)
+        rows = torch.arange(maps.shape[0])
+        chosen = maps[rows, batch["next_holding"].long()].flatten(1).float()      # (B, H * W)
+        flat = chosen.argmax(dim=1)
+        width = maps.shape[-1]
+        pixels = torch.stack([flat // width, flat % width], dim=1)                 # (B, 2) row, col
+        patch = crop_patch(heightmap, pixels, patch_size)                          # (B, 1, p, p)
+        next_value = nets.target_theta(patch, in_hand, features, goal).float().amax(dim=1)
+        return batch["reward"].float() + gamma * (1.0 - batch["done"].float()) * next_value
         ### END SOLUTION
-    """, grade_id="td_target"),
-    check("checks.nb06.check_td_target(td_target)", grade_id="check_td_target", points=1, hidden="""
-          _y = td_target(torch.tensor([0.0, 1.0]), torch.tensor([0.0, 1.0]), torch.tensor([0.5, 0.5]), 0.9)
-          assert torch.allclose(_y.float(), torch.tensor([0.45, 1.0]))
+    """, grade_id="asr_td_target"),
+    check("checks.nb06.check_asr_td_target(asr_td_target)", grade_id="check_asr_td_target", points=4, hidden="""
+          import types as _types
+          _pick_place = lambda h, ih, g=None: (torch.cat([h, -h], dim=1), None)
+          _angles = lambda p, ih, f, g=None: torch.cat([2 * p.flatten(1), 3 * p.flatten(1)], dim=1)
+          _nets = _types.SimpleNamespace(
+              target_xy=_pick_place, target_theta=_angles,
+              q_xy=lambda h, ih, g=None: (torch.zeros(h.shape[0], 2, *h.shape[2:]), None),
+              q_theta=lambda p, ih, f, g=None: torch.zeros(p.shape[0], 2))
+          _h = torch.zeros(2, 1, 3, 3)
+          _h[0, 0, 1, 2], _h[1, 0, 2, 0] = 1.0, -1.0
+          _b = {"reward": torch.tensor([0.0, 1.0]), "done": torch.tensor([0.0, 0.0]), "next_heightmap": _h,
+                "next_in_hand": torch.zeros(2, 1, 2, 2), "next_holding": torch.tensor([0, 1]), "next_goal": None}
+          # pick map h peaks at (1, 2): patch 1, values (2, 3) -> 0 + 0.5 * 3; place map -h peaks at (2, 0):
+          # patch -1, values (-2, -3) -> 1 + 0.5 * (-2)
+          assert torch.allclose(asr_td_target(_nets, _b, 0.5, 1).float(), torch.tensor([1.5, 0.0]))
           """),
     md("""
-    ## 4 · One real update
+    ## 4 · Training with your target
 
     `ASRAgent.update(batch)` (the learner inside `make_agent`) does all of the above on a
-    batch from the buffer:
+    batch from the buffer, with the TD target from its `td_target_fn`, now yours:
 
     ```
     loss = smoothL1(Q_xy, y) + smoothL1(Q_θ, y) + 0.1 · (strict_margin(Q_xy map) + strict_margin(Q_θ))
@@ -236,20 +291,44 @@ cells = [
 
     Both margin terms are computed on the expert samples only. Each call is one Adam step and
     returns the losses as floats. `sync_target()` is the hard target update; `train()` calls it
-    every 100 updates. Below, a few updates on fresh half-expert batches, with a hard update
-    halfway through. Here the margin loss is the sum of the two margin terms *before* the
-    weight 0.1. With random weights many actions are violators, so it starts near 2 × 0.1.
+    every 100 updates. Below, updates on fresh half-expert batches from the small buffer above,
+    with a hard update every 10. The margin loss printed is the sum of the two margin terms
+    *before* the weight 0.1; with random weights many actions are violators, so it starts near
+    2 × 0.1. Measured time of this cell on the loaded machine above, one torch thread: 537 s
+    for the 40 updates of full mode (13 s per update), 26 s for the 3 of quick mode.
     """),
     code("""
-    n_updates = quick.pick(full=30, quick=3)
+    agent.learner.td_target_fn = asr_td_target      # every update now computes y with your function
+    n_updates = quick.pick(full=40, quick=3)
     sample_rng = np.random.default_rng(2)
+    history, started = [], time.perf_counter()
     for step in range(1, n_updates + 1):
         out = agent.update(buffer.sample(preset.batch_size, sample_rng))
-        print(f"update {step:2d}: loss {out['loss']:.4f} = td {out['td_loss']:.4f} "
-              f"+ 0.1 x margin {out['margin_loss']:.4f}")
-        if step == n_updates // 2:
+        history.append(out)
+        if step % 10 == 0 or step == n_updates:
+            print(f"update {step:3d}: loss {out['loss']:.4f} = td {out['td_loss']:.4f} "
+                  f"+ 0.1 x margin {out['margin_loss']:.4f}")
+        if step % 10 == 0:
             agent.sync_target()
-            print("          (hard target update: target networks <- online networks)")
+    print(f"{n_updates} updates in {time.perf_counter() - started:.0f} s")
+
+    fig, ax = plt.subplots(figsize=(6, 3))
+    ax.plot([h["td_loss"] for h in history], label="TD loss (your target)")
+    ax.plot([h["margin_loss"] for h in history], label="margin loss (before x 0.1)")
+    for k in range(10, n_updates + 1, 10):
+        ax.axvline(k - 1, color="0.8", lw=0.8)
+    ax.set(xlabel="update", yscale="log", title="grey: hard target updates")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    """),
+    md("""
+    The grey lines are hard target updates: right after one, y changes (the targets now come
+    from the updated networks) and the TD loss moves with it; it is not a curve that only goes
+    down. At lr 1e-4, 40 updates change little: in the measured full-mode run the margin loss
+    stayed between 0.17 and 0.20 and the TD loss rose from 0.002 to 0.10 as the hard updates
+    handed the growing values on. Learning shows over thousands of updates, with experience
+    the agent collects itself: that loop, around this same update, is `leo_tutorial.train`
+    (notebook 07). What this cell shows is your target at work inside the real update.
     """),
     md("""
     > **Paper vs this course.** Adam at lr 1e-4 is the paper's and the `cpu` preset's; the
@@ -261,11 +340,18 @@ cells = [
     > samples and do neither of the others by default. All three are preset options
     > (`grad_clamp`, `weight_decay`, `margin_average="batch"`), so you can try the authors' way.
 
-    A handful of updates changes little: lr is 1e-4 and a run has thousands of them. What
-    matters here is the plumbing: online values, a target from frozen copies, and a margin
-    that only expert samples feel. The same update, inside the loop that collects experience
-    and resets environments, is `leo_tutorial.train`. Next, **07**: LEO, where the reward and
-    the resets come from the abstract goals.
+    ## Questions
+
+    1. Your target takes the argmax pixel from Q_xy' and then the max over angles from Q_θ'. Why
+       is that not the max over all (pixel, angle) pairs of the factored Q, and when would the two
+       differ?
+    2. Where `done = 1` the target is r alone. In LEO (notebook 07) `done` is 1 whenever a goal is
+       reached or missed, not only at the end of an episode. What does that do to the values the
+       agent learns?
+    3. Use the online networks in your target instead of the target copies (try it on the cells
+       above). What changes in the TD-loss curve, and why can this diverge in a long run?
+
+    Next, **07**: LEO, where the reward and the resets come from the abstract goals.
     """),
 ]
 
