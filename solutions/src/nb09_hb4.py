@@ -43,6 +43,7 @@ cells = [
     EVAL_EPISODES = 20              # greedy episodes per evaluation
     ABSTRACTOR = "invariant"        # "invariant" (notebook 04's), "cnn", or "true" (perfect labels)
     OUTLIER_DETECTOR = True         # flag scenes unlike any expert state (results/outliers/): LEO resets there
+    COMMITTEE = False               # True: three abstractors must agree (instead of the detector), see below
     EPSILON = 0.0                   # exploration; the authors' HB4 runs use 0 throughout
     ASYNC_ENVS = True               # step the 5 envs in a second process while the update runs
     OUT = "runs/hb4"
@@ -75,7 +76,10 @@ cells = [
     if ABSTRACTOR == "invariant" and not abstractor_path.exists():
         print(f"{abstractor_path} not found (train it in notebook 04): using the perfect labels instead")
         ABSTRACTOR = "true"
-    use_detector = OUTLIER_DETECTOR and ABSTRACTOR != "true" and detector_path.exists()
+    committee = [REPO / "results" / "abstractors" / f"{TASK}_cpu_invariant{kind}.pt" for kind in ("", "_nearmiss", "_offpath")]
+    if COMMITTEE and ABSTRACTOR == "invariant" and all(p.exists() for p in committee):
+        abstractor_path = ",".join(str(p) for p in committee)   # one answer only where all three agree
+    use_detector = OUTLIER_DETECTOR and ABSTRACTOR != "true" and detector_path.exists() and "," not in str(abstractor_path)
 
     def make_config(seed):
         return TrainConfig(task=TASK, agent=AGENT, demos=DEMOS, seed=seed, preset=PRESET, updates=UPDATES,
@@ -100,7 +104,7 @@ cells = [
     > | learning rate | Adam 1e-4 (+ weight decay 1e-5, gradients clamped to +-1) | Adam 1e-3, no decay, no clamp: at 1e-4 our 250 times smaller networks did not fit the 25 demos in 1000 updates (the probe) |
     > | exploration | the authors' HB4 runs: epsilon 0 throughout (their `parameters.json`) | `EPSILON = 0.0`, the same |
     > | a missed goal | reward -1, the environment resets; the transition bootstraps from the reset state | reward -1, reset, and the transition is terminal (nothing to bootstrap: the goal is over) |
-    > | state abstractor | trained 12,000 steps; no outlier handling ("cannot currently handle outliers", future work) | trained 6,000 steps (99.8 % on held-out expert states) plus an outlier detector on its features (`OUTLIER_DETECTOR`, `results/outliers/`): scenes unlike any expert state count as no progress, and LEO resets there, as the paper proposes |
+    > | state abstractor | trained 12,000 steps; no outlier handling ("cannot currently handle outliers", future work) | trained 6,000 steps (99.8 % on held-out expert states) plus an outlier detector on its features (`OUTLIER_DETECTOR`, `results/outliers/`): scenes unlike any expert state count as no progress, and LEO resets there, as the paper proposes; or (`COMMITTEE`) three abstractors that must agree |
     > | evaluation | 100 episodes every 500 steps, 4 seeds | 20 episodes every 500 updates (each costs minutes here), 100 at the end; one or two seeds |
     """),
     md("""
@@ -143,7 +147,11 @@ cells = [
     the class option of 5 000 updates about 1 h 15 min. Alone on the machine it is faster; the
     first course networks (`cpu` preset, smaller) took 0.35 s per update alone
     (`results/runs/hb4-leo-sdqfd-25-inv-s0/`: 25 000 updates in 8732 s). Oversubscribing the
-    cores (two runs with two torch threads each) makes everything several times slower. The
+    cores (two runs with two torch threads each) makes everything several times slower. CPUs
+    differ more than that: on an AMD EPYC with AVX2 only (no native bf16, where the presets run
+    fp32) the committee run `results/runs/hb4-leo-sdqfd-25-committee-s0-filmwide/` took 2,085 s
+    for its first 500 updates and two evaluations, about 4 s per update with the other core
+    busy: 25,000 updates would take more than a day there, so measure before you plan. The
     estimate above is for *this* machine as it is now (the evaluation at step 0 is slow: an
     untrained agent uses all 20 steps of every episode). A GPU or more cores shortens it a lot;
     so do a smaller `UPDATES` or fewer `EVAL_EPISODES` (noisier points).
@@ -379,7 +387,16 @@ cells = [
     recognised outliers could say "none of these" instead of a wrong goal, and, as the paper
     suggests, signal a reset when the agent is in a bad or unrecoverable state.
 
-    That is what `OUTLIER_DETECTOR = True` above does: a Mahalanobis distance on the abstractor's
+    A learning agent is an optimiser, and it also finds the scenes an abstractor misreads: one
+    recorded HB4 run learned to stack a cube on a brick lying on the ground, a scene that the
+    abstractor trained with near misses reads as "two cubes side by side", and was paid for it
+    (`results/hb4/README.md`). `COMMITTEE = True` answers that with three abstractors trained on
+    different scenes (the paper's recipe; plus near misses; plus near misses and random picks and
+    places): where any two disagree, the scene counts as "nothing built" and LEO resets. This is
+    a course extension, not the paper's method; `results/runs/hb4-leo-sdqfd-25-committee-s0-filmwide/`
+    is the recorded run with it (its README says how far it got).
+
+    The other answer is `OUTLIER_DETECTOR = True` above: a Mahalanobis distance on the abstractor's
     last hidden layer, calibrated to flag 1 % of held-out expert states, flags 31 % of perturbed
     HB4 scenes and cuts the labels that claim progress that was not made from 15 % to 3 % of them
     (`results/outliers/README.md`); a flagged scene counts as no progress, so LEO resets there.
