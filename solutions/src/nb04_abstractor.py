@@ -31,8 +31,8 @@ cells = [
     abstractor and its CNN twin on the same small data, read their confusion matrices, and test
     both on turned scenes and on scenes that are no class.
 
-    **Time:** about 60 minutes of reading and exercises. Running it all took 82 s and 279 s in
-    two quick-mode runs (`LEO_QUICK=1`), measured on the course's 2-core machine with one torch
+    **Time:** about 60 minutes of reading and exercises. Running it all took 82 s, 279 s and 298 s
+    in three quick-mode runs (`LEO_QUICK=1`), measured on the course's 2-core machine with one torch
     thread while two training runs and other jobs kept it fully loaded (load average about 10,
     varying). Full mode is
     dominated by the training cell: more than 25 minutes on that loaded machine (below).
@@ -223,7 +223,8 @@ cells = [
     loss. The paper trains 12,000 steps on 500 samples per class for HB2; here 600 steps on 100
     episodes show the difference (30 steps in quick mode, which only shows that it runs).
 
-    Measured time of this cell, one torch thread, on the loaded machine above: 21 s in quick mode.
+    Measured time of this cell, one torch thread, on the loaded machine above: 21 s and 119 s in
+    two quick-mode runs.
     In full mode the invariant abstractor's 600 steps took 220 s; the CNN twin's were still
     running 21 minutes later, when that measurement was stopped, so on a machine that busy plan
     on more than 25 minutes for this cell (a quiet one is several times faster).
