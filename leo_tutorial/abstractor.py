@@ -553,7 +553,7 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
                      steps: int = 12000, batch_size: int = 32, lr: float = 1e-3, val_fraction: float = 0.1,
                      seed: int = 0, out=None, progress: bool = True, data=None, test_data=None,
                      widths: dict | None = None, eval_every: int | None = None, cache_dir=None,
-                     near_miss: int = 0, perturbed: int = 0, training_step=None):
+                     near_miss: int = 0, perturbed: int = 0, training_step=None, visited=None):
     """Train C(s) for ``task``; returns ``(abstractor, report)``, the abstractor at its best
     validation loss, in eval mode.
 
@@ -572,6 +572,11 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
     ``perturbed`` (default 0): likewise, the scenes :func:`leo_tutorial.outliers.perturbed_scenes`
     makes from that many more expert episodes (random picks and places, the wild states of an
     exploring agent), labelled by the task's checks; also not in the paper.
+    ``visited`` (default None): paths of ``results/hb4/visited.py`` files (npz of the states a
+    trained agent's greedy episodes visited, each with the env's true abstract state) added to
+    the training data, split by episode with the rest: the abstractor learns the scenes its
+    own agent runs into (a DAgger-style round for C(s)). Also not in the paper; the labels come
+    from the simulator's task checks, which a real robot would not have.
 
     Training: Adam(lr), ``steps`` batches of ``batch_size`` drawn by shuffled epochs, each one
     ``training_step(model, optimizer, heightmaps, in_hands, labels) -> float loss`` (default
@@ -624,6 +629,12 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
     if isinstance(test_data, int) and not isinstance(test_data, bool):
         test_data = class_dataset(spec.name, test_data, seed + HELD_OUT_SEED_OFFSET, p.heightmap_size,
                                   p.in_hand_size, cache_dir, progress)
+    visited_files = [str(v) for v in ([visited] if isinstance(visited, (str, Path)) else (visited or []))]
+    visited_states = 0
+    for path in visited_files:
+        scenes = visited_scenes(path, p.heightmap_size, p.in_hand_size)
+        visited_states += len(scenes["labels"])
+        data = _with_scenes(data, load_dataset(scenes, spec.n_classes))
     train, val = split_by_episode(data, val_fraction, seed)
     data_s = time.perf_counter() - t0
 
@@ -634,7 +645,8 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
     opt = torch.optim.Adam(model.parameters(), lr=lr)
     rng = np.random.default_rng(seed)
     eval_every = eval_every or max(25, steps // 40)
-    meta = {"task": spec.name, "preset": preset, "near_miss_episodes": near_miss, "perturbed_episodes": perturbed}
+    meta = {"task": spec.name, "preset": preset, "near_miss_episodes": near_miss, "perturbed_episodes": perturbed,
+            "visited_states": visited_states, "visited_files": visited_files}
     best = {"loss": math.inf, "step": 0, "state": None}
     history = []
     order, pos = rng.permutation(len(train["labels"])), 0
@@ -675,6 +687,7 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
     if test_near_miss is not None:
         report["test_near_miss"] = evaluate(model, test_near_miss)
     report["near_miss_episodes"], report["perturbed_episodes"] = near_miss, perturbed
+    report["visited_states"], report["visited_files"] = visited_states, visited_files
     report["seconds"] = round(time.perf_counter() - t0, 1)
     if out is not None:
         extra = {"test_accuracy": report["test"]["accuracy"]} if "test" in report else {}
@@ -683,6 +696,29 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
         report["checkpoint"] = str(out)
     model.meta = {**model.metadata(), **meta, "best_step": best["step"], "val_accuracy": val_eval["accuracy"]}
     return model, report
+
+
+def visited_scenes(path, heightmap_size: int, in_hand_size: int) -> dict:
+    """The states of a ``visited.py`` npz as class samples: heightmaps (M, 1, S, S), in_hands
+    (M, 1, h, h), labels (M,) = the env's true abstract state, episode (M,). Raises ValueError
+    naming the file when a key is missing or the image sizes are not the preset's."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"visited={str(path)!r}: no such file; make it with results/hb4/visited.py")
+    with np.load(path) as f:
+        missing = {"heightmaps", "in_hands", "true_states", "episode"} - set(f.files)
+        if missing:
+            raise ValueError(f"visited={str(path)!r} lacks {sorted(missing)}: pass an npz written by "
+                             "results/hb4/visited.py")
+        out = {"heightmaps": f["heightmaps"], "in_hands": f["in_hands"], "labels": f["true_states"],
+               "episode": f["episode"]}
+    if out["heightmaps"].shape[-1] != heightmap_size or out["in_hands"].shape[-1] != in_hand_size:
+        raise ValueError(f"visited={str(path)!r} has {out['heightmaps'].shape[-1]} px heightmaps / "
+                         f"{out['in_hands'].shape[-1]} px in-hand images; this preset needs {heightmap_size} / "
+                         f"{in_hand_size}")
+    out["heightmaps"] = out["heightmaps"].reshape(len(out["labels"]), 1, heightmap_size, heightmap_size)
+    out["in_hands"] = out["in_hands"].reshape(len(out["labels"]), 1, in_hand_size, in_hand_size)
+    return out
 
 
 def _with_scenes(data: dict, extra: dict) -> dict:
@@ -705,10 +741,11 @@ def cmd_abstractor(args) -> int:
         args.task, preset=args.preset, invariant=not args.cnn, samples_per_class=args.samples_per_class,
         steps=args.steps, batch_size=args.batch_size, lr=args.lr, seed=args.seed, out=out,
         progress=not args.no_progress, test_data=args.held_out or None, near_miss=args.near_miss,
-        perturbed=args.perturbed)
+        perturbed=args.perturbed, visited=[v for v in (args.visited or "").split(",") if v])
     summary = {k: report[k] for k in ("task", "preset", "invariant", "steps", "best_step", "n_train", "n_val",
                                       "seconds", "train_seconds", "data_seconds", "checkpoint",
-                                      "near_miss_episodes", "perturbed_episodes")}
+                                      "near_miss_episodes", "perturbed_episodes", "visited_states",
+                                      "visited_files")}
     if "test_near_miss" in report:
         summary["held_out_near_miss_accuracy"] = report["test_near_miss"]["accuracy"]
         summary["held_out_near_miss_n"] = report["test_near_miss"]["n"]
@@ -740,6 +777,7 @@ def _command_line(args) -> str:
               f"--seed {args.seed}", f"--held-out {args.held_out}"]
     parts += [f"--near-miss {args.near_miss}"] if args.near_miss else []
     parts += [f"--perturbed {args.perturbed}"] if args.perturbed else []
+    parts += [f"--visited {args.visited}"] if args.visited else []
     parts += [f"--threads {args.threads}"] if args.threads else []
     parts += [f"--out {args.out}"] if args.out else []
     return " ".join(parts)
@@ -766,6 +804,9 @@ def add_abstractor_parser(sub) -> None:
     a.add_argument("--perturbed", type=int, default=0, metavar="EPISODES",
                    help="also train on perturbed scenes (random picks and places) from this many more expert "
                         "episodes, labelled by the task's checks (not in the paper); default 0")
+    a.add_argument("--visited", default=None, metavar="A.npz,B.npz",
+                   help="also train on the states trained agents visited (results/hb4/visited.py files, "
+                        "labelled by the env's true abstract state; not in the paper); comma-separated")
     a.add_argument("--out", default=None, help="checkpoint (default results/abstractors/<TASK>_<preset>_<kind>.pt)")
     a.add_argument("--report", default=None, help="also write the JSON report (with history) here")
     a.add_argument("--threads", type=int, default=0,

@@ -664,6 +664,8 @@ def add_train_parsers(sub) -> None:
     e.add_argument("--episodes", type=int, default=100)
     e.add_argument("--seed", type=int, default=2_000_000, help="eval episode i uses env seed SEED + i")
     e.add_argument("--n-envs", type=int, default=5)
+    e.add_argument("--abstractor-path", default=None, metavar="A.pt[,B.pt,...]",
+                   help="act with this abstractor (several comma-separated: a committee) instead of the run's own")
     e.set_defaults(func=_cmd_eval)
 
     p = sub.add_parser("plot", help="learning curves of runs: mean over seeds +- one standard error")
@@ -693,8 +695,13 @@ def _cmd_train(args) -> int:
     return 0
 
 
-def load_agent(checkpoint):
-    """``(agent, config)`` from a run directory (its latest checkpoint) or a step folder."""
+def load_agent(checkpoint, abstractor_path=None):
+    """``(agent, config)`` from a run directory (its latest checkpoint), a ``checkpoints/step_N``
+    folder or a ``snapshots/step_N.pt`` file.
+
+    ``abstractor_path`` (default None: the run's own) replaces the run's abstractor checkpoint
+    (one path, or several comma-separated for a committee) for acting and evaluating: the same
+    trained Q-networks, goals from another C(s). ``config.abstractor_path`` then names it."""
     from leo_tutorial.agent import make_agent
 
     path = Path(checkpoint)
@@ -710,6 +717,11 @@ def load_agent(checkpoint):
         raise FileNotFoundError(f"{path} is neither a run directory, a checkpoints/step_N folder nor a "
                                 "snapshots/step_N.pt file")
     config = load_config(run_dir)
+    if abstractor_path is not None:
+        if config.agent not in ("leo-dqn", "leo-sdqfd", "hdqn", "hsdqfd") or config.abstractor == "true":
+            raise ValueError(f"abstractor_path={abstractor_path!r}: the run {run_dir} is a {config.agent} agent "
+                             f"with abstractor={config.abstractor!r}, which uses no learned abstractor checkpoint")
+        config = dataclasses.replace(config, abstractor_path=abstractor_path)
     agent = make_agent(config.agent, config.task, config.network_preset(), config.demos, config.abstractor,
                        config.abstractor_path, config.hdqn_reward, config.equivariant,
                        outlier_detector=config.outlier_detector)
@@ -721,7 +733,7 @@ def load_agent(checkpoint):
 def _cmd_eval(args) -> int:
     from leo_tutorial.evaluate import evaluate
 
-    agent, config = load_agent(args.checkpoint)
+    agent, config = load_agent(args.checkpoint, args.abstractor_path)
     config.network_preset().apply_threads()
     result = evaluate(agent, config.task, args.episodes, args.seed, n_envs=args.n_envs, max_steps=config.max_steps)
     print(json.dumps(result, indent=2))
@@ -757,7 +769,8 @@ def run_label(config: TrainConfig) -> str:
 def _off_path_kind(abstractor_path) -> str | None:
     """"near-miss abstractor" / "off-path abstractor" when the abstractor at ``abstractor_path``
     was trained on near-miss scenes only / also on perturbed ones (its checkpoint's meta,
-    ``leo abstractor train --near-miss/--perturbed``); "committee of N abstractors" for several
+    ``leo abstractor train --near-miss/--perturbed``); "on-policy abstractor" when it was also
+    trained on the states trained agents visited (``--visited``); "committee of N abstractors" for several
     paths; None for the paper's expert-states-only abstractor or when there is no readable
     checkpoint."""
     from leo_tutorial.agent.goals import abstractor_paths
@@ -770,6 +783,8 @@ def _off_path_kind(abstractor_path) -> str | None:
         meta = torch.load(abstractor_path, map_location="cpu", weights_only=False).get("meta", {})
     except Exception:  # a label must not fail on a damaged file; training would say why
         return None
+    if meta.get("visited_states"):
+        return "on-policy abstractor"
     if meta.get("perturbed_episodes"):
         return "off-path abstractor"
     return "near-miss abstractor" if meta.get("near_miss_episodes") else None

@@ -257,6 +257,36 @@ def test_near_miss_scenes_are_seeded_labelled_and_train(tmp_path):
         train_abstractor("HB2", data=data, steps=2, widths=TINY, near_miss=-1, progress=False)
 
 
+def test_visited_states_join_the_training_data(hb2_data, tmp_path):
+    """``train_abstractor(visited=[npz])`` (a course extension): the states a trained agent visited,
+    labelled by the env's true abstract state (results/hb4/visited.py's files), join the data
+    and are counted in the report and the checkpoint; a wrong file is named in the error."""
+    k = 30
+    visited = tmp_path / "visited.npz"
+    np.savez_compressed(visited, heightmaps=hb2_data["heightmaps"][:k].astype(np.float32),
+                        in_hands=hb2_data["in_hands"][:k].astype(np.float32),
+                        true_states=hb2_data["labels"][:k], agent_states=hb2_data["labels"][:k],
+                        episode=np.arange(k) // 5, t=np.arange(k) % 5)
+    out = tmp_path / "onpolicy.pt"
+    _, plain = train_abstractor("HB2", data=hb2_data, steps=2, widths=TINY, progress=False)
+    _, report = train_abstractor("HB2", data=hb2_data, steps=2, widths=TINY, progress=False, visited=[visited],
+                                 out=out)
+    assert report["n_train"] + report["n_val"] == plain["n_train"] + plain["n_val"] + k
+    assert report["visited_states"] == k and report["visited_files"] == [str(visited)]
+    assert load_abstractor(out).meta["visited_states"] == k
+    with pytest.raises(FileNotFoundError, match="nowhere.npz"):
+        train_abstractor("HB2", data=hb2_data, steps=2, widths=TINY, progress=False, visited=[tmp_path / "nowhere.npz"])
+    bad = tmp_path / "bad.npz"
+    np.savez_compressed(bad, heightmaps=hb2_data["heightmaps"][:k], labels=hb2_data["labels"][:k])
+    with pytest.raises(ValueError, match="bad.npz.*true_states"):
+        train_abstractor("HB2", data=hb2_data, steps=2, widths=TINY, progress=False, visited=[bad])
+    small = tmp_path / "small.npz"
+    np.savez_compressed(small, heightmaps=np.zeros((2, 1, 32, 32)), in_hands=np.zeros((2, 1, 12, 12)),
+                        true_states=np.zeros(2, int), episode=np.zeros(2, int))
+    with pytest.raises(ValueError, match="32 px heightmaps"):
+        train_abstractor("HB2", data=hb2_data, steps=2, widths=TINY, progress=False, visited=small)
+
+
 def test_training_step_hook_runs_the_given_step_and_defaults_to_supervised_step(hb2_data):
     """train_abstractor(training_step=...) calls the given step on every batch (notebook 04's);
     the library's supervised_step given explicitly trains exactly like the default."""

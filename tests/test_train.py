@@ -153,6 +153,38 @@ def test_run_label_names_a_near_miss_abstractor(tmp_path):
     both = save_abstractor(model, tmp_path / "both.pt", task="HB1", preset="cpu", near_miss_episodes=5,
                            perturbed_episodes=5)
     assert run_label(TrainConfig(**base, abstractor_path=str(both))) == "LEO-SDQfD-5 {cpu-film, off-path abstractor}"
+    seen = save_abstractor(model, tmp_path / "seen.pt", task="HB1", preset="cpu", near_miss_episodes=5,
+                           visited_states=300)
+    assert run_label(TrainConfig(**base, abstractor_path=str(seen))) == "LEO-SDQfD-5 {cpu-film, on-policy abstractor}"
+
+
+def test_an_agent_can_be_evaluated_with_another_abstractor(tmp_path, capsys):
+    """``load_agent(ckpt, abstractor_path=...)`` / ``leo eval --abstractor-path``: the same trained
+    networks, goals from another C(s); runs without a learned abstractor refuse it by name."""
+    import torch
+
+    from leo_tutorial.abstractor import StateAbstractor, save_abstractor
+    from leo_tutorial.cli import main
+    from leo_tutorial.train import load_agent
+
+    tiny = {"heightmap": (1, 1, 1, 1, 1), "in_hand": (2, 2, 2), "fc": (4, 4)}
+    paths = []
+    for seed in (0, 1):
+        torch.manual_seed(seed)
+        model = StateAbstractor(3, 32, 8, True, tiny)
+        paths.append(str(save_abstractor(model, tmp_path / f"c{seed}.pt", task="HB1", preset="cpu")))
+    run_dir = train(TrainConfig(**dict(TINY, agent="leo-sdqfd", demos=1, updates=2, eval_every=2, eval_episodes=1,
+                                       abstractor="invariant", abstractor_path=paths[0], out=str(tmp_path / "r"))))
+    agent, config = load_agent(run_dir, abstractor_path=paths[1])
+    assert config.abstractor_path == paths[1] and load_agent(run_dir)[1].abstractor_path == paths[0]
+    capsys.readouterr()
+    assert main(["eval", str(run_dir), "--episodes", "1", "--n-envs", "1", "--abstractor-path", paths[1]]) == 0
+    printed = capsys.readouterr().out
+    assert 0.0 <= json.loads(printed[printed.index("{"):])["success_rate"] <= 1.0
+    true_run = train(TrainConfig(**dict(TINY, agent="leo-sdqfd", demos=1, updates=2, eval_every=2, eval_episodes=1,
+                                        abstractor="true", out=str(tmp_path / "t"))))
+    with pytest.raises(ValueError, match="abstractor_path=.*true"):
+        load_agent(true_run, abstractor_path=paths[1])
 
 
 def test_learning_rate_schedule_and_its_checks(tmp_path):
