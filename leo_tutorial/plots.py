@@ -5,6 +5,8 @@ notebooks (the figure displays itself) and scripts (``fig.savefig(path)``).
 """
 from __future__ import annotations
 
+import textwrap
+
 import matplotlib
 
 matplotlib.use(matplotlib.get_backend() if matplotlib.get_backend().lower() != "agg" else "agg")
@@ -48,14 +50,23 @@ def episode_strip(episode, max_states: int | None = None, title: str | None = No
     return fig
 
 
+LEGEND_WRAP = 60          # characters per legend line
+LEGEND_INSIDE_MAX = 4     # curves that still fit a legend inside the axes
+LEGEND_INSIDE_WIDTH = 40  # the longest label that does
+
+
 def learning_curves(curves: dict, xlabel: str = "training steps (updates)", ylabel: str = "eval success rate",
                     title: str | None = None, ax=None):
     """Mean over seeds with one standard error shaded, one curve per agent.
 
     ``curves`` maps a label to a list of (steps (n,), values (n,)) pairs, one per seed; seeds are
-    aligned on the steps they share.
+    aligned on the steps they share. Long labels (run labels with their networks and options)
+    are wrapped, and with more than :data:`LEGEND_INSIDE_MAX` curves or a label longer than
+    :data:`LEGEND_INSIDE_WIDTH` characters the legend goes below the axes, so it never hides
+    the curves (save with ``bbox_inches="tight"`` to keep it in the picture).
     """
-    if ax is None:
+    own_figure = ax is None
+    if own_figure:
         fig, ax = plt.subplots(figsize=(5, 3.2))
     else:
         fig = ax.figure
@@ -69,12 +80,19 @@ def learning_curves(curves: dict, xlabel: str = "training steps (updates)", ylab
                          for s, v in runs], dtype=float)
         mean = vals.mean(axis=0)
         se = vals.std(axis=0, ddof=1) / np.sqrt(len(runs)) if len(runs) > 1 else np.zeros_like(mean)
-        line, = ax.plot(common, mean, label=f"{label} (n={len(runs)})")
+        line, = ax.plot(common, mean, label=textwrap.fill(f"{label} (n={len(runs)})", LEGEND_WRAP))
         ax.fill_between(common, mean - se, mean + se, color=line.get_color(), alpha=0.25)
     ax.set_xlabel(xlabel), ax.set_ylabel(ylabel)
     ax.set_ylim(-0.02, 1.02)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    labels = [str(k) for k, runs in curves.items() if runs]
+    if len(labels) > LEGEND_INSIDE_MAX or max(map(len, labels), default=0) > LEGEND_INSIDE_WIDTH:
+        legend = ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(0.0, -0.22), frameon=False)
+        if own_figure:  # grow the figure by the legend's lines, so the axes keep their height
+            lines = sum(t.get_text().count("\n") + 1 for t in legend.get_texts())
+            fig.set_size_inches(fig.get_figwidth(), 3.2 + 0.16 * lines + 0.3)
+    elif labels:
+        ax.legend(fontsize=8)
     if title:
         ax.set_title(title, fontsize=10)
     fig.tight_layout()

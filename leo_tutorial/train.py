@@ -842,7 +842,7 @@ def _cmd_plot(args) -> int:
     tasks = sorted({load_config(d).task for d in args.run_dirs})
     figure = learning_curves(curves, title=", ".join(tasks))
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(args.out, dpi=150)
+    figure.savefig(args.out, dpi=150, bbox_inches="tight")  # the legend may sit below the axes
     print(args.out)
     return 0
 
