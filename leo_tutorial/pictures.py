@@ -6,12 +6,104 @@
 The episode is played by :func:`leo_tutorial.evaluate.evaluate` (one episode, one env, greedy,
 the same scene as episode 0 of an evaluation with that seed), which hands each step to the strip
 through its ``on_step`` hook, so the picture shows exactly what an evaluation measures.
+
+Trained agents to draw, without training one first:
+
+    agent, config = load_shipped_agent("HB1_leo-sdqfd-5_cpu-film_step500")   # results/checkpoints/
+    agent, config = load_repo_agent("results/runs/<run>/run/checkpoints/step_00001000")
+
+Both work from any working directory (a notebook's, a test's temporary one): the paths in the
+run's ``config.json`` (its abstractor checkpoints) are read relative to the repository root.
 """
 from __future__ import annotations
+
+import os
+from pathlib import Path
 
 import numpy as np
 
 from leo_tutorial.plots import plt, show_heightmap
+
+ROOT = Path(__file__).resolve().parents[1]
+#: Small trained agents shipped with the course: one folder each, laid out like a run directory
+#: (``config.json``, ``snapshots/step_<N>.pt.xz``: the run's weights-only snapshot, xz-compressed,
+#: 9.3 MB -> 0.4 MB, since escnn's sampled filter bases are most of it) plus ``README.md`` and
+#: ``record.json`` (the command that trained it, its wall time and evaluations).
+SHIPPED = ROOT / "results" / "checkpoints"
+
+
+def load_repo_agent(checkpoint):
+    """``(agent, config)`` from a checkpoint inside this repository, as
+    :func:`leo_tutorial.train.load_agent` reads it (a run directory, a ``checkpoints/step_N``
+    folder or a ``snapshots/step_N.pt`` file), with relative paths (``checkpoint`` itself when
+    it is not found from the working directory, and the run's ``abstractor_path``) taken
+    relative to the repository root."""
+    from leo_tutorial.train import load_agent
+
+    path = Path(checkpoint)
+    if not path.is_absolute() and not path.exists():
+        path = ROOT / path
+    if not path.exists():
+        raise FileNotFoundError(f"no checkpoint at {checkpoint!s} (nor at {path})")
+    here = os.getcwd()
+    os.chdir(ROOT)  # load_agent opens config.json's relative abstractor paths from the working directory
+    try:
+        return load_agent(path.resolve())
+    finally:
+        os.chdir(here)
+
+
+def shipped_names() -> list[str]:
+    """The names :func:`load_shipped_agent` accepts (folders under ``results/checkpoints/``)."""
+    return sorted(p.name for p in SHIPPED.glob("*") if (p / "config.json").exists())
+
+
+def load_shipped_agent(name: str = "HB1_leo-sdqfd-5_cpu-film_step500"):
+    """``(agent, config)``: the shipped trained agent ``results/checkpoints/<name>/``, ready to
+    act greedily (its weights ``snapshots/step_<N>.pt.xz``, its run's settings ``config.json``).
+    The snapshot is unpacked into a temporary run directory that ``train.load_agent`` reads
+    (so ``leo eval`` reads the same after ``xz -dk``). FileNotFoundError names what is missing."""
+    import lzma
+    import shutil
+    import tempfile
+
+    folder = SHIPPED / str(name)
+    if not folder.is_dir():
+        raise FileNotFoundError(f"no shipped checkpoint {name!r}: {folder} is missing; "
+                                f"shipped: {shipped_names() or 'none'}")
+    if not (folder / "config.json").is_file():
+        raise FileNotFoundError(f"shipped checkpoint {name!r} lacks its run settings {folder / 'config.json'}")
+    packed = sorted((folder / "snapshots").glob("step_*.pt.xz"))
+    if len(packed) != 1:
+        raise FileNotFoundError(f"shipped checkpoint {name!r} needs exactly one weights file "
+                                f"{folder / 'snapshots' / 'step_<N>.pt.xz'}; found {[p.name for p in packed]}")
+    with tempfile.TemporaryDirectory(prefix="leo_shipped_") as tmp:
+        run_dir = Path(tmp)
+        shutil.copy(folder / "config.json", run_dir / "config.json")
+        (run_dir / "snapshots").mkdir()
+        weights = run_dir / "snapshots" / packed[0].name[: -len(".xz")]
+        weights.write_bytes(lzma.decompress(packed[0].read_bytes()))
+        return load_repo_agent(weights)
+
+
+def q_map_viewer(agent, obs: dict, abstract_state: int | None = None, goal: int | None = None):
+    """A :class:`~leo_tutorial.widgets.QMapViewer` on ``agent``'s online networks at ``obs``
+    (an observation dict of the block world). A goal-conditioned agent (LEO, h-DQN) is asked
+    about the goal ``goal`` from the abstract state ``abstract_state`` (ints, both needed); a
+    flat agent takes neither. ``viewer.figure()`` is the same picture as a static Figure."""
+    from leo_tutorial.agent import goal_vectors
+    from leo_tutorial.widgets import QMapViewer
+
+    if getattr(agent, "uses_goals", False):
+        if abstract_state is None or goal is None:
+            raise ValueError(f"{agent.name} is goal-conditioned: pass abstract_state= and goal= (ints)")
+        vector = goal_vectors([int(abstract_state)], [int(goal)], agent.n_classes)[0]
+    elif abstract_state is not None or goal is not None:
+        raise ValueError(f"{agent.name} takes no goal: leave abstract_state and goal out")
+    else:
+        vector = None
+    return QMapViewer(agent.learner.q_xy, agent.learner.q_theta, obs, goal=vector,
+                      patch_size=agent.preset.patch_size)
 
 
 def greedy_episode(agent, task: str | None = None, seed: int = 1_000_000, max_steps: int | None = None) -> dict:

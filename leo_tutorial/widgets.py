@@ -218,7 +218,9 @@ class QMapViewer:
                              f"{self.best_rotation} ({self.best_rotation * 180 / n_rot:.1f}°), "
                              f"Q_theta = {self.q_theta_values[self.best_rotation]:.4f}")
 
-    def _png(self) -> bytes:
+    def figure(self):
+        """The picture the widget shows, as a matplotlib Figure (the caller closes or shows it):
+        a static copy for pages and headless runs, where a widget does not render."""
         import matplotlib.pyplot as plt
 
         from leo_tutorial.plots import HEIGHT_CMAP
@@ -248,6 +250,12 @@ class QMapViewer:
         ax_rot.set_title(f"Q_theta at pixel {self.pixel}", fontsize=9)
         ax_rot.grid(alpha=0.3, axis="y")
         fig.tight_layout()
+        return fig
+
+    def _png(self) -> bytes:
+        import matplotlib.pyplot as plt
+
+        fig = self.figure()
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=80)
         plt.close(fig)

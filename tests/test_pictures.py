@@ -82,3 +82,61 @@ def test_evaluate_on_step_hook_and_bad_arguments():
         evaluate(agent, "HB1", episodes=1, n_envs=1, max_steps=1, on_step="print")
     with pytest.raises(ValueError, match="max_steps=0"):
         greedy_episode(agent, "HB1", max_steps=0)
+
+
+# ---------------------------------------------------------------- the shipped trained agent
+SHIPPED_HB1 = "HB1_leo-sdqfd-5_cpu-film_step500"
+
+
+def test_shipped_hb1_agent_loads_from_any_directory_and_acts(tmp_path, monkeypatch):
+    import numpy as np
+
+    from leo_tutorial.env import make_env
+    from leo_tutorial.pictures import SHIPPED, load_shipped_agent, q_map_viewer, shipped_names
+
+    assert SHIPPED_HB1 in shipped_names()
+    weights = list((SHIPPED / SHIPPED_HB1 / "snapshots").glob("step_*.pt.xz"))
+    assert len(weights) == 1 and weights[0].stat().st_size < 6_000_000
+    monkeypatch.chdir(tmp_path)  # a notebook's or a test's own folder: repo paths still resolve
+    agent, config = load_shipped_agent(SHIPPED_HB1)
+    assert (config.task, config.agent, config.demos, config.preset) == ("HB1", "leo-sdqfd", 5, "cpu-film")
+    assert agent.abstractor_kind == "invariant" and agent.uses_goals
+    env = make_env("HB1", heightmap_size=agent.preset.heightmap_size, in_hand_size=agent.preset.in_hand_size)
+    try:
+        obs, info = env.reset(seed=1_000_000)
+    finally:
+        env.close()
+    s = int(agent.abstract_state(obs["heightmap"][None], obs["in_hand"][None], [info])[0])
+    goal = int(agent.choose_goals(np.array([s]))[0])
+    action = agent.act(obs["heightmap"][None], obs["in_hand"][None], np.array([obs["holding"]]), np.array([s]),
+                       np.array([goal]))[0]
+    size = agent.preset.heightmap_size
+    assert 0 <= action[0] < size and 0 <= action[1] < size and 0 <= action[2] < agent.preset.n_rotations
+    # the Q-map viewer on the trained nets (fp32): its best pixel is the greedy action's pixel
+    # wherever acting runs in fp32 too (a CPU without fast bf16, as here)
+    from leo_tutorial.networks.presets import cpu_has_fast_bf16
+
+    viewer = q_map_viewer(agent, obs, s, goal)
+    if agent.preset.autocast_dtype is None or not cpu_has_fast_bf16():
+        assert viewer.best_pixel() == (action[0], action[1])
+    fig = viewer.figure()
+    assert len(fig.axes) == 3  # map, its colour bar, the Q_theta bars
+    plt.close(fig)
+    with pytest.raises(ValueError, match="abstract_state= and goal="):
+        q_map_viewer(agent, obs)
+
+
+def test_shipped_agent_errors_name_the_missing_file(tmp_path, monkeypatch):
+    import leo_tutorial.pictures as pictures
+
+    monkeypatch.setattr(pictures, "SHIPPED", tmp_path)
+    with pytest.raises(FileNotFoundError, match="no shipped checkpoint 'nothing'"):
+        pictures.load_shipped_agent("nothing")
+    (tmp_path / "half").mkdir()
+    with pytest.raises(FileNotFoundError, match=r"half.config\.json"):
+        pictures.load_shipped_agent("half")
+    (tmp_path / "half" / "config.json").write_text("{}")
+    with pytest.raises(FileNotFoundError, match=r"exactly one weights file .*snapshots.step_<N>\.pt\.xz"):
+        pictures.load_shipped_agent("half")
+    with pytest.raises(FileNotFoundError, match="no checkpoint at"):
+        pictures.load_repo_agent("results/no/such/run")
