@@ -15,7 +15,9 @@ cells = [
     **You will learn** the goal-conditioned MDP LEO builds from the expert's observations, its
     goal reward R_g, when LEO resets, and what goes into the replay buffer; **you write the LEO
     step**, the rule applied after every env step, and then train LEO-SDQfD on HB1 **with your
-    step** beside SDQfD on the same budget. The recorded longer runs close the notebook.
+    step** beside SDQfD on the same budget. The recorded longer runs follow, and a trained
+    LEO agent shipped with the course closes the notebook: its greedy episode step by step and
+    its Q-maps at a real HB1 state (`QMapViewer`).
 
     **Time:** about 45 minutes of reading and writing, plus the short training run. On the
     quiet course machine `leo demo`, a LEO-SDQfD-5 run of 300 updates on HB1 at `cpu-film`
@@ -26,7 +28,8 @@ cells = [
     threads crawl, hence `threads=1` here. (This session's machine ran about ten other jobs,
     load average 9-10, so the full-mode cell was not re-timed: the `cpu` networks of notebook 05
     took 13.9 s per update there; in quick mode, `LEO_QUICK=1`, this whole notebook ran in
-    387 s, 16 s for each 3-update run.)
+    387 s, 16 s for each 3-update run.) The trained agent's two cells at the end take about
+    6 s and 1 s (loading the shipped checkpoint, one greedy episode, one Q-map), in both modes.
     """),
     code("""
     import glob
@@ -266,6 +269,62 @@ cells = [
     once instead of wasting the remaining steps. The expert's 5 episodes give all 6 goals
     positive examples.
 
+    """),
+    md("""
+    ## The trained agent: what it does and what it sees
+
+    The course ships one small trained agent, `results/checkpoints/HB1_leo-sdqfd-5_cpu-film_step500/`:
+    LEO-SDQfD-5 at the default preset `cpu-film`, with the invariant abstractor of notebook 04,
+    trained for 500 updates by `leo train` (the exact command is in its `README.md`). That took
+    675 s of wall time (401 s of CPU, one torch thread) on this course's 2-core machine while
+    other jobs ran beside it. Its evaluation success was 0.00 / 0.90 / 1.00 at updates 0 / 250 /
+    500 (20 episodes each), and `leo eval` measured **1.00 on 50 held-out test scenes**, 6 actions
+    each, the optimum.
+
+    `pictures.load_shipped_agent` loads it. `pictures.agent_strip` plays one greedy episode on
+    test scene 2,000,000 (the first scene of `leo eval`) and draws a panel per action: the
+    heightmap before the action, its pixel (red cross), pick or place, the true abstract
+    state s̄ and the goal g the agent chose. The measured time of this cell is about 6 s: 5.5 s to
+    build the networks and the abstractor and load the weights, 0.5 s for the episode.
+    """),
+    code("""
+    from leo_tutorial import pictures
+
+    started = time.perf_counter()
+    trained, trained_config = pictures.load_shipped_agent("HB1_leo-sdqfd-5_cpu-film_step500")
+    strip = pictures.agent_strip(trained, "HB1", seed=2_000_000)
+    print(f"loaded and played in {time.perf_counter() - started:.1f} s: "
+          f"{'built' if strip.episode['result']['success_rate'] else 'not built'} in {len(strip.episode['steps'])} actions")
+    """),
+    md("""
+    Six actions, one goal each: s̄ falls 6 → 5 → ... → 0 and every goal g = s̄ − 1 is reached
+    on the first try. The agent stacks the three cubes (pick, place, pick, place), then picks the
+    triangle and puts the roof on.
+
+    Now look inside the networks at step t = 1 of that episode: the gripper holds the first cube
+    (s̄ = 5, goal 4). `pictures.q_map_viewer` opens a `QMapViewer` (notebook 05's Q_xy and
+    Q_theta, here trained) at that state, with the agent's own [s̄, g] goal input. The place map
+    of Q_xy is drawn over the heightmap. **What you should see:** the map is dark (close to −1,
+    "the goal will be missed") over the empty floor, and bright (close to 0, "this reaches the
+    goal") on top of the two cubes still on the table, dimmer on the triangle. The white circle,
+    the map's argmax, is the cube the agent builds on, the red cross of panel t = 1 above. On
+    the right, Q_theta at that pixel has two nearly equal peaks 90° apart: a cube looks almost the
+    same after a quarter turn, and the rotation-equivariant Q_theta gives both angles almost the
+    same value. Move
+    the sliders onto the floor and Q_xy drops to about −1. The static copy below the widget is
+    the same picture, for the book and headless runs. This cell takes about 1 s.
+    """),
+    code("""
+    from IPython.display import display
+
+    step = strip.episode["steps"][1]
+    viewer = pictures.q_map_viewer(trained, step["obs"], step["abstract_state"], step["goal"])
+    display(viewer)
+    r, c = viewer.best_pixel()
+    print(f"t = 1, s̄ = {step['abstract_state']}, goal {step['goal']}: the place map's best pixel ({r}, {c}), "
+          f"Q_xy = {viewer.q_map[r, c]:.2f}, the floor's median {np.median(viewer.q_map):.2f}; "
+          f"the agent's action {step['action']}")
+    fig = viewer.figure()
     """),
     code("""
     print(f"this notebook ran in {time.perf_counter() - notebook_started:.0f} s")
