@@ -140,3 +140,14 @@ def test_shipped_agent_errors_name_the_missing_file(tmp_path, monkeypatch):
         pictures.load_shipped_agent("half")
     with pytest.raises(FileNotFoundError, match="no checkpoint at"):
         pictures.load_repo_agent("results/no/such/run")
+
+
+def test_committed_hb4_checkpoint_loads_from_any_directory(tmp_path, monkeypatch):
+    """The HB4 strip's agent (results/pictures/make_strips.py): a committed compressed checkpoint
+    whose config names a committee of three abstractors by repo-relative paths."""
+    from leo_tutorial.pictures import load_repo_agent
+
+    monkeypatch.chdir(tmp_path)
+    agent, config = load_repo_agent("results/runs/hb4-leo-sdqfd-25-committee-s0-filmwide/run/checkpoints/step_00001000")
+    assert (config.task, config.agent, config.preset, config.demos) == ("HB4", "leo-sdqfd", "cpu-film-wide", 25)
+    assert type(agent.abstract_state).__name__ == "CommitteeAbstractState" and len(agent.abstract_state.members) == 3

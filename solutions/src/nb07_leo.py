@@ -25,11 +25,12 @@ cells = [
     (README, `results/demo/`); the training cell below runs it with one thread, then SDQfD-5 on
     the same budget, and prints each run's wall time. An earlier session measured 4.4 s per
     update with the preset's 2 threads on a machine busy with other runs: oversubscribed
-    threads crawl, hence `threads=1` here. (This session's machine ran about ten other jobs,
-    load average 9-10, so the full-mode cell was not re-timed: the `cpu` networks of notebook 05
-    took 13.9 s per update there; in quick mode, `LEO_QUICK=1`, this whole notebook ran in
-    387 s, 16 s for each 3-update run.) The trained agent's two cells at the end take about
-    6 s and 1 s (loading the shipped checkpoint, one greedy episode, one Q-map), in both modes.
+    threads crawl, hence `threads=1` here. Measured on the course's 2-core machine with one
+    torch thread, another user's CPU-bound job on the other core: in full mode the training cell
+    took 258 s for LEO-SDQfD-5 and 335 s for SDQfD-5, and the whole notebook 613 s, top to
+    bottom in a fresh kernel; in quick mode (`LEO_QUICK=1`) the whole notebook took 23-30 s.
+    The trained agent's two cells at the end take about 3-6 s and 1 s (loading the shipped
+    checkpoint, one greedy episode, one Q-map), the same in both modes.
     """),
     code("""
     import glob
@@ -284,8 +285,8 @@ cells = [
     `pictures.load_shipped_agent` loads it. `pictures.agent_strip` plays one greedy episode on
     test scene 2,000,000 (the first scene of `leo eval`) and draws a panel per action: the
     heightmap before the action, its pixel (red cross), pick or place, the true abstract
-    state s̄ and the goal g the agent chose. The measured time of this cell is about 6 s: 5.5 s to
-    build the networks and the abstractor and load the weights, 0.5 s for the episode.
+    state s̄ and the goal g the agent chose. This cell took 3-6 s here, one torch thread: most of
+    it builds the networks and the abstractor and loads the weights, the episode takes 0.5 s.
     """),
     code("""
     from leo_tutorial import pictures
