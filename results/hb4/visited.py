@@ -23,13 +23,15 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=40)
     p.add_argument("--seed", type=int, default=3_000_000)
     p.add_argument("--out", required=True)
+    p.add_argument("--abstractor-path", default=None,
+                   help="act with this abstractor (comma-separated: a committee) instead of the run's own")
     args = p.parse_args()
     torch.set_num_threads(1)
     from leo_tutorial.abstractor import confusion_matrix
     from leo_tutorial.evaluate import make_envs
     from leo_tutorial.train import load_agent
 
-    agent, config = load_agent(args.checkpoint)
+    agent, config = load_agent(args.checkpoint, args.abstractor_path)
     envs = make_envs(config.task, 5, agent.preset, config.max_steps)
     keep = {k: [] for k in ("heightmaps", "in_hands", "holding", "true_states", "agent_states", "episode", "t",
                             "success")}
@@ -65,7 +67,8 @@ def main() -> None:
     np.savez_compressed(args.out, **data)
     src = agent.abstract_state
     model = src.model if hasattr(src, "model") else None
-    report = {"checkpoint": args.checkpoint, "episodes": args.episodes, "states": int(len(data["t"])),
+    report = {"checkpoint": args.checkpoint, "abstractor_path": config.abstractor_path, "seed": args.seed,
+              "episodes": args.episodes, "states": int(len(data["t"])),
               "success_rate": float(np.mean([data["success"][data["episode"] == e][0]
                                               for e in np.unique(data["episode"])])),
               "agreement_agent": float((data["agent_states"] == data["true_states"]).mean())}
