@@ -16,9 +16,10 @@ cells = [
 
     **Why invariant?** Turning the whole scene does not change how far the house is from
     finished: C(αs) = C(s) for every rotation α. The heightmap I turns with the scene, the in-hand
-    image H (seen in the gripper's frame) does not. The paper builds C with a D4-equivariant CNN
-    on I ending in **group pooling**, which makes it exactly invariant to the 8 quarter-turns and
-    mirrorings of the pixel grid, and an ordinary CNN on H.
+    image H (seen in the gripper's frame) does not. The paper builds C as an invariant function
+    with D4-equivariant CNNs on I (it does not say how the invariance is reached); this course
+    ends them in **group pooling**, which makes C exactly invariant to the 8 quarter-turns and
+    mirrorings of the pixel grid, and uses an ordinary CNN on H.
 
     Architecture (`leo_tutorial.abstractor.StateAbstractor`):
     five [conv + ReLU + max-pool] stages on I (escnn, D4 regular fields) → group pooling →
@@ -36,6 +37,8 @@ cells = [
     thread while two training runs and other jobs kept it fully loaded (load average about 10,
     varying). Full mode is
     dominated by the training cell: more than 25 minutes on that loaded machine (below).
+
+    **Paper vs this course**
 
     | | paper | this course |
     |---|---|---|

@@ -38,12 +38,13 @@ cells = [
     SEEDS = [0]
     PRESET = "cpu-film-wide"        # network preset (notebook 05; chosen by the HB4 probe, results/probe/)
     UPDATES = 25_000                # training steps (gradient updates), as the paper counts them
-    #         class option: UPDATES = 5_000 (a fifth of the time; the authors' curves are at 0.7-0.9 by then)
+    #         class option: UPDATES = 1_000 (both recorded committee runs passed 0.80 on 100 held-out
+    #         episodes there: 0.85 / 0.84; 40-66 min on a 2-core AVX2 CPU, see "How long will it take?")
     EVAL_EVERY = 500                # updates between evaluations = one chunk
     EVAL_EPISODES = 20              # greedy episodes per evaluation
     ABSTRACTOR = "invariant"        # "invariant" (notebook 04's), "cnn", or "true" (perfect labels)
-    OUTLIER_DETECTOR = True         # flag scenes unlike any expert state (results/outliers/): LEO resets there
-    COMMITTEE = False               # True: three abstractors must agree (instead of the detector), see below
+    COMMITTEE = True                # three abstractors must agree, else "nothing built" and LEO resets (see below)
+    OUTLIER_DETECTOR = False        # or: flag scenes unlike any expert state (results/outliers/); used without COMMITTEE
     EPSILON = 0.0                   # exploration; the authors' HB4 runs use 0 throughout
     ASYNC_ENVS = True               # step the 5 envs in a second process while the update runs
     OUT = "runs/hb4"
@@ -104,7 +105,7 @@ cells = [
     > | learning rate | Adam 1e-4 (+ weight decay 1e-5, gradients clamped to +-1) | Adam 1e-3, no decay, no clamp: at 1e-4 our 250 times smaller networks did not fit the 25 demos in 1000 updates (the probe) |
     > | exploration | the authors' HB4 runs: epsilon 0 throughout (their `parameters.json`) | `EPSILON = 0.0`, the same |
     > | a missed goal | reward -1, the environment resets; the transition bootstraps from the reset state | reward -1, reset, and the transition is terminal (nothing to bootstrap: the goal is over) |
-    > | state abstractor | trained 12,000 steps; no outlier handling ("cannot currently handle outliers", future work) | trained 6,000 steps (99.8 % on held-out expert states) plus an outlier detector on its features (`OUTLIER_DETECTOR`, `results/outliers/`): scenes unlike any expert state count as no progress, and LEO resets there, as the paper proposes; or (`COMMITTEE`) three abstractors that must agree |
+    > | state abstractor | trained 12,000 steps; no outlier handling ("cannot currently handle outliers", future work) | trained 6,000 steps (99.8 % on held-out expert states) and by default a committee of three (`COMMITTEE`: the paper's recipe, plus near misses, plus near misses and random picks and places) that must agree, else the scene counts as "nothing built" and LEO resets there, as the paper proposes for outliers; or an outlier detector on the abstractor's features (`OUTLIER_DETECTOR`, `results/outliers/`) |
     > | evaluation | 100 episodes every 500 steps, 4 seeds | 20 episodes every 500 updates (each costs minutes here), 100 at the end; one or two seeds |
     """),
     md("""
@@ -139,22 +140,22 @@ cells = [
           f"{len(SEEDS) * estimate / 3600:.1f} h ({len(SEEDS) * estimate:.0f} s)")
     """),
     md("""
-    Measured on the course's 2-core CPU with these settings (`cpu-film-wide`, one torch thread,
-    the environments in a second process): the recorded run
-    `results/runs/hb4-leo-sdqfd-25-true-s0-filmwide/` took 0.9 s per update of run time,
-    evaluations of 20 episodes every 500 updates included (3000 updates in 2584 s), while a second
-    HB4 run and test jobs shared the two cores; at that pace 25 000 updates take about 6 h, and
-    the class option of 5 000 updates about 1 h 15 min. Alone on the machine it is faster; the
-    first course networks (`cpu` preset, smaller) took 0.35 s per update alone
-    (`results/runs/hb4-leo-sdqfd-25-inv-s0/`: 25 000 updates in 8732 s). Oversubscribing the
-    cores (two runs with two torch threads each) makes everything several times slower. CPUs
-    differ more than that: on an AMD EPYC with AVX2 only (no native bf16, where the presets run
-    fp32) the committee run `results/runs/hb4-leo-sdqfd-25-committee-s0-filmwide/` took 2,085 s
-    for its first 500 updates and two evaluations, about 4 s per update with the other core
-    busy: 25,000 updates would take more than a day there, so measure before you plan. The
-    estimate above is for *this* machine as it is now (the evaluation at step 0 is slow: an
-    untrained agent uses all 20 steps of every episode). A GPU or more cores shortens it a lot;
-    so do a smaller `UPDATES` or fewer `EVAL_EPISODES` (noisier points).
+    Measured on the course's 2-core CPUs with these settings (`cpu-film-wide`, the committee, one
+    torch thread, the environments in a second process, the other core busy with a second run):
+
+    | recorded run | CPU | updates | run time (log's `wall_time`) | 100 held-out episodes |
+    |---|---|---|---|---|
+    | `hb4-leo-sdqfd-25-committee-s0-filmwide` | AMD EPYC, AVX2 only (fp32) | 1,000 | 3,974 s (1 h 6 min) | 0.85 |
+    | `hb4-leo-sdqfd-25-committee-s1-filmwide` | AMD EPYC, AVX2 only (fp32) | 1,000 | 2,321 s (39 min) | 0.84 |
+    | `hb4-leo-sdqfd-25-true-s0-filmwide` (perfect labels) | a CPU with bf16 | 10,000 | 7,384 s (2 h 3 min) | 0.89 |
+
+    So on a CPU without native bf16 an update costs 2.3-4 s here: the default 25,000 updates
+    would take 16-28 h, and the class option of 1,000 updates 40-66 min. On a CPU with bf16 an
+    update took about 0.7 s (25,000 in about 5 h). Oversubscribing the cores (two runs with two
+    torch threads each) makes everything several times slower. The estimate above is for *this*
+    machine as it is now (the evaluation at step 0 is slow: an untrained agent uses all 20 steps
+    of every episode). A GPU or more cores shortens it a lot; so do a smaller `UPDATES` or fewer
+    `EVAL_EPISODES` (noisier points).
 
     ## Train: in chunks, resumable, live
 
@@ -308,16 +309,36 @@ cells = [
     and the abstractor, trained on expert states only, was right on just 31 % of the scenes that
     agent visited (`results/runs/hb4-leo-sdqfd-25-inv-s0/diagnosis/`), so base goals were
     rewarded on wrong labels (the outlier detector, `results/outliers/README.md`, flags most of
-    those scenes). With both fixed, the recorded runs at these settings (one seed each, 20
-    evaluation episodes per point, still running when this was written) read: perfect abstract
-    states 0.35 / 0.90 / 0.85 / 0.90 at updates 500 / 1000 / 1500 / 2000; the learned abstractor
-    with the outlier detector 0.55 / 0.85 / 0.80 at 500 / 1000 / 1500, about the authors' curves.
-    The log's `abstractor_agreement` column says how often the abstractor was right on the
-    states the greedy agent visited (0.62 / 0.81 / 0.79 there). Look at the goal-success columns
+    those scenes). With both fixed, the recorded runs at these settings read, on 100 held-out episodes (seeds
+    2,000,000 + i, `leo eval CHECKPOINT --episodes 100`): perfect abstract states 0.89 at update
+    10,000; the learned committee 0.85 and 0.84 (two seeds) at update 1,000; SDQfD-25 and
+    SDQfD-100 on the same networks 0.07 and 0.09 at update 3,000, three times that budget. The
+    log's `abstractor_agreement` column says how often the abstractor was right on the states the
+    greedy agent visited (0.89 / 0.92 on the 100 test episodes of the two committee agents).
+    Look at the goal-success columns
     of the log (`goal_success_<g>`) too: which step of the house fails. To record
     your run next to the others for the course, copy its folder (without `checkpoints/`) into
     `results/runs/<task>-<agent>-<demos>-s<seed>/run/`; `results/runs/launch.sh` starts such
     recorded runs in the background from a terminal.
+    """),
+    md("""
+    ## The recorded agent, step by step
+
+    The committee agent of `results/runs/hb4-leo-sdqfd-25-committee-s0-filmwide/` at update 1,000
+    (0.85 on 100 held-out episodes) on test scene 2,000,000: its greedy actions one by one, with the
+    abstract state s̄ the committee reads and the goal it sets. It loads and plays in about 9 s
+    (one thread).
+    """),
+    code("""
+    from leo_tutorial import pictures
+
+    started = time.perf_counter()
+    hb4_agent, hb4_config = pictures.load_repo_agent(
+        "results/runs/hb4-leo-sdqfd-25-committee-s0-filmwide/run/checkpoints/step_00001000")
+    hb4_strip = pictures.agent_strip(hb4_agent, "HB4", seed=2_000_000)
+    print(f"loaded and played in {time.perf_counter() - started:.1f} s: "
+          f"{'built' if hb4_strip.episode['result']['success_rate'] else 'not built'} "
+          f"in {len(hb4_strip.episode['steps'])} actions")
     """),
     md("""
     ## Exercise · how often is the abstractor right where the agent goes?
@@ -390,16 +411,40 @@ cells = [
     A learning agent is an optimiser, and it also finds the scenes an abstractor misreads: one
     recorded HB4 run learned to stack a cube on a brick lying on the ground, a scene that the
     abstractor trained with near misses reads as "two cubes side by side", and was paid for it
-    (`results/hb4/README.md`). `COMMITTEE = True` answers that with three abstractors trained on
+    (`results/hb4/README.md`). `COMMITTEE = True` (the default here) answers that with three abstractors trained on
     different scenes (the paper's recipe; plus near misses; plus near misses and random picks and
     places): where any two disagree, the scene counts as "nothing built" and LEO resets. This is
     a course extension, not the paper's method; `results/runs/hb4-leo-sdqfd-25-committee-s0-filmwide/`
-    is the recorded run with it (its README says how far it got).
+    and `-s1-` are the recorded runs with it (`results/hb4/README.md` says how far they got).
+
+    Where is the abstractor still wrong? On the states the two committee agents visit (100
+    episodes each, goals from the on-policy abstractor named below) it is right on 0.99 of the
+    states of episodes that end built, and on 0.55-0.64 of those of episodes that fail (`results/hb4/ambiguous_pairs.py`): a failing episode repeats its mistake until the
+    20-step limit, so agreement is mostly a measure of how often the agent fails. Part of it is
+    the task itself: a reset spaces cubes at least 0.072 m apart, and the task counts two cubes as
+    a base pair up to 0.070 m, so many scenes start with a pair half a pixel to a pixel past the
+    tolerance. On them the abstractor sometimes reads "base built", and the agent builds a whole
+    house that the task never calls built. An abstractor also trained on 2,517 states that trained
+    agents visited (`HB4_cpu_invariant_onpolicy.pt`) did not fix it: 0.906 / 0.915 agreement.
 
     The other answer is `OUTLIER_DETECTOR = True` above: a Mahalanobis distance on the abstractor's
     last hidden layer, calibrated to flag 1 % of held-out expert states, flags 31 % of perturbed
     HB4 scenes and cuts the labels that claim progress that was not made from 15 % to 3 % of them
     (`results/outliers/README.md`); a flagged scene counts as no progress, so LEO resets there.
+    """),
+    md("""
+    ## Questions
+
+    1. Agreement on the visited states is 0.99 in the episodes that end built and about 0.6 in
+       those that fail. Why does one failing episode weigh so much in a per-state agreement, and
+       what would you report instead to compare two abstractors fairly?
+    2. The committee answers "nothing built" where its members disagree, and LEO resets there.
+       What does that cost when the disagreement was on a good scene, and what does it save when
+       the scene was one the agent had learned to exploit? (`results/hb4/README.md` has both.)
+    3. The task counts two cubes 0.036-0.070 m apart as a base, and a reset puts cubes at least
+       0.072 m apart. Would you change the tolerance, the reset spacing or the heightmap's
+       resolution? What would each do to the abstractor's training data and to the paper's
+       comparison?
     """),
 ]
 
