@@ -1,6 +1,7 @@
 """Where does the HB4 abstractor go wrong on the states a trained agent visits?
 
-Runs greedy episodes of a checkpoint (as ``leo eval`` does), keeps every visited state with the
+Runs greedy episodes of a checkpoint (``leo eval``'s own ``evaluate``, through its ``on_step``
+hook), keeps every visited state with the
 env's true abstract state, and reports the abstractor's agreement with and without the outlier
 detector, a confusion matrix, and whether each wrong state is on the expert's path (true label
 reached by a scene the expert would build) or after a mistake. Saves the states (npz) so an
@@ -28,49 +29,32 @@ def main() -> None:
     args = p.parse_args()
     torch.set_num_threads(1)
     from leo_tutorial.abstractor import confusion_matrix
-    from leo_tutorial.evaluate import make_envs
+    from leo_tutorial.evaluate import evaluate
     from leo_tutorial.train import load_agent
 
     agent, config = load_agent(args.checkpoint, args.abstractor_path)
-    envs = make_envs(config.task, 5, agent.preset, config.max_steps)
     keep = {k: [] for k in ("heightmaps", "in_hands", "holding", "true_states", "agent_states", "episode", "t",
                             "success")}
-    for start in range(0, args.episodes, len(envs)):
-        batch = list(range(start, min(start + len(envs), args.episodes)))
-        current = {}
-        for k, e in enumerate(batch):
-            obs, info = envs[k].reset(seed=args.seed + e)
-            current[k] = (obs, info, 0)
-        rows_of = {k: [] for k in current}
-        while current:
-            ks = sorted(current)
-            hm = np.stack([current[k][0]["heightmap"] for k in ks])
-            ih = np.stack([current[k][0]["in_hand"] for k in ks])
-            hold = np.array([current[k][0]["holding"] for k in ks])
-            abstract = agent.abstract_state(hm, ih, [current[k][1] for k in ks])
-            goals = agent.choose_goals(abstract, epsilon=0.0)
-            actions = agent.act(hm, ih, hold, abstract, goals, epsilon=0.0)
-            for j, k in enumerate(ks):
-                obs, info, t = current[k]
-                rows_of[k].append((hm[j], ih[j], hold[j], int(info["abstract_state"]), int(abstract[j]), batch[k], t))
-                obs, r, term, trunc, info = envs[k].step(actions[j])
-                if term or trunc:
-                    for row in rows_of[k]:
-                        for name, v in zip(keep, (*row, bool(info["success"]))):
-                            keep[name].append(v)
-                    del current[k]
-                else:
-                    current[k] = (obs, info, t + 1)
-    for env in envs:
-        env.close()
+    running = {}  # episode -> its rows so far; written out with the episode's success when it ends
+
+    def on_step(step):
+        obs = step["obs"]
+        running.setdefault(step["episode"], []).append(
+            (obs["heightmap"], obs["in_hand"], obs["holding"], int(step["info"]["abstract_state"]),
+             step["abstract_state"], step["episode"], step["step"]))
+        if step["terminated"] or step["truncated"]:
+            for row in running.pop(step["episode"]):
+                for name, v in zip(keep, (*row, bool(step["next_info"]["success"]))):
+                    keep[name].append(v)
+
+    result = evaluate(agent, config.task, args.episodes, args.seed, n_envs=5, max_steps=config.max_steps,
+                      on_step=on_step)
     data = {k: np.asarray(v) for k, v in keep.items()}
     np.savez_compressed(args.out, **data)
     src = agent.abstract_state
     model = src.model if hasattr(src, "model") else None
     report = {"checkpoint": args.checkpoint, "abstractor_path": config.abstractor_path, "seed": args.seed,
-              "episodes": args.episodes, "states": int(len(data["t"])),
-              "success_rate": float(np.mean([data["success"][data["episode"] == e][0]
-                                              for e in np.unique(data["episode"])])),
+              "episodes": args.episodes, "states": int(len(data["t"])), "success_rate": result["success_rate"],
               "agreement_agent": float((data["agent_states"] == data["true_states"]).mean())}
     if model is not None:
         raw = model.predict(data["heightmaps"], data["in_hands"], outlier_threshold=None)
