@@ -36,13 +36,14 @@ cells = [
     Modified); write a tabular Q-learning step; and read a hierarchical agent's training log.
 
     **Time:** about 45 minutes of reading and the two exercises. Running every cell in quick
-    mode (`LEO_QUICK=1`): 7–11 minutes (406 s and 656 s in two runs; the two toy trainings
-    took 230 s of the first).
-    In full mode the training cell alone runs two 600-update HB1 trainings (plus an evaluation
-    of 20 episodes every 100 updates), which have not been run or timed on the course machine:
-    budget for a long run (see *A real h-SDQfD run*). Times measured with one torch thread per
-    process on the course's 2-core machine while it was busy with two training runs and other
-    notebooks (load average about 12 on 2 cores): expect less on a quiet machine.
+    mode (`LEO_QUICK=1`) took 49 s on the course's 2-core AMD EPYC (AVX2), one torch thread,
+    while two training runs used both cores (`bash scripts/execute_solutions.sh
+    solutions/08_hierarchical_baseline.ipynb`); an earlier session measured 406 s and 656 s at a
+    load of about 12, so a crowded machine costs far more than the notebook. In full mode the
+    training cell alone runs two 600-update HB1 trainings (plus an evaluation of 20 episodes every
+    100 updates): 503 s and 515 s, about 17 minutes for both, recorded on the same machine with
+    one torch thread while another training run used the other core
+    (`results/sweeps/course_recorded/`, see *A real h-SDQfD run*).
     """),
     code("""
     import tempfile
@@ -234,11 +235,16 @@ cells = [
     In quick mode (CI) this is a toy — 32 × 32 heightmaps, 4-step episodes, 4 updates — just
     to show the machinery and the log; its numbers say nothing about the two schemes. In full
     mode it trains HB1 at the `cpu` preset for 600 updates (200 pre-training) with 20 expert
-    episodes instead of the paper's 100. **No full run of this cell has been recorded** on the
-    course machine, so this notebook makes no claim about its outcome: the evidence for the
-    Original's failure here is the simulation above, and the paper's Fig. 6 (10,000 steps, 4
-    seeds). The cell prints its own wall time; notebook 09 shows how to measure the cost of an
-    update before a long run.
+    episodes instead of the paper's 100. Its two runs are recorded, with exactly these settings
+    and seed 0 (`results/sweeps/course_recorded.toml`, run with `leo sweep`; the curves are
+    drawn after the next cells): **Original 0.05, Modified 1.00** at update 600 (20 greedy
+    episodes). Both stay at 0.00 through update 400. The Modified run jumps to 0.95 at update 500,
+    once its top level, rewarded for goals the bottom reaches, has learned to ask for the next
+    expert goal. The Original top level sees a reward only when the whole structure stands, and
+    by update 600 it still has not learned to ask for the right goals. One seed and 600 updates
+    against the paper's 4 seeds and 10,000 steps (its Fig. 6), so this is an illustration of the
+    paper's finding, not a measurement of it. The cell prints its own wall time; notebook 09 shows
+    how to measure the cost of an update before a long run.
     """),
     code("""
     tiny = dict(heightmap_size=32, patch_size=8, in_hand_size=8, n_envs=2, max_steps=4, demos=1, updates=4,
@@ -260,6 +266,27 @@ cells = [
             print(f"step {row['step']:4d}  eval_success {row['eval_success']:.2f}  loss {row['loss']}  "
                   f"per-goal success {goals}  wall {row['wall_time']} s")
     print(f"both trainings: {time.perf_counter() - started:.0f} s on this machine")
+    """),
+    md("""
+    The recorded full-mode runs of this cell (seed 0, `results/sweeps/course_recorded/`), drawn from
+    their logs, so the comparison stands without running it:
+    """),
+    code("""
+    import leo_tutorial
+    from pathlib import Path
+    from leo_tutorial import plots
+    from leo_tutorial.train import curves_of
+
+    recorded = sorted((Path(leo_tutorial.__file__).resolve().parents[1] / "results" / "sweeps" / "course_recorded")
+                      .glob("HB1_hsdqfd-20-invariant-*_s0_*"))
+    if recorded:
+        for run_dir in recorded:
+            last = read_log(run_dir)[-1]
+            print(f"{run_dir.name}: eval success {last['eval_success']:.2f} at update {last['step']}, "
+                  f"{last['wall_time']:.0f} s of run time")
+        fig = plots.learning_curves(curves_of(recorded), title="HB1, h-SDQfD-20: Original vs Modified (recorded)")
+    else:
+        print("no recorded h-SDQfD runs here (results/ is not next to the package)")
     """),
     md("""
     And the learned top-level tables of the two runs. After the quick toy run they are still
@@ -299,7 +326,7 @@ cells = [
     | missed goal | not stated for h-DQN | no reset: the top chooses again from where the bottom left it (LEO resets) | h-DQN has no reset rule; the episode ends only by success, an invalid scene or the step limit |
     | demonstrations | 100 episodes | 100 in the `make_agent` call above; 20 in the full-mode training cell | an earlier choice of the course, not a need: the planner takes about 0.2 s per HB1 episode here (notebook 02), so 100 would cost some 20 s more |
     | pre-training | the bottom on random goals first (h-DQN's practice) | `pretrain_updates` = 200 of 600 (full mode) | the paper gives no number |
-    | budget and evidence | 10,000 steps on HB1, 4 seeds, Fig. 6 | full mode 600 updates, 1 seed, **not recorded**; quick mode a 4-update toy; the argument rests on the simulation | a full run did not fit the session that wrote this notebook (see *Time*) |
+    | budget and evidence | 10,000 steps on HB1, 4 seeds, Fig. 6 | full mode 600 updates, 1 seed, recorded (`results/sweeps/course_recorded/`: Original 0.05, Modified 1.00); quick mode a 4-update toy | a laptop budget: 17 minutes for both runs (see *Time*) |
     | networks | equivariant ASR at 128 px | the `cpu` preset (64 px; 32 px in quick mode) | CPU cost (notebook 05) |
     | simulation of the top | — | a coin-flip bottom level (`simulate`) | ours, to show the mechanism in seconds |
 
