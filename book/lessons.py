@@ -4,7 +4,8 @@ Why copies: ``solutions/NN_name.ipynb`` is rewritten (without outputs) by the au
 in ``solutions/src/`` and is the source of the student versions, so outputs do not belong
 there. The book shows the lessons with their pictures, so this module runs each solution in a
 fresh kernel (quick mode, ``LEO_QUICK=1``, the same short runs as CI) and writes the result
-here; ``jupyter-book build book/`` then only renders (``execute_notebooks: "off"``).
+here, except the lessons in :data:`FULL_MODE`, whose quick-mode comparison would show nothing
+(a 30-step abstractor, a 20-update agent): their copies run in full mode, as a student would; ``jupyter-book build book/`` then only renders (``execute_notebooks: "off"``).
 
 Widgets cannot run in a static page and their saved state is large, so the copies carry no
 widget state: each widget output is replaced by the picture its ``Image`` widgets showed when
@@ -41,6 +42,12 @@ WIDGET_NOTE = ("*Interactive widget: open this notebook in JupyterLab "
                "(`notebooks/` or `solutions/`) to use it. Above, what it showed when the lesson ran.*")
 WIDGET_NOTE_NO_PICTURE = ("*Interactive widget: open this notebook in JupyterLab "
                           "(`notebooks/` or `solutions/`) to use it.*")
+
+
+#: Lessons whose book copy is executed in full mode: their quick mode trains too little to compare
+#: anything. Full mode took about 10 minutes for 07 (613 s, measured top to bottom) and more for 04
+#: (two 600-step abstractor trainings) on the course's 2-core machine.
+FULL_MODE = frozenset({"04_state_abstractor.ipynb", "07_leo.ipynb"})
 
 
 def solution_paths(solutions_dir: Path = SOLUTIONS) -> list[Path]:
@@ -105,8 +112,11 @@ def strip_widgets(nb) -> None:
         cell.outputs = outputs
 
 
-def execute_lesson(source: Path, out_dir: Path = LESSONS, timeout: int = 900) -> Path:
-    """Run one solution notebook in a fresh kernel (quick mode) and write its book copy.
+def execute_lesson(source: Path, out_dir: Path = LESSONS, timeout: int = 900, quick: bool | None = None) -> Path:
+    """Run one solution notebook in a fresh kernel and write its book copy.
+
+    ``quick`` (default None: quick mode unless the lesson is in :data:`FULL_MODE`) sets
+    ``LEO_QUICK``; the copy's ``metadata.leo_book.quick_mode`` records which mode ran.
 
     The kernel starts in a temporary directory, so files a lesson writes go nowhere near the
     repository. Raises ``nbclient``'s ``CellExecutionError`` when a cell fails: the book must
@@ -118,8 +128,13 @@ def execute_lesson(source: Path, out_dir: Path = LESSONS, timeout: int = 900) ->
     nb = nbformat.read(source, as_version=4)
     sha = source_sha1(nb)
     saved = dict(os.environ)
-    os.environ.update(LEO_QUICK="1", MPLBACKEND="module://matplotlib_inline.backend_inline",
-                      PYTHONWARNINGS="ignore")
+    if quick is None:
+        quick = source.name not in FULL_MODE
+    os.environ.update(MPLBACKEND="module://matplotlib_inline.backend_inline", PYTHONWARNINGS="ignore")
+    if quick:
+        os.environ["LEO_QUICK"] = "1"
+    else:
+        os.environ.pop("LEO_QUICK", None)
     try:
         with tempfile.TemporaryDirectory(prefix="leo-book-") as work:
             NotebookClient(nb, timeout=timeout, kernel_name="python3", store_widget_state=True,
@@ -129,7 +144,7 @@ def execute_lesson(source: Path, out_dir: Path = LESSONS, timeout: int = 900) ->
         os.environ.update(saved)
     strip_widgets(nb)
     nb.metadata["leo_book"] = {"source": f"solutions/{source.name}", "source_sha1": sha,
-                               "quick_mode": True}
+                               "quick_mode": bool(quick)}
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     dest = out_dir / source.name
@@ -160,6 +175,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="solution notebooks to execute (default: all of solutions/)")
     parser.add_argument("--stale", action="store_true", help="only those whose copy is out of date")
     parser.add_argument("--timeout", type=int, default=900, help="seconds per cell")
+    parser.add_argument("--quick", action="store_true",
+                        help=f"quick mode for every lesson, also those run in full mode by default ({sorted(FULL_MODE)})")
     args = parser.parse_args(argv)
     paths = args.notebooks or solution_paths()
     if args.stale:
@@ -171,7 +188,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"[book] removed {orphan.relative_to(ROOT)} (no such solution)")
     for path in paths:
         start = time.perf_counter()
-        dest = execute_lesson(Path(path), timeout=args.timeout)
+        dest = execute_lesson(Path(path), timeout=args.timeout, quick=True if args.quick else None)
         print(f"[book] {Path(path).name} -> {dest.relative_to(ROOT)} ({time.perf_counter() - start:.0f} s)")
     return 0
 

@@ -35,8 +35,10 @@ cells = [
     **Time:** about 60 minutes of reading and exercises. Running it all took 82 s, 279 s and 298 s
     in three quick-mode runs (`LEO_QUICK=1`), measured on the course's 2-core machine with one torch
     thread while two training runs and other jobs kept it fully loaded (load average about 10,
-    varying). Full mode is
-    dominated by the training cell: more than 25 minutes on that loaded machine (below).
+    varying). In full mode it took 141 s top to bottom on the course's 2-core AMD EPYC (AVX2),
+    one torch thread, with one training run on the other core (the book's copy of this lesson,
+    `.venv/bin/python book/lessons.py solutions/04_state_abstractor.ipynb`); the earlier "more than
+    25 minutes" was that overloaded machine.
 
     **Paper vs this course**
 
@@ -226,11 +228,11 @@ cells = [
     loss. The paper trains 12,000 steps on 500 samples per class for HB2; here 600 steps on 100
     episodes show the difference (30 steps in quick mode, which only shows that it runs).
 
-    Measured time of this cell, one torch thread, on the loaded machine above: 21 s and 119 s in
-    two quick-mode runs.
-    In full mode the invariant abstractor's 600 steps took 220 s; the CNN twin's were still
-    running 21 minutes later, when that measurement was stopped, so on a machine that busy plan
-    on more than 25 minutes for this cell (a quiet one is several times faster).
+    Measured time of this cell, one torch thread: in full mode 64 s for the invariant abstractor's
+    600 steps and 54 s for the CNN twin's, with one training run on the other core (the book's
+    copy); an earlier session at a load of about 10 measured 220 s for the invariant one and gave
+    up on the twin after 21 minutes. In quick mode 21 s and 119 s in two runs on that loaded
+    machine.
     """),
     code("""
     steps = quick.pick(full=600, quick=30)
@@ -257,11 +259,13 @@ cells = [
     fig.tight_layout()
     """),
     md("""
-    In full mode (600 steps, measured with the library's step, which computes the same) the
-    invariant abstractor reached validation and held-out accuracy 1.000 (best step 575); the
-    CNN twin's full run was not measured to its end (above), and the comparison at a quarter of
-    the paper's data at the end of this notebook is the recorded one. In quick mode 30 steps are
-    too few for either to learn; the numbers above then only show that the pipeline runs.
+    In full mode (600 steps, the book's copy of this lesson) the invariant abstractor reached
+    validation and held-out accuracy 1.000 (best step 575), and its CNN twin 1.000 and 0.980
+    (best step 175): both fit the 100 episodes, and the twin is already a little worse on scenes
+    it has not seen. Turned by D4 (below), the invariant one stays at 1.000 for all 8 elements and
+    the twin ranges over 0.963-0.987. The comparison at a quarter of the paper's data at the end of
+    this notebook is the recorded one. In quick mode 30 steps are too few for either to learn;
+    the numbers above then only show that the pipeline runs.
     """),
     md("Rows are the true abstract states, columns the predictions (numbers: counts, colour: row fraction):"),
     code("""
