@@ -61,6 +61,15 @@ def test_lesson_copies_are_current():
                        "`bash scripts/execute_solutions.sh --stale` and commit book/lessons/")
 
 
+def test_full_mode_lessons_were_run_in_full_mode():
+    """Lessons whose quick mode compares nothing (04, 07) are shown as a student runs them."""
+    for path in sorted(lessons.LESSONS.glob("*.ipynb")):
+        meta = json.loads(path.read_text())["metadata"]["leo_book"]
+        assert meta["quick_mode"] is (path.name not in lessons.FULL_MODE), (
+            f"{path.name} was executed with quick_mode={meta['quick_mode']}: run "
+            f"`.venv/bin/python book/lessons.py --timeout 3600 solutions/{path.name}`")
+
+
 def test_lesson_copies_have_outputs_and_no_widget_state():
     for path in sorted(lessons.LESSONS.glob("*.ipynb")):
         nb = json.loads(path.read_text())

@@ -272,6 +272,47 @@ cells = [
 
     """),
     md("""
+    ## Without expert actions, and without invariance
+
+    Two more of the paper's agents, recorded on HB1 with one seed each through `leo sweep`
+    (`results/sweeps/course_recorded.toml` and `course_recorded_noninv.toml`; the course's 2-core
+    AMD EPYC, one torch thread per run, two runs at a time):
+
+    * **LEO-DQN-0** uses no expert *action* at all: the 5 expert episodes of the abstractor's
+      data give only the goals (agent `leo-dqn`, `demos=0`, the invariant abstractor), against
+      **DQN-0**, the same networks and budget with no expert data. The paper's Fig. 6: 0.93 on
+      HB1 against 0.00 at 10,000 steps.
+    * **LEO-SDQfD-5 with the plain-CNN abstractor** (`abstractor="cnn"`,
+      `results/abstractors/HB1_cpu_cnn.pt`, held-out accuracy 0.9993 like the invariant one),
+      the paper's "Non-Inv" curves, beside the invariant runs above.
+    """),
+    code("""
+    sweeps_root = pathlib.Path(leo_tutorial.__file__).resolve().parents[1] / "results" / "sweeps"
+    more = [p for pattern in ("course_recorded/HB1_leo-dqn-0-*", "course_recorded/HB1_dqn-0_*",
+                              "course_recorded_noninv/HB1_leo-sdqfd-5-cnn_*")
+            for p in sorted(sweeps_root.glob(pattern)) if (p / "log.csv").exists()]
+    for folder in more:
+        rows = read_log(folder)
+        print(f"{folder.name}: " + " ".join(f"{r['step']}:{r['eval_success']:.2f}" for r in rows)
+              + f"  ({rows[-1]['wall_time']:.0f} s)")
+    if more:
+        fig = plots.learning_curves(curves_of(more), title="HB1: no expert actions, and the plain-CNN abstractor")
+    else:
+        print("no recorded runs under", sweeps_root)
+    """),
+    md("""
+    **What they show.** LEO-DQN-0 reads 0.00 / 0.10 / 0.55 at updates 250 / 500 / 750 and
+    **1.00** from update 1,000 on (1,260 s of run time), while DQN-0 ends at **0.00**
+    (best 0.00) after the same 1,500 updates: the expert's *observations* alone, turned into
+    goals, are enough to learn HB1, as the paper found. With the plain-CNN abstractor LEO-SDQfD-5
+    learned as fast as with the invariant one here (0.74 at 250, 1.00 from 500; the invariant
+    runs 0.42 and 0.96 at 250, 0.98-1.00 from 500): on HB1 both abstractors are right on
+    99.93 % of held-out expert scenes, and the CNN's agreement on the agent's visited states
+    stayed at 0.96-1.00 from update 500 on. The paper's gain from invariance shows where the
+    abstractor is the weak part, as on HB4 (notebook 09), not on a task this small. One seed
+    each: an illustration, not a measurement.
+    """),
+    md("""
     ## The trained agent: what it does and what it sees
 
     The course ships one small trained agent, `results/checkpoints/HB1_leo-sdqfd-5_cpu-film_step500/`:
@@ -341,7 +382,7 @@ cells = [
     | done | not stated | done = 1 on **every** LEO transition, reached or missed | ours: Q(s, a, ḡ) answers "does this action reach ḡ now?", values in [−1, 1] |
     | reset | LEO resets the environment when a goal is missed | the same | |
     | R_g | r if achieved, r − 1 otherwise | the same | |
-    | expert transitions | expert observations label the goals; SDQfD's margin needs the expert's actions too | every expert step stored with ḡ = s̄ − 1, reward 0 (1 on the last), done 1 | LEO-DQN-0 (no expert actions at all) is the agent `leo-dqn` with `demos=0` |
+    | expert transitions | expert observations label the goals; SDQfD's margin needs the expert's actions too | every expert step stored with ḡ = s̄ − 1, reward 0 (1 on the last), done 1 | LEO-DQN-0 (no expert actions at all) is the agent `leo-dqn` with `demos=0`; recorded above on HB1 |
     | networks, budget | 128 px, 24 px patch, lr 1e-4, batch 32, 4 seeds | `cpu-film`: 64 px, 12 px patch, lr 1e-3, batch 16; 300 updates here, 1 or 2 seeds recorded | a 2-core CPU (notebook 05) |
     """),
     md("""
