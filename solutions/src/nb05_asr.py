@@ -12,14 +12,12 @@ cells = [
     held block) get into an equivariant network: **you write the D4-symmetric dynamic filter**
     and train the Q-networks with it.
 
-    **Time:** about 60 minutes of reading and writing. Measured with one torch thread per
-    process on the course's 2-core CPU machine while it ran about ten other jobs (load average
-    6-10, so these are pessimistic): the whole notebook in quick mode (`LEO_QUICK=1`) in 48 s
-    and, in a second run at load 10, 320 s;
-    the short training run (the `imitation_probe` cell below) at 13.9 s per update, 525 s for
-    30 updates, so its default of 300 updates takes over an hour on a machine that busy. On the
-    quiet machine one training update of these networks took 134 ms (2 threads; README,
-    `python benchmarks/models_speed.py --presets cpu`). The training cell prints its own time.
+    **Time:** about 60 minutes of reading and writing, and about 10 minutes of computing.
+    Measured on the course's 2-core CPU machine with one torch thread per process while a
+    second job kept the other core busy, top to bottom in a fresh kernel: the whole notebook
+    in 606 s in full mode, of which the short training run (the
+    `imitation_probe` cell below) took 585 s for its 300 updates (1.9 s per update); in quick
+    mode (`LEO_QUICK=1`) in 24 s. The training cell prints its own time.
 
     LEO learns a goal-conditioned Q-function Q(s, a, ḡ). In the paper an action
     a = (p, x, y, θ) is a primitive p ∈ {pick, place}, a pixel (x, y) of the 128 × 128 heightmap
@@ -320,10 +318,9 @@ cells = [
     reaches the goal, and whether the greedy agent builds the whole house. Before training,
     random networks agree with the expert on almost nothing.
 
-    Measured here with one torch thread while the machine ran about ten other jobs: 30 updates
-    (and 2 held-out episodes) in 525 s, 13.9 s per update; on the quiet machine an update of
-    these networks took 134 ms (2 threads, `benchmarks/models_speed.py`). The cell prints its
-    own time. By default it trains 300 updates and scores 10 held-out episodes; in quick mode
+    Measured here with one torch thread, the other core busy with a second job: 300 updates
+    and 10 held-out episodes in 585 s (1.9 s per update; the 3 updates of quick mode in 12 s).
+    The cell prints its own time. By default it trains 300 updates and scores 10 held-out episodes; in quick mode
     (CI) 3 updates on a 32 × 32 heightmap: it only shows the code runs.
     """),
     code("""

@@ -21,10 +21,9 @@ cells = [
     train the library's `ASRAgent` with *your* target on batches from a replay buffer with a
     permanent expert store, and watch its losses fall.
 
-    **Time:** about 60 minutes of reading and exercises. Running it all took 306 s in quick mode
-    (`LEO_QUICK=1`) and 840 s in full mode, measured on the course's 2-core machine with one
-    torch thread while two training runs and other jobs kept it fully loaded (load average about
-    10); the imports alone took 78 s there. A quiet machine is several times faster.
+    **Time:** about 60 minutes of reading and exercises. Running it all took 109 s in full mode
+    and 27 s in quick mode (`LEO_QUICK=1`), measured in a fresh kernel on the course's 2-core
+    machine with one torch thread while a second job kept the other core busy.
 
     | | paper | this course |
     |---|---|---|
@@ -294,8 +293,8 @@ cells = [
     every 100 updates. Below, updates on fresh half-expert batches from the small buffer above,
     with a hard update every 10. The margin loss printed is the sum of the two margin terms
     *before* the weight 0.1; with random weights many actions are violators, so it starts near
-    2 × 0.1. Measured time of this cell on the loaded machine above, one torch thread: 537 s
-    for the 40 updates of full mode (13 s per update), 26 s for the 3 of quick mode.
+    2 × 0.1. Measured time of this cell on the machine above, one torch thread: 75 s for the
+    40 updates of full mode (1.9 s per update), 5 s for the 3 of quick mode.
     """),
     code("""
     agent.learner.td_target_fn = asr_td_target      # every update now computes y with your function
@@ -325,7 +324,7 @@ cells = [
     The grey lines are hard target updates: right after one, y changes (the targets now come
     from the updated networks) and the TD loss moves with it; it is not a curve that only goes
     down. At lr 1e-4, 40 updates change little: in the measured full-mode run the margin loss
-    stayed between 0.17 and 0.20 and the TD loss rose from 0.002 to 0.10 as the hard updates
+    printed every 10 updates stayed between 0.17 and 0.22 and the TD loss rose from 0.002 to 0.09 as the hard updates
     handed the growing values on. Learning shows over thousands of updates, with experience
     the agent collects itself: that loop, around this same update, is `leo_tutorial.train`
     (notebook 07). What this cell shows is your target at work inside the real update.
