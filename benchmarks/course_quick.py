@@ -13,34 +13,23 @@ import argparse
 import json
 import os
 import platform
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-import nbformat
-from nbclient import NotebookClient
-
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "book"))
+from lessons import execute_lesson  # noqa: E402  (the book's own executor: fresh kernel, temp dir)
 
 
 def run_notebook(path: Path, quick: bool = True, timeout: int = 3600) -> float:
-    """Execute ``path`` in a fresh kernel in a temporary directory; return its wall time (s)."""
-    nb = nbformat.read(path, as_version=4)
-    env = dict(os.environ)
-    os.environ.update(MPLBACKEND="agg", PYTHONWARNINGS="ignore")
-    if quick:
-        os.environ["LEO_QUICK"] = "1"
-    else:
-        os.environ.pop("LEO_QUICK", None)
-    try:
-        with tempfile.TemporaryDirectory(prefix="leo-course-") as work:
-            start = time.perf_counter()
-            NotebookClient(nb, timeout=timeout, kernel_name="python3",
-                           resources={"metadata": {"path": work}}).execute()
-            return time.perf_counter() - start
-    finally:
-        os.environ.clear()
-        os.environ.update(env)
+    """Execute ``path`` in a fresh kernel (``book/lessons.execute_lesson``, output thrown away);
+    return its wall time (s)."""
+    with tempfile.TemporaryDirectory(prefix="leo-course-") as out:
+        start = time.perf_counter()
+        execute_lesson(path, out_dir=Path(out), timeout=timeout, quick=quick)
+        return time.perf_counter() - start
 
 
 def main() -> None:
