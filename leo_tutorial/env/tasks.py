@@ -142,11 +142,32 @@ def _roof_on(objs, a, b) -> bool:
     return any(on_both(r, a, b) and upright(r) for r in _of(objs, ROOF))
 
 
+def _pair_stage(pairs, on_pair) -> int:
+    """Stages of a cube pair and what rests on it: ``max(on_pair(a, b))`` over the pairs that
+    carry something (``on_pair`` > 0), else 1 if a bare pair stands side by side, else 0.
+
+    The distance bound :data:`SIDE_BY_SIDE` gates only the *bare* pair. Once a roof or brick
+    rests on both cubes (:func:`on_both`), the pair counts whatever its distance: the object
+    on top shows it spans them. BulletArm's labels (``hmhuy2000/LEO``,
+    ``house_building_4_env.get_true_abs_state``) do the same: only the bare-pair states 7 and 8
+    ask for the cubes to be closer than 2.3 block sizes, the states above them ask nothing of
+    the distance, and neither does the termination check. Until this rule, a house built on
+    a reset pair 0.072-0.075 m apart (BulletArm's reset spacing is 2.4 block sizes = 0.072 m)
+    never counted as built.
+    """
+    carried = [on_pair(a, b) for a, b in pairs]
+    carried = [m for m in carried if m > 0]
+    if carried:
+        return max(carried)
+    return 1 if any(side_by_side(a, b) for a, b in pairs) else 0
+
+
+def _ground_pairs(objs):
+    return _pairs(objs, lambda a, b: on_ground(a) and on_ground(b))
+
+
 def progress_hb2(objs):
-    pairs = _pairs(objs, lambda a, b: on_ground(a) and on_ground(b) and side_by_side(a, b))
-    if not pairs:
-        return 0
-    return 2 if any(_roof_on(objs, a, b) for a, b in pairs) else 1
+    return _pair_stage(_ground_pairs(objs), lambda a, b: 2 if _roof_on(objs, a, b) else 0)
 
 
 def _cubes_on(objs, base) -> list[ObjectState]:
@@ -158,10 +179,8 @@ def _progress_on_brick(objs, brick) -> int:
     cubes = _cubes_on(objs, brick)
     if not cubes:
         return 0
-    pairs = [(a, b) for i, a in enumerate(cubes) for b in cubes[i + 1:] if side_by_side(a, b)]
-    if not pairs:
-        return 1
-    return 3 if any(_roof_on(objs, a, b) for a, b in pairs) else 2
+    pairs = [(a, b) for i, a in enumerate(cubes) for b in cubes[i + 1:]]
+    return 1 + _pair_stage(pairs, lambda a, b: 2 if _roof_on(objs, a, b) else 0)
 
 
 def progress_hb3(objs):
@@ -170,15 +189,10 @@ def progress_hb3(objs):
 
 
 def progress_hb4(objs):
-    pairs = _pairs(objs, lambda a, b: on_ground(a) and on_ground(b) and side_by_side(a, b))
-    if not pairs:
-        return 0
-    best = 1
-    for brick in _of(objs, BRICK):
-        for a, b in pairs:
-            if on_both(brick, a, b):
-                best = max(best, 2 + _progress_on_brick(objs, brick))
-    return best
+    def on_pair(a, b):
+        return max([2 + _progress_on_brick(objs, k) for k in _of(objs, BRICK) if on_both(k, a, b)] or [0])
+
+    return _pair_stage(_ground_pairs(objs), on_pair)
 
 
 # ----------------------------------------------------------------------------- goal structures

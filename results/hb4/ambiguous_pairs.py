@@ -5,7 +5,10 @@ that start with two cubes just past the task's "side by side" tolerance?
 spaces cubes at least 2.4 block sizes = 0.072 m apart (BulletArm's spacing). So many reset scenes
 hold a pair 0.072-0.080 m apart: 2-10 mm, half a pixel to two pixels at 64 px (4.7 mm per
 pixel), from a scene the task calls a base. The abstractor cannot always tell them apart; the
-agent then builds the whole house on them and the task never calls it built.
+agent then builds the whole house on them. Until 2026-12-17 the task never called that house
+built; since then a pair that carries the brick counts at any distance, as in BulletArm's own
+labels (``leo_tutorial.env.tasks._pair_stage``), so only the bare-pair reading is wrong there.
+The npz files under ``visited_v2/`` are labelled with the new rule, the older ones with the old.
 
 For each episode of a ``visited.py`` npz (episode e uses env seed SEED + e), this finds the
 closest cube pair of the reset scene, and splits the agreement between episodes whose closest
