@@ -40,22 +40,23 @@ cells = [
 
     Reading and exercise times are estimates. Running times were **measured** by executing each
     notebook top to bottom in a fresh kernel with one torch thread (`OMP_NUM_THREADS=1`) on the
-    course's 2-core CPU machine, while it was busy with two background training runs and other
-    notebooks (load average 9–13): on a quiet machine expect them shorter. Quick mode is
-    `LEO_QUICK=1` (what CI runs); full mode is the default.
+    course's 2-core CPU machine (AMD EPYC, AVX2 only), while a second job kept the other core
+    busy (`python benchmarks/course_quick.py [--full]`; ranges are two or three runs). Quick mode
+    is `LEO_QUICK=1` (what CI runs); full mode is the default. The whole course in quick mode:
+    254–333 s.
 
     | notebook | reading and exercises | running, quick mode | running, full mode |
     |---|---|---|---|
-    | 00 welcome | 15 min | 25–87 s (both modes run the same cells; three runs) | 25–87 s |
-    | 01 block world | 30 min | 15–19 s (both modes run the same cells) | 15–19 s |
-    | 02 expert observations | 30 min | 41 s | 6 min (372 s) |
-    | 03 symmetry | 60 min | 41–48 s (both modes run the same cells) | 41–48 s |
-    | 04 state abstractor | 60 min | see its header | see its header |
-    | 05 ASR Q-networks | 60 min | see its header | see its header |
-    | 06 DQN and SDQfD | 60 min | see its header | see its header |
-    | 07 LEO | 45 min + its training run | see its header | see its header |
-    | 08 hierarchical baseline | 45 min | 7–11 min (406 s, 656 s) | not recorded: two 600-update trainings |
-    | 09 full HB4 training | (the run) | see its header | about 6 h for 25 000 updates, or about 1 h 15 min for its 5 000-update class option (its own measurement) |
+    | 00 welcome | 15 min | 12–18 s (both modes run the same cells) | 16 s |
+    | 01 block world | 30 min | 4–6 s (both modes run the same cells) | 4 s |
+    | 02 expert observations | 30 min | 11–12 s | 103 s |
+    | 03 symmetry | 60 min | 11–12 s (both modes run the same cells) | 12 s |
+    | 04 state abstractor | 60 min | 30–34 s | 141–265 s |
+    | 05 ASR Q-networks | 60 min | 24–34 s | 606 s (300 training updates) |
+    | 06 DQN and SDQfD | 60 min | 22–28 s | 109 s |
+    | 07 LEO | 45 min + its training run | 40–58 s | 432 s (two 300-update trainings) |
+    | 08 hierarchical baseline | 45 min | 43–60 s | about 17 min: its two 600-update trainings took 503 s and 515 s |
+    | 09 full HB4 training | (the run) | 52–71 s | 16–28 h for 25,000 updates on this CPU, 40–66 min for its 1,000-update class option (its header) |
 
     The reading times of 04–07 are those their headers state.
     """),

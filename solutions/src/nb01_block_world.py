@@ -27,10 +27,10 @@ cells = [
     and read its `info`; and convert between pixels and metres in both directions, including
     points outside the workspace (exercises 1 and 2).
 
-    **Time:** about 30 minutes with the widget. Running every cell: 15–19 s (two runs, one in
-    each mode; the notebook has no training, and both modes run the same cells). Measured with one torch thread per process on the course's 2-core machine, busy
-    with two training runs and other notebooks (load average about 12): expect less on a
-    quiet machine.
+    **Time:** about 30 minutes with the widget. Running every cell: 4–6 s (three runs in both
+    modes; the notebook has no training, and both modes run the same cells). Measured with one torch thread per process on the course's 2-core machine (AMD EPYC, AVX2
+    only) while a second job kept the other core busy
+    (`python benchmarks/course_quick.py`).
     """),
     code("""
     import numpy as np

@@ -22,11 +22,11 @@ cells = [
     with each state's label (the exercise); say how the labels are checked against the
     simulator; and find the expert datasets the later notebooks read.
 
-    **Time:** about 30 minutes of reading and the exercise. Running every cell: 41 s in
-    quick mode (`LEO_QUICK=1`, 3 replayed episodes per task), about 6 minutes (372 s) in full
-    mode (50 per task). Measured with one torch thread per process on the course's 2-core machine, busy
-    with two training runs and other notebooks (load average 10–13): expect less on a quiet
-    machine.
+    **Time:** about 30 minutes of reading and the exercise. Running every cell: 11–12 s in
+    quick mode (`LEO_QUICK=1`, 3 replayed episodes per task), 103 s in full mode (50 per task).
+    Measured with one torch thread per process on the course's 2-core machine (AMD EPYC, AVX2
+    only) while a second job kept the other core busy
+    (`python benchmarks/course_quick.py [--full]`).
     """),
     code("""
     import numpy as np

@@ -22,10 +22,10 @@ cells = [
     optimal Q-function is invariant, also with a goal; turn a (state, action) pair correctly
     (exercise 1); and measure whether a layer is equivariant (exercise 2).
 
-    **Time:** about 60 minutes of reading and the two exercises. Running every cell: 41–48 s
-    (two runs, one in each mode; both modes run the same cells). Measured with one torch thread per
-    process on the course's 2-core machine, busy with two training runs and other notebooks
-    (load average 10–13): expect less on a quiet machine.
+    **Time:** about 60 minutes of reading and the two exercises. Running every cell: 11–12 s
+    (three runs in both modes; both modes run the same cells). Measured with one torch thread per process on the course's 2-core machine (AMD EPYC, AVX2
+    only) while a second job kept the other core busy
+    (`python benchmarks/course_quick.py`).
     """),
     code("""
     import math

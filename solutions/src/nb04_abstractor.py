@@ -32,13 +32,13 @@ cells = [
     abstractor and its CNN twin on the same small data, read their confusion matrices, and test
     both on turned scenes and on scenes that are no class.
 
-    **Time:** about 60 minutes of reading and exercises. Running it all took 82 s, 279 s and 298 s
-    in three quick-mode runs (`LEO_QUICK=1`), measured on the course's 2-core machine with one torch
-    thread while two training runs and other jobs kept it fully loaded (load average about 10,
-    varying). In full mode it took 141 s top to bottom on the course's 2-core AMD EPYC (AVX2),
-    one torch thread, with one training run on the other core (the book's copy of this lesson,
-    `.venv/bin/python book/lessons.py solutions/04_state_abstractor.ipynb`); the earlier "more than
-    25 minutes" was that overloaded machine.
+    **Time:** about 60 minutes of reading and exercises. Running it all took 30–34 s in quick mode
+    (`LEO_QUICK=1`; two runs, `python benchmarks/course_quick.py`) on the course's 2-core AMD EPYC
+    (AVX2), one torch thread, with a second job on the other core. In full mode it took
+    141 s and 265 s top to bottom (two runs on two days, each with a training job on the other
+    core; the book's copy of this lesson, `.venv/bin/python book/lessons.py
+    solutions/04_state_abstractor.ipynb`); the earlier "more than 25 minutes" was an overloaded
+    machine.
 
     **Paper vs this course**
 

@@ -36,10 +36,11 @@ cells = [
     Modified); write a tabular Q-learning step; and read a hierarchical agent's training log.
 
     **Time:** about 45 minutes of reading and the two exercises. Running every cell in quick
-    mode (`LEO_QUICK=1`) took 49 s on the course's 2-core AMD EPYC (AVX2), one torch thread,
-    while two training runs used both cores (`bash scripts/execute_solutions.sh
-    solutions/08_hierarchical_baseline.ipynb`); an earlier session measured 406 s and 656 s at a
-    load of about 12, so a crowded machine costs far more than the notebook. In full mode the
+    mode (`LEO_QUICK=1`) took 43–60 s on the course's 2-core AMD EPYC (AVX2), one torch thread,
+    with a second job on the other core (three runs: `bash scripts/execute_solutions.sh
+    solutions/08_hierarchical_baseline.ipynb`, `python benchmarks/course_quick.py`); an earlier
+    session measured 406 s and 656 s at a load of about 12, so a crowded machine costs far more
+    than the notebook. In full mode the
     training cell alone runs two 600-update HB1 trainings (plus an evaluation of 20 episodes every
     100 updates): 503 s and 515 s, about 17 minutes for both, recorded on the same machine with
     one torch thread while another training run used the other core
