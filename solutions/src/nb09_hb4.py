@@ -421,11 +421,17 @@ cells = [
     episodes each, goals from the on-policy abstractor named below) it is right on 0.99 of the
     states of episodes that end built, and on 0.55-0.64 of those of episodes that fail (`results/hb4/ambiguous_pairs.py`): a failing episode repeats its mistake until the
     20-step limit, so agreement is mostly a measure of how often the agent fails. Part of it is
-    the task itself: a reset spaces cubes at least 0.072 m apart, and the task counts two cubes as
-    a base pair up to 0.070 m, so many scenes start with a pair half a pixel to a pixel past the
-    tolerance. On them the abstractor sometimes reads "base built", and the agent builds a whole
-    house that the task never calls built. An abstractor also trained on 2,517 states that trained
-    agents visited (`HB4_cpu_invariant_onpolicy.pt`) did not fix it: 0.906 / 0.915 agreement.
+    the task itself: a reset spaces cubes at least 0.072 m apart, and the task counts two bare
+    cubes as a base pair up to 0.070 m, so many scenes start with a pair half a pixel to a pixel
+    past the tolerance (a pixel is 4.7 mm at 64 px). On them the abstractor sometimes reads "base
+    built", and the agent builds the house on that pair. Until 2026-12-17 the task never called
+    such a house built; now, as in BulletArm's own labels, a pair that carries the brick counts
+    at any distance, and only the bare pair is bounded. With that rule and an abstractor also
+    trained on states that trained agents visited (two rounds, a course extension:
+    `HB4_cpu_invariant_onpolicy2.pt`), the two recorded committee agents score 0.88 / 0.85 on 100
+    held-out episodes, with agreement 0.978 / 0.938: at the pair boundary the two sides are often
+    the same image, and more training moves the errors from one side to the other (a third
+    round did worse: 0.957 / 0.927).
 
     The other answer is `OUTLIER_DETECTOR = True` above: a Mahalanobis distance on the abstractor's
     last hidden layer, calibrated to flag 1 % of held-out expert states, flags 31 % of perturbed
@@ -441,8 +447,8 @@ cells = [
     2. The committee answers "nothing built" where its members disagree, and LEO resets there.
        What does that cost when the disagreement was on a good scene, and what does it save when
        the scene was one the agent had learned to exploit? (`results/hb4/README.md` has both.)
-    3. The task counts two cubes 0.036-0.070 m apart as a base, and a reset puts cubes at least
-       0.072 m apart. Would you change the tolerance, the reset spacing or the heightmap's
+    3. The task counts two bare cubes 0.036-0.070 m apart as a base, and a reset puts cubes at
+       least 0.072 m apart. Would you change the tolerance, the reset spacing or the heightmap's
        resolution? What would each do to the abstractor's training data and to the paper's
        comparison?
     """),
