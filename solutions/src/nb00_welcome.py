@@ -40,7 +40,7 @@ cells = [
 
     Reading and exercise times are estimates. Running times were **measured** by executing each
     notebook top to bottom in a fresh kernel with one torch thread (`OMP_NUM_THREADS=1`) on the
-    course's 2-core CPU machine (AMD EPYC, AVX2 only), while a second job kept the other core
+    course's 2-core CPU machine (an Intel Xeon at 2.0 GHz, no bf16), while a second job kept the other core
     busy (`python benchmarks/course_quick.py [--full]`; ranges are two or three runs). Quick mode
     is `LEO_QUICK=1` (what CI runs); full mode is the default. The whole course in quick mode:
     254–333 s.

@@ -28,8 +28,8 @@ cells = [
     points outside the workspace (exercises 1 and 2).
 
     **Time:** about 30 minutes with the widget. Running every cell: 4–6 s (three runs in both
-    modes; the notebook has no training, and both modes run the same cells). Measured with one torch thread per process on the course's 2-core machine (AMD EPYC, AVX2
-    only) while a second job kept the other core busy
+    modes; the notebook has no training, and both modes run the same cells). Measured with one torch thread per process on the course's 2-core machine (an Intel Xeon at 2.0 GHz, no bf16)
+    while a second job kept the other core busy
     (`python benchmarks/course_quick.py`).
     """),
     code("""

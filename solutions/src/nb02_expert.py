@@ -24,8 +24,8 @@ cells = [
 
     **Time:** about 30 minutes of reading and the exercise. Running every cell: 11–12 s in
     quick mode (`LEO_QUICK=1`, 3 replayed episodes per task), 103 s in full mode (50 per task).
-    Measured with one torch thread per process on the course's 2-core machine (AMD EPYC, AVX2
-    only) while a second job kept the other core busy
+    Measured with one torch thread per process on the course's 2-core machine (an Intel Xeon at 2.0 GHz, no bf16)
+    while a second job kept the other core busy
     (`python benchmarks/course_quick.py [--full]`).
     """),
     code("""

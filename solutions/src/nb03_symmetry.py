@@ -23,8 +23,8 @@ cells = [
     (exercise 1); and measure whether a layer is equivariant (exercise 2).
 
     **Time:** about 60 minutes of reading and the two exercises. Running every cell: 11–12 s
-    (three runs in both modes; both modes run the same cells). Measured with one torch thread per process on the course's 2-core machine (AMD EPYC, AVX2
-    only) while a second job kept the other core busy
+    (three runs in both modes; both modes run the same cells). Measured with one torch thread per process on the course's 2-core machine (an Intel Xeon at 2.0 GHz, no bf16)
+    while a second job kept the other core busy
     (`python benchmarks/course_quick.py`).
     """),
     code("""

@@ -33,10 +33,10 @@ cells = [
     both on turned scenes and on scenes that are no class.
 
     **Time:** about 60 minutes of reading and exercises. Running it all took 30–34 s in quick mode
-    (`LEO_QUICK=1`; two runs, `python benchmarks/course_quick.py`) on the course's 2-core AMD EPYC
-    (AVX2), one torch thread, with a second job on the other core. In full mode it took
-    141 s and 265 s top to bottom (two runs on two days, each with a training job on the other
-    core; the book's copy of this lesson, `.venv/bin/python book/lessons.py
+    (`LEO_QUICK=1`; two runs, `python benchmarks/course_quick.py`) on a 2-core Intel Xeon at 2.0 GHz, no bf16,
+    one torch thread, with a second job on the other core. In full mode it took
+    141 s and 265 s top to bottom (two runs: an AMD EPYC and an Intel Xeon, both 2-core, each with a
+    training job on the other core; the book's copy of this lesson, `.venv/bin/python book/lessons.py
     solutions/04_state_abstractor.ipynb`); the earlier "more than 25 minutes" was an overloaded
     machine.
 

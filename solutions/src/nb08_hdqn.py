@@ -36,7 +36,7 @@ cells = [
     Modified); write a tabular Q-learning step; and read a hierarchical agent's training log.
 
     **Time:** about 45 minutes of reading and the two exercises. Running every cell in quick
-    mode (`LEO_QUICK=1`) took 43–60 s on the course's 2-core AMD EPYC (AVX2), one torch thread,
+    mode (`LEO_QUICK=1`) took 43–60 s on a 2-core Intel Xeon at 2.0 GHz, no bf16, one torch thread,
     with a second job on the other core (three runs: `bash scripts/execute_solutions.sh
     solutions/08_hierarchical_baseline.ipynb`, `python benchmarks/course_quick.py`); an earlier
     session measured 406 s and 656 s at a load of about 12, so a crowded machine costs far more
