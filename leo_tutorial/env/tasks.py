@@ -155,11 +155,15 @@ def _pair_stage(pairs, on_pair) -> int:
     a reset pair 0.072-0.075 m apart (BulletArm's reset spacing is 2.4 block sizes = 0.072 m)
     never counted as built.
     """
-    carried = [on_pair(a, b) for a, b in pairs]
-    carried = [m for m in carried if m > 0]
-    if carried:
-        return max(carried)
+    carried = max((on_pair(a, b) for a, b in pairs), default=0)
+    if carried > 0:
+        return carried
     return 1 if any(side_by_side(a, b) for a, b in pairs) else 0
+
+
+def _roof_stage(objs):
+    """``on_pair`` for a pair whose next stage is the roof: 2 when an upright roof rests on both."""
+    return lambda a, b: 2 if _roof_on(objs, a, b) else 0
 
 
 def _ground_pairs(objs):
@@ -167,7 +171,7 @@ def _ground_pairs(objs):
 
 
 def progress_hb2(objs):
-    return _pair_stage(_ground_pairs(objs), lambda a, b: 2 if _roof_on(objs, a, b) else 0)
+    return _pair_stage(_ground_pairs(objs), _roof_stage(objs))
 
 
 def _cubes_on(objs, base) -> list[ObjectState]:
@@ -180,7 +184,7 @@ def _progress_on_brick(objs, brick) -> int:
     if not cubes:
         return 0
     pairs = [(a, b) for i, a in enumerate(cubes) for b in cubes[i + 1:]]
-    return 1 + _pair_stage(pairs, lambda a, b: 2 if _roof_on(objs, a, b) else 0)
+    return 1 + _pair_stage(pairs, _roof_stage(objs))
 
 
 def progress_hb3(objs):
