@@ -1,14 +1,12 @@
-"""The course notebooks: solutions run (quick mode), student versions run up to their
-exercises (only NotImplementedError allowed), student versions are up to date."""
+"""The course notebooks: solutions run (quick mode), student versions are up to date and carry no
+widget state. (The student versions run up to their exercises in test_student_notebooks.py.)"""
 import json
 import os
 import subprocess
 import sys
 from pathlib import Path
 
-import nbformat
 import pytest
-from nbclient import NotebookClient
 
 from leo_tutorial.course.build import is_up_to_date
 
@@ -40,28 +38,3 @@ def test_solutions_run_under_nbval_lax():
            "--nbval-cell-timeout=600", *map(str, SOLUTIONS)]
     res = subprocess.run(cmd, cwd=ROOT, env=QUICK_ENV, capture_output=True, text=True, timeout=1800)
     assert res.returncode == 0, res.stdout[-6000:] + res.stderr[-2000:]
-
-
-@pytest.mark.parametrize("path", STUDENTS, ids=lambda p: p.name)
-def test_student_version_runs_to_its_exercises(path, tmp_path):
-    """A fresh student notebook runs; the only errors are the unfinished exercises'."""
-    nb = nbformat.read(path, as_version=4)
-    client = NotebookClient(nb, timeout=600, kernel_name="python3", allow_errors=True,
-                            resources={"metadata": {"path": str(tmp_path)}})
-    old = dict(os.environ)
-    os.environ.update(LEO_QUICK="1", MPLBACKEND="agg")
-    try:
-        client.execute()
-    finally:
-        os.environ.clear()
-        os.environ.update(old)
-    errors = [(i, o.get("ename")) for i, c in enumerate(nb.cells) if c.cell_type == "code"
-              for o in c.get("outputs", []) if o.get("output_type") == "error"]
-    bad = [(i, e) for i, e in errors if e != "NotImplementedError"]
-    assert not bad, f"{path.name}: unexpected errors in cells {bad}"
-    exercises = [c for c in nb.cells if c.get("metadata", {}).get("nbgrader", {}).get("solution")]
-    if not exercises:
-        return
-    texts = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []))
-    html = json.dumps([o.get("data", {}) for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])])
-    assert "not done yet" in (texts + html).lower()

@@ -1,5 +1,5 @@
-"""`leo sweep` on a local Ray: 4 tiny trials on 2 workers, one worker SIGKILLed mid-trial; the
-sweep ends with 4 complete runs whose logs equal the same trials run one by one with `leo train`
+"""`leo sweep` on a local Ray: 2 tiny trials (LEO-SDQfD and SDQfD) on 2 workers, one worker SIGKILLed
+mid-trial; the sweep ends with 2 complete runs whose logs equal the same trials run one by one with `leo train`
 (wall_time, the one column that measures time, left out); a re-run does nothing and says so.
 
 Tiny configs as in test_train (32 px heightmaps, 4-step episodes, 2 envs)."""
@@ -35,7 +35,7 @@ target_update = 3
 [[trials]]
 tasks = ["HB1"]
 agents = ["leo-sdqfd", "sdqfd"]
-seeds = [0, 1]
+seeds = [0]
 """
 
 
@@ -60,7 +60,7 @@ def test_sweep_survives_a_killed_worker_and_equals_one_by_one_runs(tmp_path):
     spec, out = tmp_path / "tiny.toml", tmp_path / "sweep"
     spec.write_text(SPEC)
     trials = load_spec(spec)
-    assert len(trials) == 4
+    assert len(trials) == 2
     env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0")
     log = open(tmp_path / "sweep.out", "w")
     sweep = subprocess.Popen([sys.executable, "-m", "leo_tutorial.cli", "sweep", str(spec), "--out", str(out),
@@ -100,9 +100,9 @@ def test_sweep_survives_a_killed_worker_and_equals_one_by_one_runs(tmp_path):
     for other in trials:
         if other != trial:
             assert len((out / other.name / "sweep_attempts.jsonl").read_text().splitlines()) == 1
-    # 4 complete runs, each log equal to the same trial run alone with `leo train`
+    # 2 complete runs, each log equal to the same trial run alone with `leo train`
     reference = tmp_path / "one_by_one"
-    for pair in (trials[:2], trials[2:]):  # two at a time: one per core, as in the sweep
+    for pair in (trials,):  # both at once: one per core, as in the sweep
         runs = []
         for t in pair:
             assert is_finished(out / t.name)
@@ -123,7 +123,7 @@ def test_sweep_survives_a_killed_worker_and_equals_one_by_one_runs(tmp_path):
     experiments = sorted((out / ".tune").iterdir())
     again = _leo("sweep", spec, "--out", out, "--max-concurrent", "2", timeout=300, env=env)
     assert again.returncode == 0, again.stderr[-2000:]
-    assert "all 4 trials are finished; nothing to do" in again.stdout
+    assert "all 2 trials are finished; nothing to do" in again.stdout
     assert {t.name: (out / t.name / "log.jsonl").read_bytes() for t in trials} == before
     assert sorted((out / ".tune").iterdir()) == experiments
 

@@ -1,7 +1,7 @@
 """Pick a run's checkpoint on validation episodes, then measure it on the held-out test episodes.
 
     .venv/bin/python results/hb4/select_and_test.py RUN_DIR [--from 4000] [--val-episodes 50] \
-        [--test-episodes 100] --out results/hb4/select_NAME.json
+        [--test-episodes 100] [--abstractor-path A.pt] --out results/hb4/select_NAME.json
 
 The in-training curve (20 episodes every 500 updates) moves by about 0.1 between points, and a
 run's last checkpoint is not always its best, so reading the test episodes at every checkpoint
@@ -34,6 +34,9 @@ parser.add_argument("run_dir")
 parser.add_argument("--from", dest="start", type=int, default=0, help="first update to consider")
 parser.add_argument("--val-episodes", type=int, default=50)
 parser.add_argument("--test-episodes", type=int, default=100)
+parser.add_argument("--abstractor-path", default=None,
+                    help="act with this abstractor (comma-separated: a committee) instead of the run's own, "
+                         "on validation and test alike (as `leo eval --abstractor-path`)")
 parser.add_argument("--out", required=True)
 args = parser.parse_args()
 
@@ -46,7 +49,7 @@ if not candidates:
 
 
 def play(path, episodes, seed):
-    agent, config = load_agent(path)
+    agent, config = load_agent(path, args.abstractor_path)
     config.network_preset().apply_threads()
     started = time.perf_counter()
     result = evaluate(agent, config.task, episodes, seed, n_envs=5, max_steps=config.max_steps)
@@ -66,7 +69,7 @@ for step, result in tests.items():
     print(f"update {step}: test success {result['success_rate']:.2f} over {args.test_episodes} episodes, "
           f"abstractor agreement {result['abstractor_agreement']:.3f}", flush=True)
 record = {
-    "run": str(args.run_dir), "validation_seed": VALIDATION_SEED, "test_seed": TEST_SEED,
+    "run": str(args.run_dir), "abstractor_path": args.abstractor_path, "validation_seed": VALIDATION_SEED, "test_seed": TEST_SEED,
     "validation_episodes": args.val_episodes, "test_episodes": args.test_episodes,
     "validation": {str(s): {"success_rate": r["success_rate"], "abstractor_agreement": r["abstractor_agreement"]}
                    for s, r in validation.items()},

@@ -429,9 +429,12 @@ cells = [
     at any distance, and only the bare pair is bounded. With that rule and an abstractor also
     trained on states that trained agents visited (two rounds, a course extension:
     `HB4_cpu_invariant_onpolicy2.pt`), the two recorded committee agents score 0.88 / 0.85 on 100
-    held-out episodes, with agreement 0.978 / 0.938: at the pair boundary the two sides are often
-    the same image, and more training moves the errors from one side to the other (a third
-    round did worse: 0.957 / 0.927).
+    held-out episodes, with agreement 0.978 / 0.938 at update 1,000 (a third round of labels did
+    worse: 0.957 / 0.927). Seed 1's remaining errors were not at the pair boundary: they were its
+    failing episodes, a wrong object in hand read as the brick, a brick not resting on both cubes
+    read as placed. Trained on to update 2,000 and chosen on validation episodes (update 1,500),
+    seed 1 scores 0.88 with agreement 0.997 on the same 100 episodes. A better agent makes fewer
+    of the scenes the abstractor misreads.
 
     The other answer is `OUTLIER_DETECTOR = True` above: a Mahalanobis distance on the abstractor's
     last hidden layer, calibrated to flag 1 % of held-out expert states, flags 31 % of perturbed
