@@ -1,17 +1,20 @@
 """Test order for `pytest -n 2 --dist loadfile` (the README's command): the longest files first.
 
-xdist's loadfile hands whole files to its two workers in collection order, so a file of several
-minutes collected last (the Ray sweep, the solutions' notebook run) would run alone at the end
-while the other core idles. Starting the longest first (largest-first scheduling) keeps both cores
-busy to the end. The order below is from `pytest -n 2 --durations=40` on the 2-core CI machine;
-files not named keep their alphabetical place after these. Order only: no test is skipped or
-changed, and a plain `pytest` (one process) runs the same tests in this order too.
+xdist's loadfile hands whole files to its two workers in collection order (pyproject's addopts
+has `--no-loadscope-reorder`; by default xdist would sort the files by their number of tests), so
+a file of several minutes collected last (the Ray sweep, the solutions' notebook run) would run
+alone at the end while the other core idles: in a clean-clone CI run without this order the
+3-test sweep file started last and ran alone for its last 4 minutes. Starting the longest first
+(largest-first scheduling) keeps both cores busy to the end. The order below is from `pytest
+--durations=60` on this 2-core machine; files not named keep their alphabetical place after
+these. Order only: no test is skipped or changed, and a plain `pytest` (one process) runs the
+same tests in this order too.
 """
 
 LONGEST_FIRST = (
     "test_notebooks.py",          # every solution notebook under nbval, quick mode (5-8 min)
     "test_student_notebooks.py",  # every student notebook up to its exercises (5-7 min)
-    "test_sweep.py",              # Ray sweep with a killed worker, then the same runs alone (6 min)
+    "test_sweep.py",              # Ray sweep with a killed worker, then the same runs alone (4-5 min)
     "test_train.py",              # kill -9 and resume, snapshots, other abstractors (4-5 min)
     "test_grading_adversarial.py",
     "test_checkpoints.py",
