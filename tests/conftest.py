@@ -5,7 +5,9 @@ has `--no-loadscope-reorder`; by default xdist would sort the files by their num
 a file of several minutes collected last (the Ray sweep, the solutions' notebook run) would run
 alone at the end while the other core idles: in a clean-clone CI run without this order the
 3-test sweep file started last and ran alone for its last 4 minutes. Starting the longest first
-(largest-first scheduling) keeps both cores busy to the end. The order below is from `pytest
+(largest-first scheduling) is meant to keep both cores busy to the end; measured, it gained
+nothing within the noise (tests 1,140 s without this order, 1,152 s with it, two clean-clone CI
+runs of `bash .ci/run` on this machine), so it is kept only for its fairer worst case. The order below is from `pytest
 --durations=60` on this 2-core machine; files not named keep their alphabetical place after
 these. Order only: no test is skipped or changed, and a plain `pytest` (one process) runs the
 same tests in this order too.
