@@ -44,6 +44,12 @@ is locked while a process trains it (``train._RunLock``), so no run is ever trai
 once. Every attempt appends one line to ``DIR/<trial>/sweep_attempts.jsonl`` (pid, host, the
 update it started from).
 
+Held-out test: a ``[test]`` table (``episodes = 100``, ``seed = 2000000``) makes every trial, once
+it has reached its planned ``updates``, play that many greedy episodes of its final checkpoint on
+the test seeds (``seed + i``, never used for choices) and write them to ``DIR/<trial>/test_eval.json``
+(``leo eval``'s JSON plus the update it is of). A finished trial without it counts as partial: a
+re-run evaluates it and trains nothing. ``leo figure`` reads the file.
+
 Progress: one line per trial and event (state, update, last eval, ETA) and an overall bar of
 updates done over all trials.
 """
@@ -116,9 +122,10 @@ def trial_name(config: TrainConfig, options: dict) -> str:
 
 def expand(spec: dict, where: str = "sweep file") -> list[Trial]:
     """The trials of a parsed sweep file, in file order; raises ValueError naming the problem."""
-    unknown = set(spec) - {"defaults", "trials"}
+    unknown = set(spec) - {"defaults", "trials", "test"}
     if unknown:
-        raise ValueError(f"{where}: unknown top-level key(s) {sorted(unknown)}; use [defaults] and [[trials]]")
+        raise ValueError(f"{where}: unknown top-level key(s) {sorted(unknown)}; use [defaults], [[trials]] "
+                         "and [test]")
     defaults = dict(spec.get("defaults", {}))
     _check_options(defaults, f"{where} [defaults]")
     blocks = spec.get("trials")
@@ -163,14 +170,66 @@ def load_spec(path) -> list[Trial]:
     return expand(_load_toml(path), str(path))
 
 
+TEST_FILE = "test_eval.json"
+
+
+def load_test_spec(path) -> dict | None:
+    """The sweep file's ``[test]`` table as ``{"episodes": int, "seed": int}``, or None when it
+    has none. Raises ValueError naming a bad value."""
+    path = Path(path)
+    test = _load_toml(path).get("test") if path.is_file() else None
+    if test is None:
+        return None
+    if not isinstance(test, dict) or set(test) - {"episodes", "seed"}:
+        raise ValueError(f"{path} [test]: give only episodes = N and seed = S (the held-out test seeds), "
+                         f"got {test!r}")
+    spec = {"episodes": test.get("episodes", 100), "seed": test.get("seed", 2_000_000)}
+    for key, value in spec.items():
+        if isinstance(value, bool) or not isinstance(value, int) or value < (1 if key == "episodes" else 0):
+            kind = "positive" if key == "episodes" else "non-negative"
+            raise ValueError(f"{path} [test]: {key}={value!r} must be a {kind} int")
+    return spec
+
+
+def has_test_eval(run_dir, test: dict | None) -> bool:
+    """True when ``test`` is None, or ``run_dir`` holds a test evaluation of its final update with
+    that many episodes from that seed."""
+    if test is None:
+        return True
+    path = Path(run_dir) / TEST_FILE
+    try:
+        saved = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return False
+    return (saved.get("episodes") == test["episodes"] and saved.get("seed") == test["seed"]
+            and saved.get("update") == updates_done(run_dir))
+
+
+def evaluate_on_test_seeds(run_dir, test: dict) -> dict:
+    """Play ``test["episodes"]`` greedy episodes of the run's final checkpoint on the held-out
+    seeds ``test["seed"] + i`` and write them to ``run_dir/test_eval.json`` (atomically)."""
+    from leo_tutorial.evaluate import evaluate
+    from leo_tutorial.train import load_agent
+
+    run_dir = Path(run_dir)
+    agent, config = load_agent(run_dir)
+    config.network_preset().apply_threads()
+    result = evaluate(agent, config.task, test["episodes"], test["seed"], n_envs=config.n_envs,
+                      max_steps=config.max_steps)
+    result["update"] = updates_done(run_dir)
+    atomic_write_text(run_dir / TEST_FILE, json.dumps(result, indent=2))
+    return result
+
+
 def _differences(run_dir: Path, config: TrainConfig) -> list[str]:
     old, new = dataclasses.asdict(load_config(run_dir)), dataclasses.asdict(config)
     return [k for k in new if k not in NOT_IN_NAME | NOT_OPTIONS and old.get(k) != new[k]]
 
 
-def plan(trials: list[Trial], out: Path) -> dict:
+def plan(trials: list[Trial], out: Path, test: dict | None = None) -> dict:
     """``{name: "finished" | "partial" | "new"}``; refuses a run directory whose config is not
-    the trial's (another sweep file wrote it)."""
+    the trial's (another sweep file wrote it). With ``test``, a trial is finished only once its
+    held-out test evaluation is on disk too."""
     states = {}
     for trial in trials:
         run_dir = out / trial.name
@@ -182,7 +241,8 @@ def plan(trials: list[Trial], out: Path) -> dict:
             raise ValueError(f"{run_dir} holds a run with other settings ({', '.join(differ)}); "
                              "use another --out for this sweep file")
         planned = load_config(run_dir).updates
-        states[trial.name] = "finished" if is_finished(run_dir) and planned >= trial.config.updates else "partial"
+        done = is_finished(run_dir) and planned >= trial.config.updates and has_test_eval(run_dir, test)
+        states[trial.name] = "finished" if done else "partial"
     return states
 
 
@@ -213,6 +273,9 @@ def run_trial(params: dict) -> None:
     else:
         resume(run_dir, updates=config.updates if load_config(run_dir).updates < config.updates else None,
                report=report)
+    test = params.get("test")
+    if test is not None and is_finished(run_dir) and not has_test_eval(run_dir, test):
+        evaluate_on_test_seeds(run_dir, test)
 
 
 def _tune_report(metrics: dict) -> None:
@@ -287,6 +350,7 @@ def run_sweep(spec, out, max_concurrent: int | None = None, address: str | None 
     "skipped": [...], "unfinished": [...]}`` (trial names; unfinished: the sweep was stopped).
     See the module docstring."""
     trials = load_spec(spec)
+    test = load_test_spec(spec)
     out = Path(out).resolve()
     if max_concurrent is not None and (isinstance(max_concurrent, bool) or not isinstance(max_concurrent, int)
                                        or max_concurrent < 1):
@@ -294,7 +358,7 @@ def run_sweep(spec, out, max_concurrent: int | None = None, address: str | None 
     if isinstance(max_failures, bool) or not isinstance(max_failures, int) or max_failures < 0:
         raise ValueError(f"--max-failures={max_failures!r}: give a number of retries >= 0")
     out.mkdir(parents=True, exist_ok=True)
-    states = plan(trials, out)
+    states = plan(trials, out, test)
     atomic_write_text(out / "sweep.json", json.dumps(
         {"spec": str(Path(spec).resolve()), "trials": {t.name: t.options for t in trials}}, indent=2, sort_keys=True))
     skipped = [t.name for t in trials if states[t.name] == "finished"]
@@ -331,7 +395,7 @@ def run_sweep(spec, out, max_concurrent: int | None = None, address: str | None 
         ray.init(address=address, include_dashboard=False, log_to_driver=False, logging_level=logging.WARNING)
     try:
         params = [{"name": t.name, "run_dir": str(out / t.name), "config": dataclasses.asdict(t.config),
-                   "cwd": os.getcwd()} for t in todo]
+                   "cwd": os.getcwd(), "test": test} for t in todo]
         for p in params:
             p["config"]["out"] = p["run_dir"]
         tuner = tune.Tuner(
@@ -351,7 +415,8 @@ def run_sweep(spec, out, max_concurrent: int | None = None, address: str | None 
         if result.error is not None:
             print(f"{result.config['trial']['name']}: failed after {max_failures} retries: "
                   f"{str(result.error).strip().splitlines()[-1]}", file=sys.stderr)
-    finished = [t.name for t in todo if t.name not in failed and is_finished(out / t.name)]
+    finished = [t.name for t in todo if t.name not in failed and is_finished(out / t.name)
+                and has_test_eval(out / t.name, test)]
     unfinished = [t.name for t in todo if t.name not in failed and t.name not in finished]
     print(f"sweep {out}: {len(finished)} trials finished now, {len(skipped)} were already, {len(failed)} failed, "
           f"{len(unfinished)} unfinished" + ("; run the same command again to resume them" if failed or unfinished

@@ -162,3 +162,45 @@ def test_sweep_refuses_a_folder_with_another_run(tmp_path):
         plan([trial], tmp_path)
     assert plan(expand({"trials": [{"tasks": ["HB2"], "agents": ["dqn"], "seeds": [0]}]}), tmp_path) == \
         {expand({"trials": [{"tasks": ["HB2"], "agents": ["dqn"], "seeds": [0]}]})[0].name: "new"}
+
+
+def test_sweep_test_table_evaluates_finished_trials_on_held_out_seeds(tmp_path, monkeypatch):
+    """A ``[test]`` table: a trial that reached its updates plays that many greedy episodes of its final
+    checkpoint on the test seeds and writes test_eval.json; until then plan() calls it partial, and a
+    re-run of a finished trial evaluates it without training anything."""
+    import dataclasses
+
+    from leo_tutorial import sweep
+
+    spec = tmp_path / "tiny.toml"
+    spec.write_text(SPEC.replace('agents = ["leo-sdqfd", "sdqfd"]', 'agents = ["sdqfd"]')
+                    + "\n[test]\nepisodes = 2\nseed = 2000000\n")
+    (trial,) = load_spec(spec)
+    test = sweep.load_test_spec(spec)
+    assert test == {"episodes": 2, "seed": 2_000_000}
+    reported = []
+    monkeypatch.setattr(sweep, "_tune_report", reported.append)
+    out = tmp_path / "sweep"
+    params = {"run_dir": str(out / trial.name), "config": dict(dataclasses.asdict(trial.config),
+                                                               out=str(out / trial.name)),
+              "cwd": str(REPO), "test": test}
+    sweep.run_trial(params)
+    run_dir = out / trial.name
+    saved = json.loads((run_dir / "test_eval.json").read_text())
+    assert saved["episodes"] == 2 and saved["seed"] == 2_000_000 and saved["update"] == 16
+    assert 0.0 <= saved["success_rate"] <= 1.0
+    assert plan([trial], out, test) == {trial.name: "finished"}
+    assert plan([trial], out) == {trial.name: "finished"}
+    log = (run_dir / "log.jsonl").read_bytes()
+    (run_dir / "test_eval.json").unlink()
+    assert plan([trial], out, test) == {trial.name: "partial"}
+    sweep.run_trial(params)  # finished: evaluates only
+    assert (run_dir / "log.jsonl").read_bytes() == log
+    assert json.loads((run_dir / "test_eval.json").read_text()) == saved  # same seeds, same greedy agent
+    assert reported and reported[-1]["update"] == 16
+    for bad, message in (("[test]\nepisodes = 0\n", "episodes=0 must be a positive int"),
+                         ("[test]\nseeds = 3\n", "give only episodes = N and seed = S"),
+                         ('[test]\nseed = "x"\n', "seed='x' must be a non-negative int")):
+        spec.write_text(SPEC + "\n" + bad)
+        with pytest.raises(ValueError, match=message):
+            sweep.load_test_spec(spec)
