@@ -553,7 +553,8 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
                      steps: int = 12000, batch_size: int = 32, lr: float = 1e-3, val_fraction: float = 0.1,
                      seed: int = 0, out=None, progress: bool = True, data=None, test_data=None,
                      widths: dict | None = None, eval_every: int | None = None, cache_dir=None,
-                     near_miss: int = 0, perturbed: int = 0, training_step=None, visited=None):
+                     near_miss: int = 0, perturbed: int = 0, training_step=None, visited=None,
+                     wrong_stacks: int = 0):
     """Train C(s) for ``task``; returns ``(abstractor, report)``, the abstractor at its best
     validation loss, in eval mode.
 
@@ -577,6 +578,11 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
     the training data, split by episode with the rest: the abstractor learns the scenes its
     own agent runs into (a DAgger-style round for C(s)). Also not in the paper; the labels come
     from the simulator's task checks, which a real robot would not have.
+    ``wrong_stacks`` (default 0): add the scenes :func:`leo_tutorial.outliers.wrong_stack_scenes`
+    makes from that many more expert episodes (seed + 5 x HELD_OUT_SEED_OFFSET): objects stacked
+    in relations the expert never builds, labelled "nothing built" from the expert's own first
+    scene, by construction. Not in the paper either, but it needs no task check: the abstractor
+    stays one trained from expert observations (issue #21).
 
     Training: Adam(lr), ``steps`` batches of ``batch_size`` drawn by shuffled epochs, each one
     ``training_step(model, optimizer, heightmaps, in_hands, labels) -> float loss`` (default
@@ -607,7 +613,7 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
         n = samples_per_class if samples_per_class is not None else PAPER_SAMPLES_PER_CLASS[spec.name]
         data = class_dataset(spec.name, n, seed, p.heightmap_size, p.in_hand_size, cache_dir, progress)
     data = load_dataset(data, spec.n_classes)
-    for name, value in (("near_miss", near_miss), ("perturbed", perturbed)):
+    for name, value in (("near_miss", near_miss), ("perturbed", perturbed), ("wrong_stacks", wrong_stacks)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 0:
             raise ValueError(f"{name}={value!r}: use an int >= 0 (expert episodes to make such scenes from)")
     test_near_miss = None
@@ -619,6 +625,12 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
         wild = perturbed_scenes(spec.name, perturbed, seed + 4 * HELD_OUT_SEED_OFFSET, **sizes)
         wild["labels"] = wild.pop("true_states")
         data = _with_scenes(data, load_dataset(wild, spec.n_classes))
+    if wrong_stacks:
+        from leo_tutorial.outliers import wrong_stack_scenes
+
+        made = wrong_stack_scenes(spec.name, wrong_stacks, seed + 5 * HELD_OUT_SEED_OFFSET, **sizes)
+        data = _with_scenes(data, load_dataset({k: made[k] for k in ("heightmaps", "in_hands", "holding", "labels",
+                                                                     "episode")}, spec.n_classes))
     if near_miss:
         from leo_tutorial.outliers import near_miss_scenes
 
@@ -646,7 +658,7 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
     rng = np.random.default_rng(seed)
     eval_every = eval_every or max(25, steps // 40)
     meta = {"task": spec.name, "preset": preset, "near_miss_episodes": near_miss, "perturbed_episodes": perturbed,
-            "visited_states": visited_states, "visited_files": visited_files}
+            "visited_states": visited_states, "visited_files": visited_files, "wrong_stack_episodes": wrong_stacks}
     best = {"loss": math.inf, "step": 0, "state": None}
     history = []
     order, pos = rng.permutation(len(train["labels"])), 0
@@ -687,6 +699,7 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
     if test_near_miss is not None:
         report["test_near_miss"] = evaluate(model, test_near_miss)
     report["near_miss_episodes"], report["perturbed_episodes"] = near_miss, perturbed
+    report["wrong_stack_episodes"] = wrong_stacks
     report["visited_states"], report["visited_files"] = visited_states, visited_files
     report["seconds"] = round(time.perf_counter() - t0, 1)
     if out is not None:
@@ -741,11 +754,12 @@ def cmd_abstractor(args) -> int:
         args.task, preset=args.preset, invariant=not args.cnn, samples_per_class=args.samples_per_class,
         steps=args.steps, batch_size=args.batch_size, lr=args.lr, seed=args.seed, out=out,
         progress=not args.no_progress, test_data=args.held_out or None, near_miss=args.near_miss,
-        perturbed=args.perturbed, visited=[v for v in (args.visited or "").split(",") if v])
+        perturbed=args.perturbed, visited=[v for v in (args.visited or "").split(",") if v],
+        wrong_stacks=args.wrong_stacks)
     summary = {k: report[k] for k in ("task", "preset", "invariant", "steps", "best_step", "n_train", "n_val",
                                       "seconds", "train_seconds", "data_seconds", "checkpoint",
                                       "near_miss_episodes", "perturbed_episodes", "visited_states",
-                                      "visited_files")}
+                                      "visited_files", "wrong_stack_episodes")}
     if "test_near_miss" in report:
         summary["held_out_near_miss_accuracy"] = report["test_near_miss"]["accuracy"]
         summary["held_out_near_miss_n"] = report["test_near_miss"]["n"]
@@ -778,6 +792,7 @@ def _command_line(args) -> str:
     parts += [f"--near-miss {args.near_miss}"] if args.near_miss else []
     parts += [f"--perturbed {args.perturbed}"] if args.perturbed else []
     parts += [f"--visited {args.visited}"] if args.visited else []
+    parts += [f"--wrong-stacks {args.wrong_stacks}"] if args.wrong_stacks else []
     parts += [f"--threads {args.threads}"] if args.threads else []
     parts += [f"--out {args.out}"] if args.out else []
     return " ".join(parts)
@@ -807,6 +822,10 @@ def add_abstractor_parser(sub) -> None:
     a.add_argument("--visited", default=None, metavar="A.npz,B.npz",
                    help="also train on the states trained agents visited (results/hb4/visited.py files, "
                         "labelled by the env's true abstract state; not in the paper); comma-separated")
+    a.add_argument("--wrong-stacks", type=int, default=0, metavar="EPISODES",
+                   help="also train on scenes stacked in relations the expert never builds, made from this many "
+                        "more expert episodes and labelled 'nothing built' by construction, no task check (not in "
+                        "the paper; leo_tutorial.outliers.wrong_stack_scenes); default 0")
     a.add_argument("--out", default=None, help="checkpoint (default results/abstractors/<TASK>_<preset>_<kind>.pt)")
     a.add_argument("--report", default=None, help="also write the JSON report (with history) here")
     a.add_argument("--threads", type=int, default=0,

@@ -171,10 +171,97 @@ def near_miss_scenes(task: str, episodes: int = 500, seed: int = 0, branches: in
     return out
 
 
+def expert_supports(task: str) -> set[tuple[str, str, bool]]:
+    """The support relations the expert ever builds in ``task``: ``(top kind, support kind,
+    support on the ground)`` for each object of the finished structure (``TaskSpec.layout``) and
+    each object directly under it. Everything the expert builds is a prefix of the structure,
+    so a scene in which an object rests on another in any *other* relation is, by construction,
+    none of the expert's states. HB4: a brick on ground cubes, a cube on a raised brick, a roof
+    on raised cubes."""
+    from leo_tutorial.env import get_task
+    from leo_tutorial.env.tasks import HALF_EXTENTS
+
+    layout = get_task(task).layout()
+    relations = set()
+    for kind, dx, dy, z in layout:
+        bottom = z - HALF_EXTENTS[kind][2]
+        for other, ox, oy, oz in layout:
+            top_of_other = oz + HALF_EXTENTS[other][2]
+            if abs(top_of_other - bottom) < 1e-6:
+                relations.add((kind, other, oz - HALF_EXTENTS[other][2] < 1e-6))
+    return relations
+
+
+def wrong_stack_scenes(task: str, episodes: int = 500, seed: int = 0, stacks_per_scene: int = 2,
+                       heightmap_size: int = 64, in_hand_size: int = 12, n_rotations: int = 16,
+                       progress: bool = False) -> dict:
+    """Scenes none of the expert's by construction, labelled from the expert's own demonstration:
+    a course extension for issue #21 (HB4 from expert observations alone).
+
+    For each expert episode: restore its first scene (everything scattered, the expert's label
+    2N - 2, "nothing built"), then up to ``stacks_per_scene`` times pick a random free object A
+    (nothing on it) and place it on a random other free object B (at B's centre, a pixel or two
+    off, a random rotation) such that "A on B" is not one of :func:`expert_supports` (a cube on
+    a brick lying on the ground, a roof on a single ground cube, ...). A scene is kept only when
+    A came to rest on B (the stack the construction meant held), and gets the expert's label of
+    the first scene: no object the expert's structure needs was placed where the structure puts
+    it, so nothing was built. Those are the scenes a learning agent builds to fool C(s)
+    (``results/hb4/README.md``).
+
+    No task check labels any scene: the label is the expert episode's, and the simulator only
+    renders and tells whether the placed object stayed on its support. Same arguments, same scenes.
+
+    Returns dict: heightmaps (M, 1, S, S) float16 m, in_hands (M, 1, h, h) float16, holding (M,),
+    labels (M,) int (the expert's label, what training uses), expert_state (M,) (the same),
+    true_states (M,) (the env's hand-coded abstract state: only to measure how often the
+    construction's label is right), episode (M,) int (the expert episode, for splits).
+    """
+    from tqdm.auto import tqdm
+
+    from leo_tutorial.env.tasks import on_ground, on_top
+
+    for name, value in (("episodes", episodes), ("stacks_per_scene", stacks_per_scene)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name}={value!r} must be a positive int")
+    allowed = expert_supports(task)
+    rng = np.random.default_rng(seed)
+    expert, env, rows = _expert_and_env(task, episodes, seed, heightmap_size, in_hand_size, n_rotations, progress)
+    try:
+        for e, episode in enumerate(tqdm(expert, desc=f"wrong stacks {task}", disable=not progress)):
+            label = int(episode.abstract_states[0])
+            obs, _ = env.reset(options={"poses": episode.start_poses})
+            for _ in range(stacks_per_scene):
+                objs = {o.index: o for o in env.scene.object_states()}
+                free = [o for o in objs.values() if not any(on_top(p, o) for p in objs.values() if p is not o)]
+                pairs = [(a, b) for a in free for b in free if a is not b
+                         and (a.kind, b.kind, on_ground(b)) not in allowed]
+                if not pairs:
+                    break
+                a, b = pairs[int(rng.integers(len(pairs)))]
+                row, col = env.camera.world_to_pixel(a.position[0], a.position[1])
+                obs, _, terminated, truncated, info = env.step(np.array([row, col, env.angle_to_rotation(a.yaw)]))
+                if not obs["holding"] or terminated or truncated:
+                    break
+                row, col = env.camera.world_to_pixel(b.position[0], b.position[1])
+                row, col = (int(np.clip(v + rng.integers(-1, 2), 0, heightmap_size - 1)) for v in (row, col))
+                obs, _, terminated, truncated, info = env.step(np.array([row, col, rng.integers(n_rotations)]))
+                after = {o.index: o for o in env.scene.object_states()}
+                if a.index not in after or not on_top(after[a.index], after[b.index]):
+                    break  # the stack did not hold: what the scene is now is not known by construction
+                _record(rows, obs, info, label, e)  # true_states: the task check's, to measure only
+                if terminated or truncated:
+                    break
+    finally:
+        env.close()
+    out = _scene_arrays(rows, np.float16)
+    out["labels"] = out["expert_state"].astype(np.int64)
+    return out
+
+
 @torch.no_grad()
 def penultimate_features(abstractor, heightmaps, in_hands, batch_size: int = 256) -> np.ndarray:
     """The abstractor's last hidden layer (B, fc[-1]) float64: the input of its output layer."""
-    return _hidden_and_logits(abstractor, heightmaps, in_hands, batch_size)[0]
+    return hidden_and_logits(abstractor, heightmaps, in_hands, batch_size)[0]
 
 
 def predict_with_detector(abstractor, detector, heightmaps, in_hands, outlier_threshold=None) -> np.ndarray:
@@ -184,14 +271,14 @@ def predict_with_detector(abstractor, detector, heightmaps, in_hands, outlier_th
     from leo_tutorial.abstractor import OUTLIER_THRESHOLD
 
     threshold = OUTLIER_THRESHOLD if outlier_threshold is None else outlier_threshold
-    hidden, logits = _hidden_and_logits(abstractor, heightmaps, in_hands)
+    hidden, logits = hidden_and_logits(abstractor, heightmaps, in_hands)
     labels = abstractor.labels_from_proba(torch.softmax(torch.from_numpy(logits), dim=1).numpy(), threshold)
     labels[detector.is_outlier(hidden)] = abstractor.outlier_class
     return labels
 
 
 @torch.no_grad()
-def _hidden_and_logits(abstractor, heightmaps, in_hands, batch_size: int = 256):
+def hidden_and_logits(abstractor, heightmaps, in_hands, batch_size: int = 256):
     """(last hidden layer (B, fc[-1]) float64, logits (B, n_classes) float32) in eval mode."""
     from leo_tutorial.abstractor import HEIGHT_UNIT, _as_tensor
 
@@ -212,6 +299,35 @@ def _hidden_and_logits(abstractor, heightmaps, in_hands, batch_size: int = 256):
     if not hidden:
         return np.zeros((0, abstractor.widths["fc"][-1])), np.zeros((0, abstractor.n_classes), np.float32)
     return torch.cat(hidden).numpy(), torch.cat(logits).numpy()
+
+
+def energy_scores(logits: np.ndarray) -> np.ndarray:
+    """(B,) the free energy ``-logsumexp(logits)`` of each scene (Liu et al. 2020, "Energy-based
+    out-of-distribution detection"): low where the classifier's evidence for some class is strong,
+    high on scenes unlike its training data. ``logits`` (B, n_classes) from :func:`hidden_and_logits`."""
+    logits = np.asarray(logits, np.float64)
+    if logits.ndim != 2:
+        raise ValueError(f"logits must be (B, n_classes); got shape {logits.shape}")
+    top = logits.max(axis=1, keepdims=True) if len(logits) else np.zeros((0, 1))
+    return -(top[:, 0] + np.log(np.exp(logits - top).sum(axis=1)))
+
+
+def label_report(labels: np.ndarray, true_states: np.ndarray, outlier_class: int) -> dict:
+    """How an abstract-state source's ``labels`` (B,) compare with the true abstract states (B,).
+
+    ``agreement``: labels equal to the truth. ``false_progress``: labels closer to the goal than
+    the truth (smaller, and not the outlier class): the errors that hand LEO undeserved goal
+    rewards. ``false_reset``: scenes called "nothing built" (the outlier class) that are
+    something else: LEO resets there and loses the episode's progress, which costs time but
+    teaches nothing wrong. All three are fractions of all scenes."""
+    labels, true_states = np.asarray(labels), np.asarray(true_states)
+    if labels.shape != true_states.shape:
+        raise ValueError(f"labels {labels.shape} and true_states {true_states.shape} must have one entry per scene")
+    outlier = labels == outlier_class
+    n = max(len(labels), 1)
+    return {"scenes": int(len(labels)), "agreement": float((labels == true_states).sum() / n),
+            "false_progress": float(((labels < true_states) & ~outlier).sum() / n),
+            "false_reset": float((outlier & (true_states != outlier_class)).sum() / n)}
 
 
 class MahalanobisDetector:

@@ -770,7 +770,9 @@ def _off_path_kind(abstractor_path) -> str | None:
     """"near-miss abstractor" / "off-path abstractor" when the abstractor at ``abstractor_path``
     was trained on near-miss scenes only / also on perturbed ones (its checkpoint's meta,
     ``leo abstractor train --near-miss/--perturbed``); "on-policy abstractor" when it was also
-    trained on the states trained agents visited (``--visited``); "committee of N abstractors" for several
+    trained on the states trained agents visited (``--visited``); "wrong-stack abstractor" when it was
+    trained on expert states and wrong stacks only (``--wrong-stacks``, no task check: issue #21);
+    "committee of N abstractors" for several
     paths; None for the paper's expert-states-only abstractor or when there is no readable
     checkpoint."""
     from leo_tutorial.agent.goals import abstractor_paths
@@ -785,6 +787,8 @@ def _off_path_kind(abstractor_path) -> str | None:
         return None
     if meta.get("visited_states"):
         return "on-policy abstractor"
+    if meta.get("wrong_stack_episodes"):
+        return "wrong-stack abstractor"
     if meta.get("perturbed_episodes"):
         return "off-path abstractor"
     return "near-miss abstractor" if meta.get("near_miss_episodes") else None

@@ -165,12 +165,24 @@ def abstractor_paths(path) -> list[str]:
     return parts
 
 
+def _checkpoint_kind(path, default: str) -> str:
+    """"invariant" or "cnn" as the abstractor checkpoint at ``path`` records it (``default`` when it
+    records neither or cannot be read: loading it then says why)."""
+    try:
+        meta = torch.load(path, map_location="cpu", weights_only=False).get("meta", {})
+    except Exception:  # an unreadable file: make_abstract_state_source's load_abstractor names the problem
+        return default
+    invariant = meta.get("invariant") if isinstance(meta, dict) else None
+    return default if invariant is None else ("invariant" if invariant else "cnn")
+
+
 def make_abstract_state_source(kind: str, path=None, task: str | None = None, preset=None, detector_path=None):
     """The abstract-state source of an agent: ``true`` (no checkpoint needed) or a frozen
     classifier loaded from ``path`` with ``leo_tutorial.abstractor.load_abstractor``, with an
     outlier detector loaded from ``detector_path`` (``leo_tutorial.outliers``) when given.
     Several paths (a list, or one string with commas: ``"a.pt,b.pt,c.pt"``) make a
-    :class:`CommitteeAbstractState` of those classifiers (no detector then)."""
+    :class:`CommitteeAbstractState` of those classifiers (no detector then), each of the kind
+    its checkpoint records (invariant or CNN twin)."""
     if kind not in ABSTRACTOR_KINDS:
         raise ValueError(f"abstractor={kind!r}: choose one of {list(ABSTRACTOR_KINDS)}")
     if kind == "true":
@@ -185,7 +197,10 @@ def make_abstract_state_source(kind: str, path=None, task: str | None = None, pr
         if detector_path is not None:
             raise ValueError("outlier_detector= works with one abstractor; a committee of "
                              f"{len(paths)} ({','.join(paths)}) answers 'nothing built' where its members disagree")
-        return CommitteeAbstractState([make_abstract_state_source(kind, p, task, preset) for p in paths])
+        # each member is of the kind its checkpoint says: a committee may mix the invariant
+        # abstractor and its CNN twin (``kind`` is the run's, the first member's)
+        return CommitteeAbstractState([make_abstract_state_source(_checkpoint_kind(p, kind), p, task, preset)
+                                       for p in paths])
     path = paths[0]
     from leo_tutorial.abstractor import load_abstractor  # written by the abstractor piece
 
