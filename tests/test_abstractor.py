@@ -307,3 +307,71 @@ def test_training_step_hook_runs_the_given_step_and_defaults_to_supervised_step(
                          training_step=lambda *args: None)
     with pytest.raises(TypeError, match="training_step="):
         train_abstractor("HB2", data=hb2_data, steps=1, widths=TINY, progress=False, training_step="step")
+
+
+def test_wrong_stack_scenes_are_non_expert_by_construction_and_train(hb2_data, tmp_path):
+    """Issue #21's expert-only outlier data: objects stacked in relations the expert never builds,
+    from the expert's first scene, labelled "nothing built" with no task check. The construction's
+    label must be what the task's own check says (``true_states``, kept only to measure this)."""
+    from leo_tutorial.outliers import expert_supports, wrong_stack_scenes
+
+    assert expert_supports("HB4") == {("brick", "cube", True), ("cube", "brick", False), ("roof", "cube", False)}
+    assert expert_supports("HB2") == {("roof", "cube", True)}
+    assert expert_supports("BS") == {("cube", "cube", True), ("cube", "cube", False)}
+    a = wrong_stack_scenes("HB4", 8, seed=5)
+    assert len(a["labels"]) >= 6, "the constructed stacks rarely held: the scene maker is broken"
+    assert (a["labels"] == 10).all() and np.array_equal(a["labels"], a["true_states"])
+    assert a["heightmaps"].shape[1:] == (1, 64, 64) and a["holding"].sum() == 0
+    assert (a["heightmaps"].reshape(len(a["labels"]), -1).max(axis=1) > 0.04).all()  # a stack stands in each
+    b = wrong_stack_scenes("HB4", 8, seed=5)
+    assert all(np.array_equal(a[k], b[k]) for k in a)
+    with pytest.raises(ValueError, match="stacks_per_scene=0"):
+        wrong_stack_scenes("HB4", 2, stacks_per_scene=0)
+
+    data = class_dataset("HB2", 6, seed=3, heightmap_size=64, in_hand_size=12, cache_dir=tmp_path, progress=False)
+    model, report = train_abstractor("HB2", data=data, steps=2, widths=TINY, wrong_stacks=4, progress=False,
+                                     out=tmp_path / "ws.pt")
+    assert report["n_train"] + report["n_val"] > len(data["labels"]) and report["wrong_stack_episodes"] == 4
+    assert load_abstractor(tmp_path / "ws.pt").meta["wrong_stack_episodes"] == 4
+    from leo_tutorial.train import _off_path_kind
+
+    assert _off_path_kind(str(tmp_path / "ws.pt")) == "wrong-stack abstractor"
+    with pytest.raises(ValueError, match="wrong_stacks=-1"):
+        train_abstractor("HB2", data=data, steps=2, widths=TINY, wrong_stacks=-1, progress=False)
+
+
+def test_label_report_and_energy_scores():
+    """false progress = a label closer to the goal than the truth (not the outlier class);
+    false reset = "nothing built" on a scene that is something else."""
+    from leo_tutorial.outliers import energy_scores, label_report
+
+    report = label_report(np.array([3, 2, 6, 6, 5]), np.array([3, 4, 4, 6, 1]), outlier_class=6)
+    assert report == {"scenes": 5, "agreement": 0.4, "false_progress": 0.2, "false_reset": 0.2}
+    with pytest.raises(ValueError, match="one entry per scene"):
+        label_report(np.zeros(2), np.zeros(3), 6)
+    logits = np.array([[10.0, 0.0, 0.0], [0.1, 0.0, 0.1]])
+    energy = energy_scores(logits)
+    assert energy.shape == (2,) and energy[0] < energy[1]  # confident scene: lower energy
+    assert np.allclose(energy, -np.log(np.exp(logits).sum(axis=1)))
+    with pytest.raises(ValueError, match="logits must be"):
+        energy_scores(np.zeros(3))
+
+
+def test_a_committee_may_mix_the_invariant_abstractor_and_its_cnn_twin(tmp_path):
+    """Each committee member is loaded as the kind its checkpoint records; one checkpoint on its
+    own still refuses the wrong kind."""
+    from leo_tutorial.agent import make_abstract_state_source
+    from leo_tutorial.agent.goals import CommitteeAbstractState
+
+    inv, cnn = tmp_path / "inv.pt", tmp_path / "cnn.pt"
+    save_abstractor(build_abstractor("HB2", "cpu", True, TINY, seed=0), inv, task="HB2", preset="cpu")
+    save_abstractor(build_abstractor("HB2", "cpu", False, TINY, seed=1), cnn, task="HB2", preset="cpu")
+    source = make_abstract_state_source("invariant", f"{inv},{cnn}", "HB2", "cpu")
+    assert isinstance(source, CommitteeAbstractState)
+    assert [m.kind for m in source.members] == ["invariant", "cnn"]
+    hm, ih = scenes(3)
+    labels = source(hm.numpy(), ih.numpy(), None)
+    votes = [m.model.predict(hm.numpy(), ih.numpy()) for m in source.members]
+    assert labels.tolist() == np.where(votes[0] == votes[1], votes[0], 4).tolist()
+    with pytest.raises(ValueError, match="holds an cnn abstractor"):
+        make_abstract_state_source("invariant", str(cnn), "HB2", "cpu")
