@@ -344,9 +344,9 @@ TWIN_CHEATS = {  # each one right (the library's own next_goal), each reaching i
 }
 
 
-@pytest.fixture(scope="module")
-def twinned(tmp_path_factory):
-    root = tmp_path_factory.mktemp("twins")
+def twin_course(root: Path) -> Path:
+    """The made-up course with a library twin under ``root``: ``solutions/01_goals.ipynb`` (next_goal, the
+    twin, 2 points; double, 1 point) with its judges, and the student version in ``notebooks/``."""
     sol = root / "solutions"
     write_notebook(new_notebook([
         code("from leo_tutorial.agent import goals\nprint(goals.next_goal([3]))  # the course's own use: allowed"),
@@ -358,6 +358,13 @@ def twinned(tmp_path_factory):
     ]), sol / "01_goals.ipynb")
     (sol / "judges.py").write_text(TWIN_JUDGES, encoding="utf-8")
     build_students(sol, root / "notebooks")
+    return sol
+
+
+@pytest.fixture(scope="module")
+def twinned(tmp_path_factory):
+    root = tmp_path_factory.mktemp("twins")
+    sol = twin_course(root)
     student_nb = root / "notebooks" / "01_goals.ipynb"
     subs = root / "submissions"
     double = "def double(x):\n    return x + x"

@@ -19,9 +19,16 @@ What this script adds to nbclient:
   network), interrupted by message (a signal could not cross into the sandbox);
 * a cell that runs past ``cell_timeout`` is interrupted and recorded as ename
   ``LeoCellTimeout``; execution goes on with the next cell (``allow_errors=True``);
-* each cell keeps at most ``max_output_bytes`` of output and errors are cut to a few
-  thousand characters (the rest is dropped and a note says how much), so a cell that prints
-  megabytes or raises a 100 MB message cannot blow up memory, the feedback or the report;
+* every message the kernel sends on IOPub that nbclient would keep -- stream text, display
+  data *and* its metadata and transient fields, ``update_display_data`` (which nbclient
+  writes into earlier outputs), execution results, and widget (comm) state with its binary
+  buffers -- is measured before nbclient sees it and counts against the cell's
+  ``max_output_bytes`` and the notebook's :data:`_NOTEBOOK_CAP`; past them it is dropped
+  (stream text is cut) and a note says how much. Errors are cut to a few thousand
+  characters. Any single ZMQ message over :data:`_MESSAGE_CAP` is refused by the socket
+  itself (``ZMQ_MAXMSGSIZE``), so a kernel cannot make this process hold a message of
+  hundreds of MB either, and the runner's own address space is limited
+  (``job["memory_bytes"]``);
 * the grader's probes (:mod:`leo_tutorial.course.judge`) run each right after its graded cell
   (when that cell ran cleanly); their ``display_data`` answer is passed to the parent, and
   they are removed from the executed copy. Cell indices in the reports are those of the
@@ -44,6 +51,21 @@ JUDGE_MIME = "application/vnd.leo-judge+json"
 _TRACEBACK_ENTRIES = 20
 _TEXT_CAP = 2000
 _PROBE_CAP = 20_000_000
+#: All the output one notebook may keep, every cell and message type together (probes aside).
+_NOTEBOOK_CAP = 50 << 20
+#: The largest single message the runner's ZMQ sockets accept from the kernel (a probe's answer fits).
+_MESSAGE_CAP = 64 << 20
+#: IOPub messages whose content nbclient keeps in the notebook (outputs or widget state).
+_KEPT_KINDS = {"stream", "display_data", "update_display_data", "execute_result", "comm_open", "comm_msg"}
+
+
+def _message_size(msg: dict) -> int:
+    """Characters of what nbclient would keep of ``msg``: its content (all of it) and its binary buffers."""
+    try:
+        size = len(json.dumps(msg.get("content", {}), ensure_ascii=False, default=str))
+    except (TypeError, ValueError, RecursionError):
+        return _NOTEBOOK_CAP + 1  # what cannot even be measured is not kept
+    return size + sum(len(b) for b in msg.get("buffers", []) or [])
 
 
 def _cap(text, limit: int = _TEXT_CAP) -> str:
@@ -68,6 +90,7 @@ class GradingClient(NotebookClient):
         self._reply: dict | None = None
         self._kept = 0
         self._dropped = 0
+        self._notebook_kept = 0
         self.on_cell_executed = self._remember_reply
 
     # ---------------------------------------------------------------- kernel
@@ -76,6 +99,14 @@ class GradingClient(NotebookClient):
         if self.launcher_argv:
             km.kernel_spec.argv = list(self.launcher_argv)
         km.kernel_spec.interrupt_mode = "message"
+        import functools
+
+        import zmq
+        import zmq.asyncio
+
+        context = zmq.asyncio.Context()
+        context.setsockopt(zmq.MAXMSGSIZE, _MESSAGE_CAP)  # default for every socket the client makes
+        km.client = functools.partial(km.client, context=context)
         if self.ipc_path:
             km.transport = "ipc"
             km.ip = self.ipc_path
@@ -135,29 +166,44 @@ class GradingClient(NotebookClient):
         return cell
 
     # ---------------------------------------------------------------- output cap
-    def output(self, outs, msg, display_id, cell_index):
-        content = msg.get("content", {})
+    def process_message(self, msg, cell, cell_index):
+        """Count every kept message type against the caps *before* nbclient stores it."""
         kind = msg.get("msg_type")
-        if kind == "error":
+        if kind not in _KEPT_KINDS:
+            return super().process_message(msg, cell, cell_index)
+        probe = cell_index in self.probes
+        size = _message_size(msg)
+        limit = _PROBE_CAP if probe else self.max_output_bytes
+        room = min(limit - self._kept, _PROBE_CAP if probe else _NOTEBOOK_CAP - self._notebook_kept)
+        if size > room:
+            text = msg.get("content", {}).get("text")
+            if kind == "stream" and isinstance(text, str) and room > 0:
+                msg["content"]["text"] = text[:room]  # cut, not dropped: the start of a long print is kept
+                self._count(room, probe)
+                self._dropped += size - room
+                return super().process_message(msg, cell, cell_index)
+            self._dropped += size
+            return None
+        self._count(size, probe)
+        if kind.startswith("comm"):
+            try:
+                return super().process_message(msg, cell, cell_index)
+            except (KeyError, TypeError, ValueError, AttributeError, IndexError):
+                self._dropped += size  # a malformed widget message (nbclient trusts its fields): not kept
+                return None
+        return super().process_message(msg, cell, cell_index)
+
+    def _count(self, size: int, probe: bool) -> None:
+        self._kept += size
+        if not probe:
+            self._notebook_kept += size
+
+    def output(self, outs, msg, display_id, cell_index):
+        if msg.get("msg_type") == "error":
+            content = msg.get("content", {})
             content["ename"] = _cap(content.get("ename", ""), 200)
             content["evalue"] = _cap(content.get("evalue", ""))
             content["traceback"] = [_cap(t) for t in list(content.get("traceback", []))[-_TRACEBACK_ENTRIES:]]
-            return super().output(outs, msg, display_id, cell_index)
-        limit = _PROBE_CAP if cell_index in self.probes else self.max_output_bytes
-        if kind == "stream":
-            size = len(content.get("text", ""))
-        else:
-            size = sum(len(v) if isinstance(v, str) else len(json.dumps(v)) for v in content.get("data", {}).values())
-        if self._kept + size > limit:
-            room = limit - self._kept
-            if kind == "stream" and room > 0:
-                content["text"] = content["text"][:room]
-                self._kept += room
-                self._dropped += size - room
-                return super().output(outs, msg, display_id, cell_index)
-            self._dropped += size
-            return None
-        self._kept += size
         return super().output(outs, msg, display_id, cell_index)
 
 
@@ -165,6 +211,11 @@ def run(job: dict) -> int:
     """Execute ``job["notebook"]`` then its probes; report on ``job["progress_fd"]``; write the executed copy."""
     fd = int(job["progress_fd"])
     os.set_inheritable(fd, False)  # the kernel must never hold the report pipe
+    if job.get("memory_bytes"):  # the kernel's launcher sets the same limit, so it inherits nothing larger
+        import resource
+
+        limit = int(job["memory_bytes"])
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
     nb = nbformat.read(job["notebook"], as_version=4)
     # each probe runs right after its graded cell, so a later crash or endless loop cannot take
     # back an exercise already answered

@@ -71,9 +71,13 @@ from pathlib import Path
 import nbformat
 from nbformat import NotebookNode
 
+from leo_tutorial.course import _inspect
 from leo_tutorial.course import judge as judge_mod
 from leo_tutorial.course import sandbox
 from leo_tutorial.course import twins as twins_mod
+from leo_tutorial.course._inspect import MAX_NOTEBOOK_BYTES
+from leo_tutorial.course._inspect import prepare as _prepare  # noqa: F401 - used by the tests
+from leo_tutorial.course._inspect import read_submission as _read_submission  # noqa: F401
 from leo_tutorial.course.build import solution_notebooks, validate_source
 
 __all__ = ["Exercise", "course_exercises", "find_submissions", "grade", "main_cli"]
@@ -81,6 +85,7 @@ __all__ = ["Exercise", "course_exercises", "find_submissions", "grade", "main_cl
 _RUNNER = Path(__file__).with_name("_runner.py")
 _TIMEOUT_ENAME = "LeoCellTimeout"  # written by _runner.py for an interrupted cell
 NOT_DONE = "not done yet (NotImplementedError)"
+_READ_SETTINGS = ("read_timeout", "read_memory_bytes")  # for the reading, not for the run
 _ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
 
 
@@ -122,7 +127,6 @@ def course_exercises(solutions_dir: str | Path = "solutions") -> dict[str, list[
 
 
 _COPY_SUFFIX = re.compile(r"^(?P<stem>.+?)(?:-checkpoint|\s*\(\d+\)|-Copy\d*|[ _-]copy(?:[ _-]?\d+)?)+$", re.IGNORECASE)
-MAX_NOTEBOOK_BYTES = 50 << 20
 
 
 def _course_stem(name: str, known: set[str]) -> str | None:
@@ -135,10 +139,25 @@ def _course_stem(name: str, known: set[str]) -> str | None:
     return match.group("stem") if match and match.group("stem") in known else None
 
 
-def _student_id(raw: str) -> str:
-    """A student id as it goes into the CSV: NFC-normalised, control characters replaced."""
-    text = unicodedata.normalize("NFC", raw)
+_ESCAPES = re.compile(r"\x1b(?:\[[0-?]*[ -/]*[@-~]|\][^\x07\x1b]*(?:\x07|\x1b\\)?|[PX^_][^\x1b]*(?:\x1b\\)?|.?)")
+
+
+def printable(text) -> str:
+    """``text`` safe to print on a terminal or put in one CSV cell: one line, no escapes.
+
+    Terminal escape sequences (ANSI CSI, OSC, DCS ...) are removed; every other character that
+    is not printable -- newlines, carriage returns, tabs, other control characters, Unicode
+    line/paragraph separators and format characters such as right-to-left overrides -- becomes
+    U+FFFD. Applied to student ids, file names and reasons wherever ``leo grade`` prints them
+    or writes them into ``grades.csv``.
+    """
+    text = _ESCAPES.sub("", unicodedata.normalize("NFC", str(text)))
     return "".join(ch if ch.isprintable() else "\ufffd" for ch in text)
+
+
+def _student_id(raw: str) -> str:
+    """A student id as it goes into the CSV: NFC-normalised, escapes removed, control characters replaced."""
+    return printable(raw)
 
 
 def find_submissions(
@@ -151,12 +170,19 @@ def find_submissions(
     reasons are in ``ignored``, each with its ``student``). Only regular files are graded:
     symbolic links (to a classmate's work, to ``/etc/passwd``), folders, FIFOs and devices
     with a notebook's name are skipped with the reason. ``NAME (1).ipynb``, ``NAME-Copy1``
-    and ``.ipynb_checkpoints/NAME-checkpoint.ipynb`` count as ``NAME``; when a student has
-    several files for one notebook the most recently modified is graded (a checkpoint only
-    when there is nothing else), the others are listed. Student ids are NFC-normalised; two
-    folders whose names normalise to the same id are both refused (``ignored`` says so) and
-    the id gets a row with no grade. Raises FileNotFoundError when the folder does not exist
-    and ValueError when it holds no student at all.
+    and ``.ipynb_checkpoints/NAME-checkpoint.ipynb`` count as ``NAME``.
+
+    Each student folder is one *source*, and so is each flat file. Within one folder (the
+    student's own files) the most recently modified file for a notebook is graded (a
+    checkpoint only when there is nothing else), the others are listed. When one student
+    and notebook have files from two sources -- a flat ``victim__01_x.ipynb`` next to the
+    folder ``victim/``, or two flat files -- *none* of them is graded, whatever their times:
+    each is listed in ``ignored`` with ``"refused": stem`` and a reason naming the other files
+    and what to do. Student ids are NFC-normalised, with terminal escapes removed and control
+    characters replaced (:func:`printable`); two folders whose names give the same id are
+    both refused (``ignored`` says so) and the id gets a row with no grade. Raises
+    FileNotFoundError when the folder does not exist and ValueError when it holds no
+    student at all.
     """
     root = Path(submissions_dir)
     if not root.is_dir():
@@ -166,13 +192,13 @@ def find_submissions(
         )
     known = set(notebooks)
     candidates: dict[str, dict[str, list[tuple]]] = {}
-    raw_names: dict[str, set[str]] = {}
+    folders: dict[str, set[str]] = {}
     ignored: list[dict] = []
 
-    def skip(student: str | None, path: Path, why: str) -> None:
-        ignored.append({"student": student, "path": str(path), "why": why})
+    def skip(student: str | None, path: Path, why: str, **extra) -> None:
+        ignored.append({"student": student, "path": str(path), "why": why, **extra})
 
-    def consider(student: str, path: Path, name: str, checkpoint: bool) -> None:
+    def consider(student: str, path: Path, name: str, checkpoint: bool, source: str) -> None:
         try:
             st = os.lstat(path)
         except OSError as exc:
@@ -181,7 +207,7 @@ def find_submissions(
         stem = _course_stem(name, known)
         if stem is None:
             if name.lower().endswith(".ipynb"):
-                skip(student, path, f"no course notebook named {name}")
+                skip(student, path, f"no course notebook named {printable(name)}")
             return
         if stat.S_ISLNK(st.st_mode):
             skip(student, path, "symbolic link: not graded (submit the notebook file itself)")
@@ -191,26 +217,25 @@ def find_submissions(
             skip(student, path, f"larger than {MAX_NOTEBOOK_BYTES >> 20} MB: not graded")
         else:
             rank = (0 if checkpoint else 1, st.st_mtime, name == f"{stem}.ipynb", -len(path.parts))
-            candidates.setdefault(student, {}).setdefault(stem, []).append((rank, path))
+            candidates.setdefault(student, {}).setdefault(stem, []).append((rank, path, source))
 
     for entry in sorted(root.iterdir()):
         if entry.name.startswith("."):
             continue
         if entry.is_symlink():
             student = _student_id(entry.name.partition("__")[0] if "__" in entry.name else Path(entry.name).stem)
-            raw_names.setdefault(student, set()).add(entry.name)
             candidates.setdefault(student, {})
             skip(student, entry, "symbolic link: not graded (submit the files themselves)")
         elif entry.is_dir():
             student = _student_id(entry.name)
-            raw_names.setdefault(student, set()).add(entry.name)
+            folders.setdefault(student, set()).add(entry.name)
             candidates.setdefault(student, {})
             for folder, dirs, files in os.walk(entry, followlinks=False):
                 here = Path(folder)
                 in_checkpoints = ".ipynb_checkpoints" in here.relative_to(entry).parts
                 dirs[:] = sorted(d for d in dirs if not d.startswith(".") or d == ".ipynb_checkpoints")
                 for name in sorted(files + [d for d in dirs if d.lower().endswith(".ipynb")]):
-                    consider(student, here / name, name, in_checkpoints)
+                    consider(student, here / name, name, in_checkpoints, f"{entry.name}/")
                 dirs[:] = [d for d in dirs if not d.lower().endswith(".ipynb")]
         elif entry.name.lower().endswith(".ipynb"):
             stem_text = entry.name[: -len(".ipynb")]
@@ -221,22 +246,28 @@ def find_submissions(
                     continue
                 nb_name = next(iter(known))
             student = _student_id(student_raw)
-            raw_names.setdefault(student, set()).add(student_raw)
             candidates.setdefault(student, {})
-            consider(student, entry, f"{nb_name}.ipynb", False)
+            consider(student, entry, f"{nb_name}.ipynb", False, entry.name)
     found: dict[str, dict[str, Path]] = {}
     for student, stems in candidates.items():
-        if len(raw_names.get(student, ())) > 1:
-            names = sorted(raw_names[student])
-            skip(student, root, f"student id collision: {names} all normalise to {student!r}; not graded, "
-                                "rename the folders so that ids differ")
-            found[student] = {}
-            continue
         found[student] = {}
+        if len(folders.get(student, ())) > 1:
+            names = sorted(printable(repr(n)) for n in folders[student])
+            skip(student, root, f"student id collision: folders {', '.join(names)} all give the id {student!r}; "
+                                "not graded, rename the folders so that ids differ")
+            continue
         for stem, options in stems.items():
+            sources = sorted({source for _, _, source in options})
+            if len(sources) > 1:
+                shown = ", ".join(printable(s) for s in sources)
+                for _, path, _ in options:
+                    skip(student, path, f"two submissions for {stem} ({shown}): neither is graded, whatever their "
+                                        f"times; find out which one is {student}'s, remove the other and grade "
+                                        "again", refused=stem)
+                continue
             options.sort(key=lambda item: item[0], reverse=True)
             found[student][stem] = options[0][1]
-            for _, other in options[1:]:
+            for _, other, _ in options[1:]:
                 skip(student, other, f"another file for {stem} was graded: {options[0][1]} (the newest)")
     if not found:
         raise ValueError(
@@ -262,81 +293,29 @@ class _Run:
     left_alive: int = 0  # processes of the sandbox's uid still there after the run (killed)
 
 
-def _clean_strings(node):
-    """``node`` with every lone surrogate in its strings replaced, so it can be written as UTF-8."""
-    if isinstance(node, str):
-        try:
-            node.encode("utf-8")
-            return node
-        except UnicodeEncodeError:
-            return node.encode("utf-8", "replace").decode("utf-8")
-    if isinstance(node, dict):
-        for key in list(node):
-            node[key] = _clean_strings(node[key])
-        return node
-    if isinstance(node, list):
-        return [_clean_strings(v) for v in node]
-    return node
+def remove_tree(path: Path) -> str:
+    """Remove the folder ``path`` and everything in it, however deep or locked; "" when gone, else why not.
 
-
-def _read_submission(path: Path) -> NotebookNode:
-    """The notebook at ``path``, read without following links, size-capped; ValueError without its content."""
-    fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
+    A submission can leave a tree thousands of folders deep, folders without permissions
+    and files it keeps writing until its processes are killed (they are, before this runs).
+    Python's ``shutil.rmtree`` recurses once per level and gives up on the first error, so
+    this first makes every folder writable and searchable, then lets GNU ``rm -rf
+    --one-file-system`` (which walks any depth without recursion) remove the tree, and
+    checks that it is gone.
+    """
+    path = Path(path)
+    if not os.path.lexists(path):
+        return ""
     try:
-        st = os.fstat(fd)
-        if not stat.S_ISREG(st.st_mode):
-            raise ValueError("not a regular file")
-        if st.st_size > MAX_NOTEBOOK_BYTES:
-            raise ValueError(f"larger than {MAX_NOTEBOOK_BYTES >> 20} MB")
-        with os.fdopen(fd, "rb", closefd=False) as fh:
-            data = fh.read(MAX_NOTEBOOK_BYTES + 1)
-    finally:
-        os.close(fd)
-    try:
-        text = data.decode("utf-8", errors="replace")
-        raw = json.loads(text)
-    except ValueError:
-        raise ValueError("not valid JSON") from None
-    if not isinstance(raw, dict) or not isinstance(raw.get("cells"), list):
-        raise ValueError("not a notebook (no cell list)")
-    try:
-        nb = nbformat.reads(json.dumps(_clean_strings(raw)), as_version=4)
-    except Exception as exc:  # noqa: BLE001 - the message could quote the file; keep only its kind
-        raise ValueError(f"not a valid notebook ({type(exc).__name__})") from None
-    return nb
-
-
-def _prepare(path: Path, exercises: list[Exercise]) -> tuple[NotebookNode, dict[str, int]]:
-    """The submission with graded cells overwritten from the solutions; grade_id -> cell index."""
-    nb = _read_submission(path)
-    by_id = {e.grade_id: e for e in exercises}
-    where: dict[str, int] = {}
-    cells = []
-    for cell in nb.cells:
-        if not isinstance(cell, dict) or cell.get("cell_type") not in ("code", "markdown", "raw"):
-            continue
-        cell.setdefault("metadata", {})
-        if not isinstance(cell.get("source"), str):
-            cell["source"] = "".join(cell["source"]) if isinstance(cell.get("source"), list) else ""
-        meta = cell["metadata"].get("nbgrader") if isinstance(cell["metadata"], dict) else None
-        gid = meta.get("grade_id") if isinstance(meta, dict) else None
-        gid = gid if isinstance(gid, str) else None
-        if cell.get("cell_type") == "code":
-            cell.outputs, cell.execution_count = [], None
-        if gid in by_id and gid not in where and cell.get("cell_type") == "code":
-            ex = by_id[gid]
-            cell.source = ex.source
-            cell.metadata["nbgrader"] = {
-                "grade": True, "grade_id": gid, "locked": True, "points": ex.points,
-                "schema_version": 3, "solution": False,
-            }
-            where[gid] = len(cells)
-        elif gid in by_id and gid in where:
-            cell.metadata.pop("nbgrader", None)  # a student's copy of a check cell: not graded
-        cells.append(cell)
-    nb.cells = cells
-    nb.metadata["kernelspec"] = {"display_name": "Python 3 (ipykernel)", "language": "python", "name": "python3"}
-    return nb, where
+        subprocess.run(["chmod", "-R", "u+rwx", "--", str(path)], stdin=subprocess.DEVNULL,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=300, check=False)
+        done = subprocess.run(["rm", "-rf", "--one-file-system", "--", str(path)], stdin=subprocess.DEVNULL,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, timeout=600, check=False)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return f"rm failed: {type(exc).__name__}"
+    if os.path.lexists(path):
+        return _first_line(done.stderr.decode("utf-8", "replace")) or f"rm exited {done.returncode}"
+    return ""
 
 
 def _kill_group(pid: int) -> None:
@@ -374,15 +353,17 @@ def _entries(lines: list[str]):
             yield entry
 
 
-def _execute(nb: NotebookNode, scratch: Path, *, cell_timeout: float, notebook_timeout: float,
+def _execute(nb_path: Path, scratch: Path, *, cell_timeout: float, notebook_timeout: float,
              max_output_bytes: int, sandboxed: bool, limits: sandbox.Limits, uid: int | None,
              probes: list[dict], quick: bool) -> _Run:
-    """Run ``nb`` (then ``probes``) in a sandboxed kernel via ``_runner.py``, killed after ``notebook_timeout``."""
+    """Run the prepared notebook ``nb_path`` (then ``probes``) in a sandboxed kernel via ``_runner.py``.
+
+    ``nb_path`` lies in ``scratch``, outside the sandbox's view (the kernel cannot change it);
+    the runner is killed after ``notebook_timeout``.
+    """
     work, ipc, runtime = scratch / "work", scratch / "ipc", scratch / "runtime"
     for folder in (work, ipc, runtime):
         folder.mkdir()
-    nb_path = scratch / "submission.ipynb"  # outside the sandbox's view: the kernel cannot change it
-    nbformat.write(nb, nb_path)
     if uid is not None:
         for folder in (work, ipc):
             os.chown(folder, uid, uid)
@@ -407,6 +388,7 @@ def _execute(nb: NotebookNode, scratch: Path, *, cell_timeout: float, notebook_t
         "launcher_argv": sandbox.kernel_argv(scratch / "sandbox.json"),
         "ipc_path": str(ipc / "kernel") if sandboxed else None,
         "probes": probes,
+        "memory_bytes": limits.memory_bytes,
     }
     (scratch / "job.json").write_text(json.dumps(job), encoding="utf-8")
     env = dict(os.environ)
@@ -477,8 +459,7 @@ def _reason(entry: dict) -> str:
     return f"{ename}: {first}" if first else ename
 
 
-def _score_notebook(nb: NotebookNode, where: dict[str, int], exercises: list[Exercise], run: _Run,
-                    judged: dict[str, tuple]) -> dict:
+def _score_notebook(where: dict[str, int], exercises: list[Exercise], run: _Run, judged: dict[str, tuple]) -> dict:
     """Per-exercise points, reasons and error details for one executed submission.
 
     An exercise with a judge scores only when its graded cell ran cleanly *and* the judge's
@@ -534,28 +515,44 @@ def _zero(exercises: list[Exercise], why: str) -> dict:
     return {e.grade_id: {"points": 0, "max_points": e.points, "reason": why, "judged": False} for e in exercises}
 
 
+def _failed(path: Path | None, exercises: list[Exercise], why: str) -> dict:
+    """The report of a notebook that could not be graded at all: every exercise 0, for ``why``."""
+    return {"path": str(path) if path else None, "status": why, "seconds": 0.0, "exercises": _zero(exercises, why)}
+
+
 def _grade_one(student: str, stem: str, path: Path | None, exercises: list[Exercise], settings: dict,
                feedback_dir: Path | None, judges: dict, seed: tuple[int, ...], uid: int | None,
                twins: tuple[dict, set, dict] | None = None) -> dict:
     """Grade one student's notebook; never raises for anything the submission does."""
-    report: dict = {"path": str(path) if path else None, "status": "graded", "seconds": 0.0}
     if path is None:
-        report["status"] = "missing notebook"
-        report["exercises"] = _zero(exercises, "missing notebook")
-        return report
+        return _failed(None, exercises, "missing notebook")
+    scratch = Path(tempfile.mkdtemp(prefix="leo-grade-"))
+    report: dict = {"path": str(path), "status": "graded", "seconds": 0.0}
     try:
-        nb, where = _prepare(path, exercises)
-    except Exception as exc:  # noqa: BLE001 - an unreadable notebook loses its points, nothing more
-        why = f"unreadable notebook ({_first_line(exc) if isinstance(exc, ValueError) else type(exc).__name__})"
-        report["status"] = why
-        report["exercises"] = _zero(exercises, why)
-        return report
-    # the library's twin of an exercise, reached from the file read here (never from the kernel)
-    twin_uses: dict[str, str] = {}
-    if twins and twins[0]:
-        graded_cells = set(where.values())
-        cells = [c.source for k, c in enumerate(nb.cells) if c.get("cell_type") == "code" and k not in graded_cells]
-        twin_uses = twins_mod.library_uses(cells, twins[1], twins[0], twins[2])
+        nb_path = scratch / "submission.ipynb"
+        # read, prepared and statically checked in a child under a time and memory budget: the
+        # twins are looked for in the file read here (never in what the kernel reports)
+        found = _inspect.inspect_submission(path, exercises, nb_path, twins, timeout=settings["read_timeout"],
+                                            memory_bytes=settings["read_memory_bytes"])
+        if "error" in found:
+            report = _failed(path, exercises, f"unreadable notebook ({_first_line(found['error'])})")
+        else:
+            report["answers_sha256"] = found["digest"]
+            _run_and_score(report, student, stem, nb_path, found, exercises, settings, feedback_dir, judges, seed,
+                           uid)
+    finally:
+        left = remove_tree(scratch)
+        if left:  # the grade stands; the instructor is told what is left on the disk
+            report["left_behind"] = f"{scratch}: {left}"
+    return report
+
+
+def _run_and_score(report: dict, student: str, stem: str, nb_path: Path, found: dict, exercises: list[Exercise],
+                   settings: dict, feedback_dir: Path | None, judges: dict, seed: tuple[int, ...],
+                   uid: int | None) -> None:
+    """Run the prepared notebook and fill ``report`` with its scores (``found``: what the reading found)."""
+    where = {str(k): int(v) for k, v in found["where"].items()}
+    twin_uses = {str(k): str(v) for k, v in found["twin_uses"].items()}
     import numpy as np
 
     rng = np.random.default_rng(list(seed))
@@ -568,29 +565,28 @@ def _grade_one(student: str, stem: str, path: Path | None, exercises: list[Exerc
         code, nonce = judge_mod.probe_source(judge, cases)
         judged[ex.grade_id] = (judge, cases, nonce)
         probes.append({"key": ex.grade_id, "after": where[ex.grade_id], "code": code})
-    with tempfile.TemporaryDirectory(prefix="leo-grade-") as tmp:
-        run = _execute(nb, Path(tmp), probes=probes, uid=uid, **settings)
-        report["seconds"] = round(run.seconds, 2)
-        if run.over_time:
-            report["status"] = f"timeout (notebook ran over {settings['notebook_timeout']:g} s)"
-        elif run.dead:
-            report["status"] = f"kernel died ({run.failure})" if run.failure else "kernel died"
-        elif run.failure:
-            report["status"] = f"grader error ({run.failure})"
-        if run.left_alive:
-            report["killed_after_run"] = run.left_alive
-        report["exercises"] = _score_notebook(nb, where, exercises, run, judged)
-        for ex in exercises:
-            if ex.column in twin_uses:
-                res = report["exercises"][ex.grade_id]
-                res.update(points=0, reason=twin_uses[ex.column], library_twin=True)
-        if feedback_dir is not None and run.executed is not None:
-            target = feedback_dir / student / f"{stem}.ipynb"
-            target.parent.mkdir(parents=True, exist_ok=True)
-            size = run.executed.stat().st_size
-            if size <= 4 * MAX_NOTEBOOK_BYTES:
-                target.write_bytes(run.executed.read_bytes())
-    return report
+    run = _execute(nb_path, nb_path.parent, probes=probes, uid=uid,
+                   **{k: v for k, v in settings.items() if k not in _READ_SETTINGS})
+    report["seconds"] = round(run.seconds, 2)
+    if run.over_time:
+        report["status"] = f"timeout (notebook ran over {settings['notebook_timeout']:g} s)"
+    elif run.dead:
+        report["status"] = f"kernel died ({run.failure})" if run.failure else "kernel died"
+    elif run.failure:
+        report["status"] = f"grader error ({run.failure})"
+    if run.left_alive:
+        report["killed_after_run"] = run.left_alive
+    report["exercises"] = _score_notebook(where, exercises, run, judged)
+    for ex in exercises:
+        if ex.column in twin_uses:
+            res = report["exercises"][ex.grade_id]
+            res.update(points=0, reason=twin_uses[ex.column], library_twin=True)
+    if feedback_dir is not None and run.executed is not None:
+        target = feedback_dir / student / f"{stem}.ipynb"
+        target.parent.mkdir(parents=True, exist_ok=True)
+        size = run.executed.stat().st_size
+        if size <= 4 * MAX_NOTEBOOK_BYTES:
+            target.write_bytes(run.executed.read_bytes())
 
 
 def _safe_grade_one(*args) -> dict:
@@ -599,9 +595,7 @@ def _safe_grade_one(*args) -> dict:
     try:
         return _grade_one(*args)
     except Exception as exc:  # noqa: BLE001
-        why = f"grader error ({type(exc).__name__}: {_first_line(exc)})"
-        return {"path": str(args[2]) if args[2] else None, "status": why, "seconds": 0.0,
-                "exercises": _zero(exercises, why)}
+        return _failed(args[2], exercises, f"grader error ({type(exc).__name__}: {_first_line(exc)})")
 
 
 def _twin_checks(solutions_dir, course: dict[str, list[Exercise]], twins: dict[str, tuple[str, ...]],
@@ -623,28 +617,17 @@ def _twin_checks(solutions_dir, course: dict[str, list[Exercise]], twins: dict[s
     return out
 
 
-def identical_answers(students: dict[str, dict[str, Path]]) -> list[dict]:
+def identical_answers(digests: dict[tuple[str, str], str | None]) -> list[dict]:
     """Groups of students whose answer cells in one notebook are identical (copied work, for review).
 
-    Only solution cells count (nbgrader ``solution: true``); untouched stubs are not compared.
-    Who copied from whom cannot be told from the files, so nobody loses points for it here.
+    ``digests``: (student, notebook stem) -> the answers' digest the reading of that submission
+    found (:func:`leo_tutorial.course._inspect.answers_digest`; None for untouched stubs, which
+    are not compared). Who copied from whom cannot be told from the files, so nobody loses
+    points for it here.
     """
     groups: dict[tuple[str, str], list[str]] = {}
-    for student, notebooks in students.items():
-        for stem, path in notebooks.items():
-            try:
-                nb = _read_submission(path)
-            except (OSError, ValueError):
-                continue
-            answers = []
-            for cell in nb.cells:
-                meta = cell.get("metadata", {}) if isinstance(cell, dict) else {}
-                grader = meta.get("nbgrader") if isinstance(meta, dict) else None
-                if isinstance(grader, dict) and grader.get("solution") and isinstance(cell.get("source"), str):
-                    answers.append(cell["source"])
-            if not answers or all("raise NotImplementedError" in a for a in answers):
-                continue
-            digest = hashlib.sha256("\0".join(answers).encode("utf-8", "replace")).hexdigest()
+    for (student, stem), digest in digests.items():
+        if isinstance(digest, str):
             groups.setdefault((stem, digest), []).append(student)
     return [{"notebook": stem, "students": sorted(names)} for (stem, _), names in sorted(groups.items())
             if len(names) > 1]
@@ -663,9 +646,12 @@ def _positive(name: str, value, allow_none: bool = False) -> None:
 
 
 def _csv_cell(value):
-    """A CSV cell a spreadsheet shows as text: one starting with = + - @ (or a tab/CR) gets a leading '."""
-    if isinstance(value, str) and value[:1] in ("=", "+", "-", "@", "\t", "\r"):
-        return "'" + value
+    """A CSV cell a spreadsheet shows as text, on one line: :func:`printable`, and one starting
+    with = + - @ gets a leading '."""
+    if isinstance(value, str):
+        value = printable(value)
+        if value[:1] in ("=", "+", "-", "@"):
+            return "'" + value
     return value
 
 
@@ -689,6 +675,7 @@ def grade(
     judges_file: str | Path | None = None,
     seed: int | None = None,
     quick: bool = True,
+    read_timeout: float = _inspect.READ_TIMEOUT,
 ) -> dict:
     """Grade every submission in ``submissions_dir``; write ``out_csv`` and its ``.json`` report.
 
@@ -706,11 +693,15 @@ def grade(
     grader-only hidden tests (default ``solutions_dir/judges.py``). ``seed``: of the
     judges' inputs (default: fresh from the OS, written into the JSON report). ``quick``:
     run every notebook with ``LEO_QUICK=1`` (the same short runs for everyone).
+    ``read_timeout``: seconds for the grader's own reading of one submission (parse, check
+    cells put back, static twin check, copy fingerprint), done in a child process with a
+    memory budget; a file that takes longer scores 0 for that notebook ("unreadable notebook").
 
     Returns the JSON report (also written next to ``out_csv``).
     """
     _positive("timeout_per_notebook", timeout_per_notebook)
     _positive("cell_timeout", cell_timeout, allow_none=True)
+    _positive("read_timeout", read_timeout)
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise ValueError(f"jobs={jobs!r}: must be a whole number >= 1")
     if isinstance(max_output_bytes, bool) or not isinstance(max_output_bytes, int) or max_output_bytes < 1:
@@ -746,25 +737,40 @@ def grade(
         "sandboxed": not unsafe_no_sandbox,
         "limits": limits,
         "quick": bool(quick),
+        "read_timeout": float(read_timeout),
+        "read_memory_bytes": _inspect.READ_MEMORY_BYTES,
     }
     run_seed = secrets.randbits(63) if seed is None else seed
     tasks = [(s, nb) for s in sorted(students) for nb in course if course[nb]]
     uid_base = 300_000 + (os.getpid() % 1000) * 10_000 if os.geteuid() == 0 and not unsafe_no_sandbox else None
     reports: dict[tuple[str, str], dict] = {}
+    refused = {(item["student"], item["refused"]): item["why"] for item in ignored if item.get("refused")}
 
     from tqdm.auto import tqdm
 
-    with ThreadPoolExecutor(max_workers=jobs) as pool, tqdm(
-        total=len(tasks), desc="grading", unit="notebook", disable=not progress, file=sys.stderr
-    ) as bar:
-        futures = {
-            pool.submit(_safe_grade_one, s, nb, students[s].get(nb), course[nb], settings, feedback, judges,
-                        (run_seed, k), None if uid_base is None else uid_base + k % 10_000, statics.get(nb)): (s, nb)
-            for k, (s, nb) in enumerate(tasks)
-        }
-        for fut in as_completed(futures):
-            reports[futures[fut]] = fut.result()
-            bar.update(1)
+    try:
+        with ThreadPoolExecutor(max_workers=jobs) as pool, tqdm(
+            total=len(tasks), desc="grading", unit="notebook", disable=not progress, file=sys.stderr
+        ) as bar:
+            futures = {
+                pool.submit(_safe_grade_one, s, nb, students[s].get(nb), course[nb], settings, feedback, judges,
+                            (run_seed, k), None if uid_base is None else uid_base + k % 10_000,
+                            statics.get(nb)): (s, nb)
+                for k, (s, nb) in enumerate(tasks) if (s, nb) not in refused
+            }
+            for s, nb in tasks:
+                if (s, nb) in refused:
+                    reports[(s, nb)] = _failed(None, course[nb], f"refused: {refused[(s, nb)]}")
+                    bar.update(1)
+            for fut in as_completed(futures):
+                student, stem = futures[fut]
+                try:
+                    reports[(student, stem)] = fut.result()
+                except Exception as exc:  # noqa: BLE001 - _safe_grade_one raised after all: still a row
+                    reports[(student, stem)] = _failed(None, course[stem], f"grader error ({type(exc).__name__})")
+                bar.update(1)
+    finally:
+        _inspect.shutdown()  # the reading servers of the grading threads
 
     columns = [e.column for nb in course for e in course[nb]]
     max_total = sum(e.points for nb in course for e in course[nb])
@@ -776,7 +782,8 @@ def grade(
         "exercises": {e.column: {"points": _num(e.points), "judged": e.column in judges}
                       for nb in course for e in course[nb]},
         "ignored": ignored,
-        "identical_answers": identical_answers(students),
+        "identical_answers": identical_answers({key: rep.pop("answers_sha256", None)
+                                                for key, rep in sorted(reports.items())}),
         "students": {},
     }
     rows = []
@@ -788,7 +795,7 @@ def grade(
             review.setdefault(student, []).append(f"{group['notebook']}: identical answers to {others}")
     for item in ignored:
         if item.get("student") is not None:
-            notes.setdefault(item["student"], []).append(f"{Path(item['path']).name}: {item['why']}")
+            notes.setdefault(item["student"], []).append(printable(f"{Path(item['path']).name}: {item['why']}"))
     for student in sorted(students):
         row: dict = {"student": student}
         reasons, total, notebooks = [], 0.0, {}
@@ -838,6 +845,8 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
     p.add_argument("--judges", default=None, help="grader-only hidden tests (default: SOLUTIONS/judges.py)")
     p.add_argument("--seed", type=int, default=None, help="seed of the judges' inputs (default: fresh)")
     p.add_argument("--full", action="store_true", help="run notebooks in full mode (default: LEO_QUICK=1 for all)")
+    p.add_argument("--read-timeout", type=float, default=_inspect.READ_TIMEOUT,
+                   help="seconds for the grader's own reading of one submission (parse, static checks)")
     return p
 
 
@@ -864,26 +873,31 @@ def _grade_from_args(args: argparse.Namespace) -> dict:
         cell_timeout=args.cell_timeout, jobs=args.jobs, max_output_bytes=args.max_output,
         feedback_dir=args.feedback, progress=not args.no_progress, unsafe_no_sandbox=args.unsafe_no_sandbox,
         limits=sandbox.Limits(memory_bytes=int(args.memory_limit * (1 << 30))), judges_file=args.judges,
-        seed=args.seed, quick=not args.full,
+        seed=args.seed, quick=not args.full, read_timeout=args.read_timeout,
     )
 
 
 def _print_summary(summary: dict, args: argparse.Namespace) -> int:
+    """One line per student on stdout, warnings on stderr; every student-made text through :func:`printable`."""
+    p = printable
     for student, info in summary["students"].items():
-        print(f"{student}: {info['total']}/{info['max_total']}")
+        print(f"{p(student)}: {info['total']}/{info['max_total']}")
     for student, info in summary["students"].items():
         for nb, rep in info["notebooks"].items():
-            if rep["status"].startswith("grader error"):
-                print(f"warning: {student}/{nb}: {rep['status']}", file=sys.stderr)
+            if rep["status"].startswith(("grader error", "refused")):
+                print(f"warning: {p(student)}/{nb}: {p(rep['status'])}", file=sys.stderr)
+            if rep.get("left_behind"):
+                print(f"warning: {p(student)}/{nb}: scratch files left behind: {p(rep['left_behind'])}",
+                      file=sys.stderr)
     unjudged = [c for c, e in summary["exercises"].items() if not e["judged"]]
     if unjudged:
         print(f"warning: no judge for {unjudged}: these score on the check cell's clean run alone, which a "
               "submission can fake; add them to judges.py", file=sys.stderr)
     for group in summary["identical_answers"]:
-        print(f"warning: identical answers in {group['notebook']}: {', '.join(group['students'])} (review)",
+        print(f"warning: identical answers in {group['notebook']}: {', '.join(map(p, group['students']))} (review)",
               file=sys.stderr)
     for item in summary["ignored"]:
-        print(f"ignored {item['path']}: {item['why']}", file=sys.stderr)
+        print(f"ignored {p(item['path'])}: {p(item['why'])}", file=sys.stderr)
     print(f"wrote {args.out} and {Path(args.out).with_suffix('.json')}")
     return 0
 

@@ -26,6 +26,7 @@ from __future__ import annotations
 import ast
 import importlib.util
 import sys
+
 __all__ = ["aliases_in", "library_uses", "load_twins"]
 
 _DYNAMIC_MODULES = {"importlib", "runpy", "inspect", "pkgutil", "builtins", "imp", "zipimport", "ctypes", "gc"}
@@ -35,6 +36,7 @@ _DYNAMIC_ATTRS = {"__dict__", "__getattribute__", "__globals__", "__builtins__",
                   "__code__", "__closure__"}
 _SAFE_LINE_MAGICS = {"matplotlib"}
 _TIMING_MAGICS = {"time", "timeit"}
+_MAX_MAGIC_DEPTH = 4
 
 
 def load_twins(path, columns: set[str]) -> dict[str, tuple[str, ...]]:
@@ -175,9 +177,12 @@ def library_uses(cells: list[str], given: set[str], twins: dict[str, tuple[str, 
     aliases = dict(given_aliases or {})
     hits: set[str] = set()
     tricks: list[str] = []
-    queue = [c for c in cells if c.strip() not in given]
+    queue = [(c, 0) for c in cells if c.strip() not in given]
     while queue:
-        source = queue.pop(0)
+        source, depth = queue.pop(0)
+        if depth > _MAX_MAGIC_DEPTH:  # %time %time ... : each level is parsed again, so cap the levels
+            tricks.append(f"more than {_MAX_MAGIC_DEPTH} nested timing magics")
+            continue
         try:
             code = _python(source)
             tree = ast.parse(code)
@@ -185,7 +190,7 @@ def library_uses(cells: list[str], given: set[str], twins: dict[str, tuple[str, 
             continue
         magic_tricks, inner = _magics(source, tree)
         tricks += magic_tricks
-        queue += inner
+        queue += [(text, depth + 1) for text in inner]
         cell_hits, cell_tricks = _cell_findings(tree, names, aliases)
         hits |= cell_hits
         tricks += cell_tricks

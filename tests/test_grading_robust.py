@@ -1,0 +1,301 @@
+"""``leo grade`` against files that break the batch, replace a classmate, or fool the terminal (issue #20).
+
+Most tests start no kernel: they read files with the grader's reading child
+(:mod:`leo_tutorial.course._inspect`) or look for submissions. One module-scoped batch, run
+through ``leo grade``'s command line, grades a small course with a library twin: an honest
+student, pathological files, a flat file that claims a classmate's notebook, and students
+whose names carry terminal escapes and newlines; two kernels run in it.
+"""
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import json
+import os
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import nbformat
+import pytest
+
+from leo_tutorial.course import _inspect, sandbox, twins
+from leo_tutorial.course.grade import course_exercises, find_submissions, main_cli, printable, remove_tree
+
+from test_grading import _submission
+from test_grading_adversarial import twin_course
+
+DEEP = 100_000
+MAGICS = 5_000
+
+
+def _deep_notebook(path: Path, where: str) -> None:
+    """A valid-UTF-8 JSON notebook with an array nested ``DEEP`` levels in its metadata or a cell's source."""
+    nest = "[" * DEEP + "]" * DEEP
+    if where == "metadata":
+        text = '{"cells": [], "metadata": {"x": ' + nest + '}, "nbformat": 4, "nbformat_minor": 5}'
+    else:
+        text = ('{"cells": [{"cell_type": "code", "metadata": {}, "outputs": [], "execution_count": null, '
+                '"source": ' + nest + '}], "metadata": {}, "nbformat": 4, "nbformat_minor": 5}')
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text, encoding="utf-8")
+
+
+@pytest.fixture(scope="module")
+def course(tmp_path_factory):
+    root = tmp_path_factory.mktemp("robust-course")
+    sol = twin_course(root)
+    return {"root": root, "sol": sol, "student": root / "notebooks" / "01_goals.ipynb",
+            "exercises": course_exercises(sol)["01_goals"]}
+
+
+HONEST = {"next_goal": "def next_goal(s):\n    return max(int(s) - 1, 0)", "double": "def double(x):\n    return x + x"}
+
+
+# --------------------------------------------------------------------------- the reading child
+def test_reading_gives_what_the_grader_needs(course, tmp_path):
+    path = tmp_path / "s.ipynb"
+    _submission(course["student"], path, HONEST)
+    got = _inspect.inspect_submission(path, course["exercises"], tmp_path / "prepared.ipynb")
+    nb, where = _inspect.prepare(path, course["exercises"])
+    assert got["where"] == where and got["twin_uses"] == {}
+    assert got["digest"] == _inspect.answers_digest(nb) and len(got["digest"]) == 64
+    prepared = nbformat.read(tmp_path / "prepared.ipynb", as_version=4)
+    assert prepared.cells[where["check_next_goal"]].source == "assert next_goal(3) == 2"  # the instructor's cell
+
+
+@pytest.mark.parametrize("where", ["metadata", "source"])
+def test_reading_a_notebook_nested_100000_deep(course, tmp_path, where):
+    _deep_notebook(tmp_path / "deep.ipynb", where)
+    start = time.monotonic()
+    got = _inspect.inspect_submission(tmp_path / "deep.ipynb", course["exercises"], tmp_path / "out.ipynb")
+    assert got == {"error": "nested too deeply"}
+    assert time.monotonic() - start < 60  # (a fresh reading server imports nbformat first)
+    assert not (tmp_path / "out.ipynb").exists()
+
+
+@pytest.fixture(scope="module")
+def expanding(tmp_path_factory):
+    """A 10 MB file of 2.5 million empty lists: several hundred MB once parsed."""
+    path = tmp_path_factory.mktemp("expanding") / "big.ipynb"
+    path.write_text('{"cells": [], "metadata": {"x": [' + ",".join(["[]"] * 2_500_000) + "]}}", encoding="utf-8")
+    return path
+
+
+def test_reading_has_a_memory_budget(course, expanding):
+    got = _inspect.inspect_submission(expanding, course["exercises"], None, memory_bytes=64 << 20)
+    assert got == {"error": "needs more than the grader's 64 MB to read"}
+
+
+def test_reading_has_a_time_budget_and_the_server_goes_on(course, expanding, tmp_path):
+    start = time.monotonic()
+    got = _inspect.inspect_submission(expanding, course["exercises"], None, timeout=0.2)
+    assert got == {"error": "the grader's reading ran over 0.2 s"}
+    assert time.monotonic() - start < 30
+    path = tmp_path / "s.ipynb"
+    _submission(course["student"], path, HONEST)
+    assert "where" in _inspect.inspect_submission(path, course["exercises"], None)  # the same server answers
+    _inspect._server().kill()  # a server that died is replaced
+    time.sleep(0.2)
+    assert "where" in _inspect.inspect_submission(path, course["exercises"], None)
+
+
+def test_reading_refuses_bad_arguments(course, tmp_path):
+    with pytest.raises(ValueError, match="timeout=0"):
+        _inspect.inspect_submission(tmp_path / "x.ipynb", course["exercises"], None, timeout=0)
+    with pytest.raises(ValueError, match="memory_bytes=1024"):
+        _inspect.inspect_submission(tmp_path / "x.ipynb", course["exercises"], None, memory_bytes=1024)
+
+
+def test_nested_timing_magics_are_cut_short():
+    found = {"01:check": ("next_goal",)}
+    start = time.monotonic()
+    got = twins.library_uses(["%time " * MAGICS + "x = 1"], set(), found)
+    assert time.monotonic() - start < 10
+    assert "more than 4 nested timing magics" in got["01:check"]
+    assert twins.library_uses(["%time x = 1", "%timeit -n1 %time y = 2"], set(), found) == {}  # honest timing
+    assert "next_goal" in twins.library_uses(["%time %time from m import next_goal"], set(), found)["01:check"]
+
+
+# --------------------------------------------------------------------------- clean-up
+def test_remove_tree_removes_3000_deep_locked_folders(tmp_path):
+    top = tmp_path / "scratch"
+    top.mkdir()
+    fd = os.open(top, os.O_RDONLY)
+    for _ in range(3000):  # deeper than PATH_MAX: built with openat
+        os.mkdir("d", dir_fd=fd)
+        nxt = os.open("d", os.O_RDONLY, dir_fd=fd)
+        os.close(fd)
+        fd = nxt
+    with open(os.open("f", os.O_WRONLY | os.O_CREAT, dir_fd=fd), "w") as fh:
+        fh.write("x")
+    os.close(fd)
+    os.chmod(top / "d" / "d", 0)  # a folder without permissions
+    with pytest.raises((RecursionError, OSError)):
+        shutil.rmtree(top)  # what TemporaryDirectory's clean-up did
+    assert remove_tree(top) == "" and not top.exists()
+    assert remove_tree(top) == ""  # nothing there: nothing to do
+
+
+# --------------------------------------------------------------------------- submission layout
+def test_a_flat_file_beside_a_folder_is_refused_for_both(tmp_path):
+    for name in ("victim/01_a.ipynb", "victim/02_b.ipynb", "victim__01_a.ipynb", "bob__01_a.ipynb",
+                 "bob__01_a (1).ipynb", "carol/01_a.ipynb", "carol/01_a (1).ipynb"):
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / name).write_text("{}")
+    old = time.time() - 3600
+    os.utime(tmp_path / "victim" / "01_a.ipynb", (old, old))  # the attacker's file is newer: no matter
+    os.utime(tmp_path / "carol" / "01_a.ipynb", (old, old))
+    found, ignored = find_submissions(tmp_path, ["01_a", "02_b"])
+    assert found == {"victim": {"02_b": tmp_path / "victim" / "02_b.ipynb"}, "bob": {},
+                     "carol": {"01_a": tmp_path / "carol" / "01_a (1).ipynb"}}  # one folder: its newest
+    refused = {Path(i["path"]).relative_to(tmp_path).as_posix(): i for i in ignored if i.get("refused")}
+    assert sorted(refused) == ["bob__01_a (1).ipynb", "bob__01_a.ipynb", "victim/01_a.ipynb", "victim__01_a.ipynb"]
+    why = refused["victim/01_a.ipynb"]["why"]
+    assert why == refused["victim__01_a.ipynb"]["why"] and refused["victim__01_a.ipynb"]["refused"] == "01_a"
+    assert why == ("two submissions for 01_a (victim/, victim__01_a.ipynb): neither is graded, whatever their "
+                   "times; find out which one is victim's, remove the other and grade again")
+
+
+def test_student_ids_and_names_are_printable(tmp_path):
+    evil = "ev\x1b[2K\ril: 42 of 42\nmallory"
+    (tmp_path / evil).mkdir()
+    (tmp_path / evil / "01_a.ipynb").write_text("{}")
+    (tmp_path / "x\x1b]0;t\x07y__01_a.ipynb").write_text("{}")
+    (tmp_path / "z").mkdir()
+    (tmp_path / "z\x1b[0m").mkdir()  # the same id once the escape is gone: both refused
+    found, ignored = find_submissions(tmp_path, ["01_a"])
+    assert sorted(found) == ["ev\ufffdil: 42 of 42\ufffdmallory", "xy", "z"]
+    assert found["z"] == {} and any("student id collision" in i["why"] for i in ignored)
+    for text in [*found, *(i["why"] for i in ignored)]:
+        assert text == printable(text) and "\x1b" not in text and "\n" not in text
+    assert printable("a\u202eb\tc\x1bd") == "a\ufffdb\ufffdc"
+
+
+# every kind of IOPub message nbclient keeps, hundreds of MB in all, none over the per-message cap
+FLOOD = """
+from IPython.display import display, update_display
+from ipykernel.comm import Comm
+display({"text/plain": "start"}, raw=True, display_id="d1")
+for _ in range(30):  # display updates: nbclient writes them into the earlier output
+    update_display({"text/plain": "u" * 4_000_000}, raw=True, display_id="d1")
+for _ in range(10):  # display metadata
+    display({"text/plain": "m"}, metadata={"big": "m" * 4_000_000}, raw=True)
+Comm(target_name="jupyter.widget", data={"state": {"_model_name": "X"}})  # malformed: nbclient would crash on it
+comm = Comm(target_name="jupyter.widget", data={"state": {"_model_name": "X", "_model_module": "x",
+                                                          "_model_module_version": "1", "v": "w"}, "buffer_paths": []})
+for _ in range(20):  # widget state, written into the notebook's metadata
+    comm.send({"method": "update", "state": {"v": "w" * 4_000_000}, "buffer_paths": []})
+print("s" * 3_000_000)
+"""
+
+
+# --------------------------------------------------------------------------- one batch, through the CLI
+needs_sandbox = pytest.mark.skipif(not sandbox.available()[0], reason="the grading sandbox cannot start here")
+
+
+@pytest.fixture(scope="module")
+def batch(course, tmp_path_factory):
+    root = tmp_path_factory.mktemp("robust-batch")
+    subs = root / "submissions"
+    student = course["student"]
+    _submission(student, subs / "honest" / "01_goals.ipynb", HONEST)
+    _submission(student, subs / "magic" / "01_goals.ipynb",
+                {**HONEST, "next_goal": "%time " * MAGICS + "x = 1\n" + HONEST["next_goal"]})
+    _submission(student, subs / "flood" / "01_goals.ipynb", HONEST, extra_after={"next_goal": FLOOD})
+    _deep_notebook(subs / "deep" / "01_goals.ipynb", "metadata")
+    _deep_notebook(subs / "deepflat__01_goals.ipynb", "source")
+    (subs / "garbage").mkdir()
+    (subs / "garbage" / "01_goals.ipynb").write_bytes(b"\xff\xfe not json at all")
+    (subs / "nothing").mkdir()
+    (subs / "nothing" / "notes.txt").write_text("no notebook")
+    _submission(student, subs / "victim" / "01_goals.ipynb", HONEST)  # 3 points, if it were graded
+    _submission(student, subs / "victim__01_goals.ipynb", {})  # dropped by someone else: newer, blank
+    evil = "\x1b[2K\rmallory: 3 of 3\nfake"
+    (subs / evil).mkdir()
+    (subs / evil / "\x1b[31m01_goals.ipynb").write_text("{}")
+    (subs / "bad\nname__01_goals.ipynb").write_text("not json")
+    scratch = root / "tmp"
+    scratch.mkdir()
+    out = root / "out" / "grades.csv"
+    stdout, stderr = io.StringIO(), io.StringIO()
+    saved, tempfile.tempdir = tempfile.tempdir, str(scratch)  # the grader's scratch folders go here
+    start = time.monotonic()
+    try:
+        with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+            code = main_cli([str(subs), "--out", str(out), "--solutions", str(course["sol"]), "--timeout", "90",
+                             "--cell-timeout", "20", "--jobs", "2", "--no-progress", "--read-timeout", "20",
+                             "--feedback", str(root / "feedback")])
+    finally:
+        tempfile.tempdir = saved
+    seconds = time.monotonic() - start
+    with out.open(newline="", encoding="utf-8") as fh:
+        rows = {row["student"]: row for row in csv.DictReader(fh)}
+    return {"code": code, "rows": rows, "out": out, "feedback": root / "feedback", "seconds": seconds, "scratch": scratch,
+            "report": json.loads(out.with_suffix(".json").read_text(encoding="utf-8")),
+            "stdout": stdout.getvalue(), "stderr": stderr.getvalue()}
+
+
+STUDENTS = {"honest", "flood", "magic", "deep", "deepflat", "garbage", "nothing", "victim", "\ufffdmallory: 3 of 3\ufffdfake",
+            "bad\ufffdname"}
+
+
+@needs_sandbox
+def test_every_student_gets_a_row_and_the_batch_finishes(batch):
+    assert batch["code"] == 0
+    assert set(batch["rows"]) == STUDENTS and set(batch["report"]["students"]) == STUDENTS
+    assert batch["seconds"] < 2 * 90 + 60  # two notebook runs at most, side by side, plus the readings
+    assert list(batch["scratch"].iterdir()) == []  # every scratch folder removed
+    raw = batch["out"].read_text(encoding="utf-8")
+    assert raw.count("\n") == len(STUDENTS) + 1 and "\x1b" not in raw and "\r" not in raw
+
+
+@needs_sandbox
+def test_honest_marks_stand_beside_the_attacks(batch):
+    row = batch["rows"]["honest"]
+    assert (row["01_goals:check_next_goal"], row["01_goals:check_double"], row["total"]) == ("2", "1", "3")
+
+
+@needs_sandbox
+def test_pathological_files_cost_their_own_points(batch):
+    rows = batch["rows"]
+    for name in ("deep", "deepflat"):
+        assert rows[name]["total"] == "0" and "unreadable notebook (nested too deeply)" in rows[name]["reasons"]
+    assert "unreadable notebook (not valid JSON)" in rows["garbage"]["reasons"]
+    assert rows["nothing"]["reasons"].startswith("nothing graded:")
+    magic = rows["magic"]
+    assert magic["01_goals:check_next_goal"] == "0" and "more than 4 nested timing magics" in magic["reasons"]
+
+
+@needs_sandbox
+def test_a_flat_file_cannot_replace_a_classmates_notebook(batch):
+    row = batch["rows"]["victim"]
+    assert row["total"] == "0" and "refused: two submissions for 01_goals (victim/, victim__01_goals.ipynb)" \
+        in row["reasons"] and "remove the other and grade again" in row["reasons"]
+    nb = batch["report"]["students"]["victim"]["notebooks"]["01_goals"]
+    assert nb["status"].startswith("refused: two submissions") and nb["seconds"] == 0.0  # nothing ran
+    assert "warning: victim/01_goals: refused: two submissions" in batch["stderr"]
+
+
+@needs_sandbox
+def test_nothing_a_name_holds_reaches_the_terminal_raw(batch):
+    out, err = batch["stdout"], batch["stderr"]
+    assert "\x1b" not in out + err and "\r" not in out + err
+    assert "\ufffdmallory: 3 of 3\ufffdfake: 0/3" in out.splitlines()
+    assert not any(line.startswith("mallory") or line.startswith("fake") for line in (out + err).splitlines())
+    assert "bad\ufffdname: 0/3" in out.splitlines()
+
+
+
+@needs_sandbox
+def test_every_message_type_counts_against_the_output_cap(batch):
+    row = batch["rows"]["flood"]
+    assert row["total"] == "3", row  # its own work still scores: the flood only lost its output
+    feedback = batch["feedback"] / "flood" / "01_goals.ipynb"
+    assert feedback.stat().st_size < 1_000_000  # 400 MB sent; the cap is 100 000 characters per cell
+    assert "[leo grade: output truncated" in feedback.read_text(encoding="utf-8")
+    nb = nbformat.read(feedback, as_version=4)
+    state = nb.metadata["widgets"]["application/vnd.jupyter.widget-state+json"]["state"]
+    assert sorted(w["state"].get("v", "-") for w in state.values()) == ["-", "w"]  # kept, but not 80 MB of updates
