@@ -2,9 +2,11 @@
 
 The page opens with the paper's figure and table (``results/paper_figure.{png,json}``, written by
 ``leo figure ... --json``; see ``leo_tutorial.figure``) and one paragraph per task, generated
-from that table, the authors' curves (``results/authors/``) and the paper-figure sweep file
-(``results/sweeps/paper_figure.toml``): what was measured, how it compares with the paper,
-what is still to run. Below it, every other result file, as follows.
+from that table, ``results/paper_figure_notes.json`` (why a task differs from the paper, as
+measured) and the paper-figure sweep file (``results/sweeps/paper_figure_2core.toml``, or the
+older ``paper_figure.toml`` without it): what was measured, where and why it differs from the
+authors', which planned trials are not in the figure yet. ``results/paper_figure_history.md``, when
+there, follows under a "History" heading. Below it, every other result file, as follows.
 
 Why generated: results are added by whoever runs an experiment (``leo expert --verify``,
 ``leo bench``, training runs), and the book should show them without anyone editing a page.
@@ -186,57 +188,102 @@ def section_title(folder: Path, results: Path) -> str:
 
 
 PAPER = ("paper_figure.png", "paper_figure.json")  #: the paper's figure and its table's rows, in results/
-NOTES = "paper_figure_notes.json"  #: {task: why a cell falls short, as measured}, in results/ (optional)
-TASK_WORDS = {"BS": "block stacking (4 blocks)", "HB1": "house building 1", "HB2": "house building 2",
+NOTES = "paper_figure_notes.json"  #: {task: why a cell differs from the paper, as measured}, in results/ (optional)
+HISTORY = "paper_figure_history.md"  #: earlier rows and runs of the table, in results/ (optional)
+SWEEPS = ("sweeps/paper_figure_2core.toml", "sweeps/paper_figure.toml")  #: the plan: the first that exists
+ROW_KEYS = ("task", "agent", "status", "n_seeds", "seeds", "update", "notes")  #: what the paragraphs read of a row
+TASK_WORDS = {"BS": "block stacking, 4 blocks", "HB1": "house building 1", "HB2": "house building 2",
               "HB3": "house building 3", "HB4": "house building 4"}
 
 
-def _planned(results: Path) -> dict:
-    """``{task: [label, ...]}`` of the paper-figure sweep file's trials (empty without it)."""
-    spec = results / "sweeps" / "paper_figure.toml"
-    if not spec.is_file():
-        return {}
+def _planned(results: Path) -> tuple[str, dict]:
+    """The paper-figure sweep file (the first of :data:`SWEEPS` in ``results``, relative to the
+    repository) and ``{task: [(curve label, seed), ...]}`` of its trials, labelled as ``leo figure``
+    labels them (``figure.curve_label``); ``("", {})`` without one. An abstractor path is read
+    relative to the repository root (``results``' parent) when there is such a file, as the
+    sweep runs from there."""
+    spec = next((results / name for name in SWEEPS if (results / name).is_file()), None)
+    if spec is None:
+        return "", {}
+    import dataclasses
+
+    from leo_tutorial.agent.goals import abstractor_paths
+    from leo_tutorial.figure import curve_label
     from leo_tutorial.sweep import load_spec
-    from leo_tutorial.train import run_label
 
     planned: dict = {}
     for trial in load_spec(spec):
-        labels = planned.setdefault(trial.config.task.upper(), [])
-        if run_label(trial.config) not in labels:
-            labels.append(run_label(trial.config))
-    return planned
+        paths = [str(results.parent / p) if (results.parent / p).is_file() else p
+                 for p in abstractor_paths(trial.config.abstractor_path)]
+        config = dataclasses.replace(trial.config, abstractor_path=",".join(paths) or None)
+        planned.setdefault(config.task.upper(), []).append((curve_label(config), config.seed))
+    return f"results/{spec.relative_to(results).as_posix()}", planned
 
 
-def task_paragraph(task: str, rows: list[dict], planned: list[str], authors: list[str], why: str = "") -> str:
-    """What was measured on ``task``: each of our agents against the paper, why it falls short
-    (``why``: the measured explanation, from ``results/paper_figure_notes.json``), what is missing."""
-    if rows:
-        done = []
-        for r in rows:
-            ours = f"{r['ours']:.2f}" + (f" ± {r['ours_sem']:.2f}" if r["ours_sem"] is not None else "")
-            text = f"{r['agent']} ({r['n_seeds']} seed{'s' * (r['n_seeds'] > 1)}, to update {r['update']}): {ours}"
-            if r["paper"] is not None:
-                text += (f" against the paper's {r['paper']:.2f} at update {r['paper_update']} "
-                         f"({r['diff']:+.2f}; {r['paper_final']:.2f} at its budget of {r['paper_budget']})")
-            if r["note"]:
-                text += f" [{r['note']}]"
-            done.append(text)
-        text = "Measured: " + "; ".join(done) + "."
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}{'s' * (n != 1)}"
+
+
+def _short_names(rows: list[dict]) -> dict:
+    """``{agent: name}``: a curve's label without its networks (" {...}"), unless another curve
+    of ``rows`` has the same shortened label."""
+    short = [r["agent"].split(" {")[0] for r in rows]
+    return {r["agent"]: name if short.count(name) == 1 else r["agent"] for r, name in zip(rows, short)}
+
+
+def task_paragraph(task: str, rows: list[dict], planned: list[tuple[str, int]], why: str = "",
+                   sweep: str = "") -> str:
+    """One short paragraph on ``task`` (the table has the numbers): how much was measured, which
+    of the paper's cells were not run, where ours differs from the authors by more than
+    ``figure.SHORTFALL`` at the same update, why (``why``, the measured explanation from
+    ``results/paper_figure_notes.json``), and which trials of the sweep file ``sweep`` that
+    ``planned`` lists ((curve label, seed)) no row has yet."""
+    from leo_tutorial.figure import SHORTFALL, UPDATES
+
+    done = [r for r in rows if r["status"] != "not run"]
+    names = _short_names(done)
+    parts = []
+    if done:
+        updates = sorted({r["update"] for r in done})
+        tested = sum(r.get("test") is not None for r in done)
+        reach = f"{updates[0]:,}" + (f" to {updates[-1]:,}" if len(updates) > 1 else "")
+        parts.append(f"Measured: {_plural(len(done), 'curve')} from {_plural(sum(r['n_seeds'] for r in done), 'run')}"
+                     f", to update {reach}; "
+                     + (f"held-out test success for {tested} of them." if tested else "no held-out test yet."))
+        not_run = [r["agent"] for r in rows if r["status"] == "not run"]
+        if not_run:
+            parts.append("Not run: " + ", ".join(not_run) + ".")
     else:
-        text = "Not measured here yet."
+        parts.append("Not measured here yet.")
+    apart = []
+    for r in done:
+        gaps = [f"{r[f'diff_{u}']:+.2f} at {u:,}" for u in UPDATES
+                if r.get(f"diff_{u}") is not None and abs(r[f"diff_{u}"]) > SHORTFALL]
+        if gaps:
+            apart.append(f"{names[r['agent']]} {', '.join(gaps)}")
+    if apart:
+        parts.append(f"More than {SHORTFALL:g} from the authors at the same update (ours − theirs): "
+                     + "; ".join(apart) + ".")
+    elif done:
+        parts.append(f"Within {SHORTFALL:g} of the authors wherever both have a value.")
     if why:
-        text += f" Why, as far as measured: {why}"
-    ours = {r["agent"] for r in rows}
-    missing = [label for label in planned if label not in ours]
+        parts.append(f"Why, as far as measured: {why}")
+    missing: dict = {}
+    for label, seed in planned:
+        if not any(r["agent"] == label and seed in r["seeds"] for r in done):
+            missing.setdefault(label, []).append(str(seed))
     if missing:
-        text += (" Still to run (`results/sweeps/paper_figure.toml`): " + ", ".join(missing) + ".")
-    if authors:
-        text += f" The dashed curves: the authors' {', '.join(authors)} (4 seeds each)."
-    return f"**{task}** ({TASK_WORDS.get(task, task)}). {text}\n"
+        parts.append(f"Planned in `{sweep}`, not in the figure yet: " + ", ".join(
+            f"{label} ({'seeds' if len(seeds) > 1 else 'seed'} {', '.join(seeds)})" for label, seeds in missing.items())
+            + ".")
+    return f"**{task}** ({TASK_WORDS.get(task, task)}). {' '.join(parts)}\n"
 
 
 def paper_section(results: Path, page: Path) -> str:
-    """The paper's figure, its table and one paragraph per task; "" without ``results/paper_figure.json``."""
+    """The paper's figure, its table, one paragraph per task and, when ``results/`` has
+    :data:`HISTORY`, that file under a "History" heading; "" without ``results/paper_figure.json``.
+    Rows written by an older ``leo figure`` (without the columns of :data:`ROW_KEYS`) are not
+    tabulated: the page says to rewrite the file instead of failing the build."""
     figure, rows_file = (results / name for name in PAPER)
     if not rows_file.is_file():
         return ""
@@ -245,28 +292,29 @@ def paper_section(results: Path, page: Path) -> str:
     rows = read_records(rows_file)
     parts = ["## The paper's figure\n",
              "Our runs (solid: mean over seeds, one standard error shaded) beside the authors' published "
-             "logs (dashed; `results/authors/`, reduced from `hmhuy2000/LEO-data` by "
-             "`results/authors/reduce_authors_logs.py`). Made by `leo figure` (the command is in the README's "
-             "*Measured here*); the table's rows are in `results/paper_figure.json`, the measured reasons for a "
-             "shortfall in `results/paper_figure_notes.json`. The x axis counts training "
+             "logs (dashed, faint beyond our last update; `results/authors/`, reduced from `hmhuy2000/LEO-data` "
+             "by `results/authors/reduce_authors_logs.py`). Made by `leo figure` (the command is in the "
+             "README's *Measured here*); the table's rows are in `results/paper_figure.json`, the measured "
+             "reasons for a difference in `results/paper_figure_notes.json`. The x axis counts training "
              "steps (gradient updates), as the paper and the authors' logs do.\n"]
     if figure.is_file():
         link = Path(os.path.relpath(figure, page.parent)).as_posix()
         parts.append(f"```{{figure}} {link}\n:alt: the paper's figure\n:width: 100%\n\n`results/{PAPER[0]}`\n```\n")
+    old = sorted({key for r in rows for key in ROW_KEYS if key not in r})
+    if old:
+        parts.append(f"*`results/{PAPER[1]}` was written by an older `leo figure` (its rows lack {', '.join(old)}): "
+                     "run the command in the README's Measured here section again to rewrite it.*\n")
+        parts.append("## All result files\n")
+        return "\n".join(parts)
     parts.append(table_markdown(rows))
-    authors_sources = results / "authors" / "authors_sources.csv"
-    by_task: dict = {}
-    if authors_sources.is_file():
-        import csv
-
-        with open(authors_sources, newline="") as f:
-            for source in csv.DictReader(f):
-                by_task.setdefault(source["task"], []).append(source["agent"])
-    planned = _planned(results)
+    sweep, planned = _planned(results)
     notes = json.loads((results / NOTES).read_text()) if (results / NOTES).is_file() else {}
     for task in TASK_ORDER:
         parts.append(task_paragraph(task, [r for r in rows if r["task"] == task], planned.get(task, []),
-                                    by_task.get(task, []), notes.get(task, "")))
+                                    notes.get(task, ""), sweep))
+    if (results / HISTORY).is_file():
+        parts.append(f"## History: earlier runs, not in the figure above\n\nFrom `results/{HISTORY}`.\n")
+        parts.append((results / HISTORY).read_text().strip() + "\n")
     parts.append("## All result files\n")
     return "\n".join(parts)
 

@@ -1,35 +1,62 @@
 """The paper's figure and table from run directories, beside the authors' own curves.
 
-    leo figure results/sweeps/paper_figure results/runs/*/run --out results/paper_figure.png \\
-        --table results/paper_figure.md --json results/paper_figure.json
+    leo figure results/sweeps/paper_figure_2core results/runs/hb4-*/run \\
+        results/sweeps/course_recorded/HB1_dqn-0_s0_* results/sweeps/course_recorded/HB1_leo-dqn-0-invariant_s0_* \\
+        --out results/paper_figure.png --table results/paper_figure.md --json results/paper_figure.json
 
-* The figure: one panel per task (BS, HB1, HB2, HB3, HB4, as in the paper), DQN-based agents
-  (DQN, LEO-DQN, h-DQN) on the top row, SDQfD-based ones on the bottom row; our runs as mean
-  over seeds with one standard error shaded (``plots.learning_curves``, labels from
-  ``train.run_label``), the authors' mean curves (``results/authors/authors_curves.csv``, made
-  by ``results/authors/reduce_authors_logs.py``) dashed in the same colour.
-* The table: one row per (task, agent) we ran: our final eval success (mean over seeds, its
-  standard error, the update it is at), the paper's at the same update and at the paper's
-  budget, the difference (ours - paper, same update), and a note where we fall short by more
-  than ``SHORTFALL`` (0.1).
+* The figure: always five panels, one per task (BS, HB1, HB2, HB3, HB4, as in the paper), on a
+  2 x 3 grid whose sixth axis holds the legend of the line styles. In a panel: every curve of
+  ours on that task, solid, mean over seeds with one standard error shaded
+  (``plots.learning_curves``); the authors' mean curve matched to each
+  (``results/authors/authors_curves.csv``, made by ``results/authors/reduce_authors_logs.py``),
+  dashed in the same colour, drawn normally up to our last update in the panel and faint for its
+  full length, so that the eye compares at the same update and still sees where the authors
+  went. The authors' curves of the paper's cells we have not run are drawn faint; a panel with
+  no run of ours says so in its title.
+* The labels: ``train.run_label``, except that on the tasks of :data:`ABSTRACTOR_WORDS_TASKS`
+  (HB4, where abstractors trained on different data were tried) a curve with a learned
+  abstractor says what that abstractor was trained on (:func:`abstractor_words`).
+* The table: one row per (task, our curve) and one per cell of the paper's figure that has no
+  run (:data:`EXPECTED`, marked "not run"): the seeds, ours against the authors' at the updates
+  of :data:`UPDATES` (ours: mean ± standard error over the seeds that reached it), the held-out
+  test success (``test_eval.json``, mean over the seeds that have one), the authors' value at
+  their own budget, and notes: which authors' curve was used where the names differ, and
+  "short of the paper by X" where ours is more than ``SHORTFALL`` below theirs at the same
+  update. Its Markdown keeps the cells short; long notes are numbered footnotes below it.
 
-Matching our curves to the authors': by label; an agent with the learned invariant abstractor
-(``LEO-SDQfD-5``) that has no authors' curve of that name (the authors' repository has the
-equivariant-classifier runs only for HB3, HB4 and HB1 at 10 demos) is compared with the
-authors' learned CNN-classifier curve (``LEO-SDQfD-5 [cnn abstractor]``), and the table says so.
+Matching our curves to the authors': by label, without our networks (``{...}``); an agent with
+the learned invariant abstractor (``LEO-SDQfD-5``) that has no authors' curve of that name (the
+authors' repository has the equivariant-classifier runs only for HB3, HB4 and HB1 at 10 demos)
+is compared with the authors' learned CNN-classifier curve (``LEO-SDQfD-5 [cnn abstractor]``),
+and the table says so. The paper's cells are matched on the label's base (the part before
+" {" and " [").
 """
 from __future__ import annotations
 
 import csv
+import functools
 import json
 from pathlib import Path
 
 import numpy as np
 
 TASK_ORDER = ("BS", "HB1", "HB2", "HB3", "HB4")
-FAMILIES = (("DQN-based", ("dqn", "leo-dqn", "hdqn")), ("SDQfD-based", ("sdqfd", "leo-sdqfd", "hsdqfd")))
+#: the paper's figure at this budget: the curves of each panel (label bases, as ``run_label`` spells them)
+EXPECTED = {
+    "BS": ("LEO-SDQfD-5", "SDQfD-5", "SDQfD-100"),
+    "HB1": ("LEO-SDQfD-5", "SDQfD-5", "SDQfD-100", "DQN-0", "LEO-DQN-0"),
+    "HB2": ("LEO-SDQfD-5", "SDQfD-5", "SDQfD-100", "DQN-0", "LEO-DQN-0"),
+    "HB3": ("LEO-SDQfD-15", "SDQfD-15", "SDQfD-100"),
+    "HB4": ("LEO-SDQfD-25", "SDQfD-25", "SDQfD-100"),
+}
+UPDATES = (500, 1000, 3000)  #: the table compares ours with the authors' at these updates
 SHORTFALL = 0.1  # a cell this far below the paper gets a note
-DEFAULT_AUTHORS = Path(__file__).resolve().parents[1] / "results" / "authors" / "authors_curves.csv"
+ABSTRACTOR_WORDS_TASKS = ("HB4",)  #: tasks whose learned-abstractor curves say what the abstractor saw
+FAINT = 0.35  #: alpha of the authors' curves beyond our last update
+NETWORKS_CELL = 20  #: longer networks ({...}) of a curve label become a footnote in the Markdown table
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_AUTHORS = ROOT / "results" / "authors" / "authors_curves.csv"
+TEST_FILE = "test_eval.json"  #: a finished sweep trial's held-out test evaluation (``leo_tutorial.sweep``)
 
 
 def run_dirs_of(paths) -> list[Path]:
@@ -73,130 +100,295 @@ def authors_match(task: str, label: str, authors: dict) -> tuple[str, str] | Non
     return None
 
 
-def _family(agent: str) -> int:
-    for row, (_, agents) in enumerate(FAMILIES):
-        if agent in agents:
-            return row
-    raise ValueError(f"agent {agent!r} is in no family of {FAMILIES}")
+def label_base(label: str) -> str:
+    """The paper's name of a curve: ``label`` before its networks (" {") and abstractor (" [")."""
+    return label.split(" {")[0].split(" [")[0]
 
 
-def _runs_by_cell(run_dirs) -> dict:
-    """``{(task, family row): [run_dir, ...]}``."""
-    from leo_tutorial.train import load_config
+# --------------------------------------------------------------------------- labels
+@functools.lru_cache(maxsize=None)
+def _trained_on(path: str) -> str | None:
+    """What the abstractor checkpoint at ``path`` (as given, or relative to the repository root,
+    as sweep files write it) was trained on: "expert", "near-miss", "off-path" or "on-policy"
+    (``train._off_path_kind`` reads its meta); None when there is no such file."""
+    from leo_tutorial.train import _off_path_kind
 
+    found = next((p for p in (Path(path), ROOT / path) if p.is_file()), None)
+    if found is None:
+        return None
+    kind = _off_path_kind(str(found))
+    return "expert" if kind is None else kind.removesuffix(" abstractor")
+
+
+def abstractor_words(config) -> str:
+    """What the abstract states of ``config``'s agent come from, in words for a legend:
+    "true abstract state", "expert states only (paper)" (a checkpoint whose meta names no
+    near-miss, perturbed or visited data: the paper's recipe), "near-miss (simulator labels)",
+    "off-path ...", "on-policy ..." (states labelled by the simulator's true abstract state), or
+    "committee: expert + near-miss + off-path (simulator labels)" for several checkpoints."""
+    from leo_tutorial.agent.goals import abstractor_paths
+
+    if config.abstractor == "true":
+        return "true abstract state"
+    paths = abstractor_paths(config.abstractor_path)
+    kinds = [_trained_on(p) for p in paths]
+    if not paths or None in kinds:
+        missing = [p for p, k in zip(paths, kinds) if k is None]
+        return f"abstractor checkpoint not found ({', '.join(missing) or 'none given'})"
+    extra = " (simulator labels)" if set(kinds) != {"expert"} else ""
+    if len(kinds) > 1:
+        return "committee: " + " + ".join(kinds) + extra
+    return f"{kinds[0]}{extra}" if extra else "expert states only (paper)"
+
+
+def curve_label(config) -> str:
+    """The figure's and the table's label of a run: ``train.run_label``, and on the tasks of
+    :data:`ABSTRACTOR_WORDS_TASKS` an agent with an abstractor says what it was trained on
+    (``LEO-SDQfD-25: committee: expert + near-miss + off-path (simulator labels) {cpu-film-wide}``)
+    instead of run_label's "[true abstractor]" / "committee of 3 abstractors" words. Runs with
+    different labels are never averaged into one curve."""
+    from leo_tutorial.train import TrainConfig, _off_path_kind, run_label
+
+    label = run_label(config)
+    if config.task.upper() not in ABSTRACTOR_WORDS_TASKS or config.agent in ("dqn", "sdqfd"):
+        return label
+    name, _, networks = label.partition(" {")
+    kind = _off_path_kind(config.abstractor_path)
+    items = [item for item in networks.removesuffix("}").split(", ") if item and item != kind]
+    if items == [TrainConfig.preset]:
+        items = []
+    name = name.replace(" [true abstractor]", "")
+    return f"{name}: {abstractor_words(config)}" + (" {" + ", ".join(items) + "}" if items else "")
+
+
+# --------------------------------------------------------------------------- runs, by cell
+def _load_run(run_dir: Path) -> dict:
+    from leo_tutorial.train import load_config, read_log, run_label
+
+    config = load_config(run_dir)
+    test_file = run_dir / TEST_FILE
+    test = json.loads(test_file.read_text()).get("success_rate") if test_file.is_file() else None
+    rows = read_log(run_dir)
+    return {"dir": run_dir, "task": config.task.upper(), "run_label": run_label(config),
+            "label": curve_label(config), "seed": config.seed, "test": test,
+            "steps": np.array([r["step"] for r in rows]),
+            "success": np.array([r["eval_success"] for r in rows], dtype=float)}
+
+
+def _cells(run_dirs) -> dict:
+    """``{task: [cell, ...]}`` for every task of :data:`TASK_ORDER`: each cell a dict with the
+    curve ``label``, its ``run_label`` (None for a cell of the paper we have not run), the
+    ``base`` (:func:`label_base`), ``expected`` (a cell of the paper's figure) and its ``runs``
+    (:func:`_load_run`, one per seed). The paper's cells come first, in :data:`EXPECTED` order;
+    an expected cell without a run is there with no runs. Two runs of one curve with the same
+    seed raise ValueError (they would be averaged as two seeds)."""
+    groups: dict = {}
+    for run in map(_load_run, map(Path, run_dirs)):
+        if run["task"] not in TASK_ORDER:
+            raise ValueError(f"{run['dir']}: task {run['task']!r} is none of the figure's {TASK_ORDER}; "
+                             "leave that run out of leo figure")
+        runs = groups.setdefault((run["task"], run["label"]), [])
+        twin = next((r for r in runs if r["seed"] == run["seed"]), None)
+        if twin is not None:
+            raise ValueError(f"{twin['dir']} and {run['dir']} are both seed {run['seed']} of {run['label']!r}: "
+                             "pass only one of them (or give the second another seed)")
+        runs.append(run)
     cells: dict = {}
-    for run_dir in run_dirs:
-        config = load_config(run_dir)
-        cells.setdefault((config.task.upper(), _family(config.agent)), []).append(run_dir)
+    for task in TASK_ORDER:
+        cells[task] = [{"label": label, "run_label": runs[0]["run_label"], "base": label_base(runs[0]["run_label"]),
+                        "runs": sorted(runs, key=lambda r: r["seed"])}
+                       for (t, label), runs in groups.items() if t == task]
+        done = {cell["base"] for cell in cells[task]}
+        cells[task] += [{"label": base, "run_label": None, "base": base, "runs": []}
+                        for base in EXPECTED[task] if base not in done]
+        for cell in cells[task]:
+            cell["expected"] = cell["base"] in EXPECTED[task]
+        cells[task].sort(key=lambda c: (_expected_rank(task, c["base"]), c["label"]))
     return cells
 
 
-def paper_figure(run_dirs, authors: dict, tasks=None):
-    """The figure (a matplotlib Figure): 2 rows (families) x one column per task."""
+def _expected_rank(task: str, base: str) -> int:
+    return EXPECTED[task].index(base) if base in EXPECTED[task] else len(EXPECTED[task])
+
+
+# --------------------------------------------------------------------------- the figure
+def _authors_line(ax, curve, last: int | None, colour, label: str) -> None:
+    """The authors' ``curve`` (x, mean, sem) dashed: normal with its s.e. up to ``last`` (our
+    last update in the panel), faint for its full length; all faint when ``last`` is None."""
+    x, mean, sem = curve
+    near = x <= last if last is not None else np.zeros(len(x), bool)
+    faint, = ax.plot(x, mean, linestyle="--", linewidth=1.1, color=colour, alpha=FAINT,
+                     label="_faint" if near.any() else label)
+    if near.any():
+        ax.plot(x[near], mean[near], linestyle="--", linewidth=1.4, color=faint.get_color(), label=label)
+        ax.fill_between(x[near], (mean - sem)[near], (mean + sem)[near], color=faint.get_color(), alpha=0.1)
+
+
+def _style_legend(ax) -> None:
+    """The sixth axis: what solid, dashed and faint mean (the panels' own legends name the curves)."""
+    from matplotlib.lines import Line2D
+
+    ax.axis("off")
+    handles = [Line2D([], [], color="k", label="ours: mean over seeds, 1 s.e. shaded"),
+               Line2D([], [], color="k", linestyle="--", label="the authors' curve (hmhuy2000/LEO-data),\n"
+                                                                "up to our last update in the panel"),
+               Line2D([], [], color="k", linestyle="--", alpha=FAINT, label="the authors' curve, full length")]
+    ax.legend(handles=handles, loc="center", fontsize=9, frameon=False,
+              title="dashed: the authors' curve matched\nto ours of the same colour", title_fontsize=9)
+
+
+def paper_figure(run_dirs, authors: dict):
+    """The figure (a matplotlib Figure): the five panels of :data:`TASK_ORDER` and a legend of the
+    line styles on a 2 x 3 grid (see the module docstring)."""
     import matplotlib.pyplot as plt
 
     from leo_tutorial.plots import learning_curves
-    from leo_tutorial.train import curves_of
 
-    cells = _runs_by_cell(run_dirs)
-    tasks = list(tasks or [t for t in TASK_ORDER if any(t == task for task, _ in cells)
-                           or any(t == task for task, _ in authors)])
-    fig, axes = plt.subplots(2, len(tasks), figsize=(3.6 * len(tasks), 6.4), squeeze=False)
-    for column, task in enumerate(tasks):
-        for row, (family, _) in enumerate(FAMILIES):
-            ax = axes[row, column]
-            ours = curves_of(cells.get((task, row), []))
-            xlabel, ylabel = "training steps (updates)" if row else "", "eval success rate" if column == 0 else ""
-            if ours:
-                learning_curves(ours, ax=ax, title=f"{task}, {family}", xlabel=xlabel, ylabel=ylabel)
-            else:
-                ax.set_title(f"{task}, {family} (paper only)", fontsize=10), ax.set_ylim(-0.02, 1.02)
-                ax.set_xlabel(xlabel), ax.set_ylabel(ylabel), ax.grid(alpha=0.3)
-            colours = {label: line.get_color() for label, line in zip(ours, ax.get_lines())}
-            wanted = {m[0]: colours[label] for label in ours if (m := authors_match(task, label, authors))}
-            if not ours:  # nothing of ours here: show the paper's curves of this family
-                prefixes = ("DQN-", "LEO-DQN-", "h-DQN-") if row == 0 else ("SDQfD-", "LEO-SDQfD-", "h-SDQfD-")
-                wanted = {label: None for t, label in authors if t == task and label.startswith(prefixes)}
-            for label, colour in wanted.items():
-                x, mean, sem = authors[(task, label)]
-                line, = ax.plot(x, mean, linestyle="--", linewidth=1.2, color=colour, label=f"paper: {label}")
-                ax.fill_between(x, mean - sem, mean + sem, color=line.get_color(), alpha=0.08)
-            if ax.get_lines():
-                ax.legend(fontsize=6, loc="best")
-    fig.suptitle("ours: solid, mean over seeds ± 1 s.e.;  the authors' logs (hmhuy2000/LEO-data): dashed",
-                 fontsize=9)
-    fig.tight_layout()
+    fig, axes = plt.subplots(2, 3, figsize=(16, 11.5))
+    for ax, (task, cells) in zip(axes.flat, _cells(run_dirs).items()):
+        ours = {c["label"]: [(r["steps"], r["success"]) for r in c["runs"]] for c in cells if c["runs"]}
+        xlabel, ylabel = "training steps (updates)", "eval success rate"
+        if ours:
+            learning_curves(ours, ax=ax, title=task, xlabel=xlabel, ylabel=ylabel)
+        else:
+            ax.set_title(f"{task}: no run of ours (the authors' curves only)", fontsize=10)
+            ax.set(xlabel=xlabel, ylabel=ylabel, ylim=(-0.02, 1.02)), ax.grid(alpha=0.3)
+        lines = {" ".join(line.get_label().split()): line for line in ax.get_lines()}
+        names = {c["label"]: " ".join(f"{c['label']} (n={len(c['runs'])})".split()) for c in cells}
+        colours = {label: lines[name].get_color() for label, name in names.items() if name in lines}
+        last = max((int(line.get_xdata()[-1]) for line in lines.values()), default=None)
+        drawn: set = set()
+        for cell in cells:
+            match = authors_match(task, cell["run_label"] or cell["base"], authors)
+            if match is None or match[0] in drawn:
+                continue
+            drawn.add(match[0])
+            suffix = "" if cell["runs"] else " (not run by us)"
+            _authors_line(ax, authors[(task, match[0])], last if cell["runs"] else None,
+                          colours.get(cell["label"]), f"authors: {match[0]}{suffix}")
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=6.5, loc="upper left", bbox_to_anchor=(0.0, -0.14), frameon=False)
+    _style_legend(axes.flat[5])
+    fig.suptitle("The paper's figure at our budget: eval success against training steps, "
+                 "ours solid, the authors' dashed", fontsize=11)
+    fig.set_layout_engine("constrained")
     return fig
 
 
-def _at(x: np.ndarray, values: np.ndarray, step: int) -> tuple[float, int] | None:
-    """The value at the last x <= step, and that x."""
-    index = np.searchsorted(x, step, side="right") - 1
-    return (float(values[index]), int(x[index])) if index >= 0 else None
+# --------------------------------------------------------------------------- the table
+def _at(x: np.ndarray, values: np.ndarray, step: int) -> float | None:
+    """The value at exactly ``step`` (None when ``x`` has no such point)."""
+    index = np.flatnonzero(x == step)
+    return float(values[index[0]]) if len(index) else None
 
 
-def final_table(run_dirs, authors: dict) -> list[dict]:
-    """One row per (task, our label): ours vs the paper's final success (see module docstring)."""
-    from leo_tutorial.train import run_summary
+def _rounded(value):
+    return None if value is None else round(float(value), 4)
 
-    groups: dict = {}
-    for run_dir in run_dirs:
-        summary = run_summary(run_dir)
-        groups.setdefault((summary["task"].upper(), summary["label"]), []).append(summary)
+
+def paper_table(run_dirs, authors: dict) -> list[dict]:
+    """One row per (task, curve) of :func:`_cells`: every curve of ours and every cell of the
+    paper's figure (:data:`EXPECTED`), "not run" where no run has it (see the module docstring).
+
+    Columns: ``task``, ``agent`` (our curve label, or the paper's name when not run),
+    ``run_label``, ``expected``, ``status`` ("run" / "not run"), ``n_seeds``, ``seeds``,
+    ``update`` (the update every seed reached); for each update u of :data:`UPDATES`:
+    ``ours_u``, ``ours_sem_u`` (None with one seed), ``n_u`` (seeds with an evaluation at u),
+    ``paper_u`` and ``diff_u`` (ours - paper); ``test`` (held-out test success, mean over the
+    ``test_n`` seeds that have a ``test_eval.json``); ``paper_agent``, ``paper_final`` and
+    ``paper_budget`` (the authors' curve, its last value and x); ``notes`` (a list of strings)."""
     rows = []
-    for (task, label), runs in sorted(groups.items(), key=lambda kv: (TASK_ORDER.index(kv[0][0]), kv[0][1])):
-        update = min(r["updates_done"] for r in runs)  # seeds that got further are cut to the shortest
-        finals = np.array([_final_at(r["run"], update) for r in runs])
-        row = {"task": task, "agent": label, "n_seeds": len(runs), "update": update,
-               "ours": round(float(finals.mean()), 4),
-               "ours_sem": round(float(finals.std(ddof=1) / np.sqrt(len(finals))), 4) if len(finals) > 1 else None,
-               "paper_agent": None, "paper": None, "paper_update": None, "paper_final": None,
-               "paper_budget": None, "diff": None, "note": ""}
-        match = authors_match(task, label, authors)
-        if match is None:
-            row["note"] = "no authors' curve for this agent"
-        else:
-            x, mean, _ = authors[(task, match[0])]
-            at = _at(x, mean, update)
-            row.update(paper_agent=match[0], paper_final=round(float(mean[-1]), 4), paper_budget=int(x[-1]),
-                       note=match[1])
-            if at is not None:
-                row.update(paper=round(at[0], 4), paper_update=at[1], diff=round(row["ours"] - at[0], 4))
-            if row["diff"] is not None and row["diff"] < -SHORTFALL:
-                row["note"] = "; ".join(filter(None, [row["note"], f"short of the paper by {-row['diff']:.2f}"]))
-        rows.append(row)
+    for task, cells in _cells(run_dirs).items():
+        for cell in cells:
+            runs = cell["runs"]
+            tests = [r["test"] for r in runs if r["test"] is not None]
+            row = {"task": task, "agent": cell["label"], "run_label": cell["run_label"], "expected": cell["expected"],
+                   "status": "run" if runs else "not run", "n_seeds": len(runs), "seeds": [r["seed"] for r in runs],
+                   "update": min((int(r["steps"][-1]) for r in runs), default=None),
+                   "test": _rounded(np.mean(tests)) if tests else None, "test_n": len(tests),
+                   "paper_agent": None, "paper_final": None, "paper_budget": None, "notes": []}
+            match = authors_match(task, cell["run_label"] or cell["base"], authors)
+            x = mean = None
+            if match is None:
+                row["notes"].append("no authors' curve for this agent")
+            else:
+                x, mean, _ = authors[(task, match[0])]
+                row.update(paper_agent=match[0], paper_final=_rounded(mean[-1]), paper_budget=int(x[-1]))
+                row["notes"] += [match[1]] if match[1] else []
+            short = []
+            for update in UPDATES:
+                values = [v for r in runs if (v := _at(r["steps"], r["success"], update)) is not None]
+                ours = float(np.mean(values)) if values else None
+                paper = _at(x, mean, update) if x is not None else None
+                diff = ours - paper if ours is not None and paper is not None else None
+                row.update({f"ours_{update}": _rounded(ours), f"n_{update}": len(values),
+                            f"ours_sem_{update}": _rounded(np.std(values, ddof=1) / np.sqrt(len(values)))
+                            if len(values) > 1 else None,
+                            f"paper_{update}": _rounded(paper), f"diff_{update}": _rounded(diff)})
+                if diff is not None and diff < -SHORTFALL:
+                    short.append(f"{-diff:.2f} at {'update ' * (not short)}{update:,}")
+            if short:
+                row["notes"].append("short of the paper by " + ", ".join(short))
+            rows.append(row)
     return rows
 
 
-def _final_at(run_dir, update: int) -> float:
-    from leo_tutorial.train import read_log
+def _num(value) -> str:
+    return "–" if value is None else f"{value:.2f}"
 
-    rows = [r for r in read_log(run_dir) if r["step"] <= update]
-    return float(rows[-1]["eval_success"])
+
+def _ours_cell(row: dict, update: int) -> str:
+    """``0.80 ± 0.10 / 0.95``: ours (with n when fewer than all seeds) / the authors'."""
+    if row[f"ours_{update}"] is None:
+        ours = "–"
+    else:
+        sem = row[f"ours_sem_{update}"]
+        ours = _num(row[f"ours_{update}"]) + (f" ± {sem:.2f}" if sem is not None else "")
+        ours += f" (n={row[f'n_{update}']})" if row[f"n_{update}"] < row["n_seeds"] else ""
+    return f"{ours} / {_num(row[f'paper_{update}'])}"
 
 
 def table_markdown(rows: list[dict]) -> str:
-    """The table as Markdown."""
-    def num(value, digits=2):
-        return "" if value is None else f"{value:.{digits}f}"
+    """The table as Markdown, narrow enough for a browser page: short cells, the notes (and the
+    networks of a curve label when longer than :data:`NETWORKS_CELL`) as numbered footnotes below
+    the table, one number per distinct text."""
+    footnotes: list[str] = []
 
-    lines = ["| task | agent | seeds | update | ours | paper (same update) | ours − paper | paper at its budget | note |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    def mark(text: str) -> str:
+        if text not in footnotes:
+            footnotes.append(text)
+        return f"[{footnotes.index(text) + 1}]"
+
+    head = ["task", "curve", "seeds"] + [f"{u:,}: ours / authors" for u in UPDATES] + \
+        ["test (held out)", "authors at their budget", "notes"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
-        ours = num(r["ours"]) + (f" ± {num(r['ours_sem'])}" if r["ours_sem"] is not None else "")
-        paper = "" if r["paper"] is None else f"{num(r['paper'])} ({r['paper_agent']})" \
-            if r["paper_agent"] != r["agent"].split(" {")[0] else num(r["paper"])
-        budget = "" if r["paper_final"] is None else f"{num(r['paper_final'])} @ {r['paper_budget']}"
-        diff = "" if r["diff"] is None else f"{r['diff']:+.2f}"
-        lines.append(f"| {r['task']} | {r['agent']} | {r['n_seeds']} | {r['update']} | {ours} | {paper} | {diff} | "
-                     f"{budget} | {r['note']} |")
+        curve, _, networks = r["agent"].partition(" {")
+        if len(networks) > NETWORKS_CELL:
+            curve += " " + mark("networks and options: " + networks.removesuffix("}"))
+        elif networks:
+            curve += " {" + networks
+        seeds = "not run" if r["status"] == "not run" else str(r["n_seeds"])
+        test = "" if r["test"] is None else f"{r['test']:.2f} (n={r['test_n']})"
+        budget = "" if r["paper_final"] is None else f"{r['paper_final']:.2f} @ {r['paper_budget']:,}"
+        cells = [r["task"], curve.replace("|", "\\|"), seeds] + [_ours_cell(r, u) for u in UPDATES] + \
+            [test, budget, " ".join(mark(n) for n in r["notes"])]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append("ours: mean ± standard error over seeds (n: the seeds that reached that update, when fewer); "
+                 "authors: their mean over 4 seeds at the same update; test: the held-out test episodes of the "
+                 "final checkpoint, mean over the n seeds that played them.")
+    if footnotes:
+        lines.append("")
+        lines += [f"{k}. {text}" for k, text in enumerate(footnotes, 1)]
     return "\n".join(lines) + "\n"
 
 
+# --------------------------------------------------------------------------- the command
 def add_figure_parser(sub) -> None:
     """Add ``leo figure`` to the CLI's subparsers."""
-    p = sub.add_parser("figure", help="the paper's figure (one panel per task, DQN / SDQfD rows) and its table of "
-                                      "final success, beside the authors' curves")
+    p = sub.add_parser("figure", help="the paper's figure (one panel per task) and its table of success at "
+                                      "updates 500, 1,000, 3,000 and on the test seeds, beside the authors' curves")
     p.add_argument("run_dirs", nargs="+", help="run directories, or folders of them (a sweep's --out)")
     p.add_argument("--out", default="fig.png", help="the figure (PNG)")
     p.add_argument("--table", default=None, help="also write the table as Markdown here")
@@ -210,11 +402,11 @@ def _cmd_figure(args) -> int:
 
     run_dirs = run_dirs_of(args.run_dirs)
     if not run_dirs:
-        raise ValueError(f"no run with log rows in {args.run_dirs}")
+        raise ValueError(f"no run with log rows in {args.run_dirs}: give run directories that have evaluated once")
     authors = load_authors(args.authors)
     figure = paper_figure(run_dirs, authors)
-    atomic_write(args.out, lambda tmp: figure.savefig(tmp, dpi=130, format="png"), ".tmp.png")
-    rows = final_table(run_dirs, authors)
+    atomic_write(args.out, lambda tmp: figure.savefig(tmp, dpi=110, format="png"), ".tmp.png")
+    rows = paper_table(run_dirs, authors)
     text = table_markdown(rows)
     if args.table:
         atomic_write_text(args.table, text)
