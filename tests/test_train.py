@@ -238,3 +238,39 @@ def test_snapshots_are_kept_and_evaluate_like_the_checkpoint(tmp_path):
         load_agent(tmp_path / "nothing.pt")
     with pytest.raises(ValueError, match="snapshot_every"):
         TrainConfig(snapshot_every=0).validate()
+
+
+def test_leo_select_chooses_on_validation_seeds_and_tests_the_choice_and_the_last(tmp_path, monkeypatch):
+    """`leo select` (was results/hb4/select_and_test.py): every snapshot from --from on plays the
+    validation seeds; the best (the later on a tie) and the last play the test seeds."""
+    import leo_tutorial.selection as selection
+    from leo_tutorial.cli import main
+
+    run_dir = train(TrainConfig(**dict(TINY, agent="sdqfd", demos=1, updates=4, eval_every=4, checkpoint_every=4,
+                                       snapshot_every=2, out=str(tmp_path / "run"))))
+    assert sorted(selection.snapshots_of(run_dir)) == [2, 4]
+    played = []
+    real_play = selection.play
+
+    def fake_play(checkpoint, episodes, seed, abstractor_path=None):
+        played.append((Path(checkpoint).name, episodes, seed))
+        result = real_play(checkpoint, 1, seed, abstractor_path)  # a real greedy episode, scored as below
+        result["success_rate"] = {"step_00000002.pt": 0.5, "step_00000004.pt": 0.25}[Path(checkpoint).name] \
+            if seed == selection.VALIDATION_SEED else result["success_rate"]
+        return result
+
+    monkeypatch.setattr(selection, "play", fake_play)
+    out = tmp_path / "select.json"
+    assert main(["select", str(run_dir), "--val-episodes", "3", "--test-episodes", "2", "--out", str(out)]) == 0
+    record = json.loads(out.read_text())
+    assert played == [("step_00000002.pt", 3, 4_000_000), ("step_00000004.pt", 3, 4_000_000),
+                      ("step_00000002.pt", 2, 2_000_000), ("step_00000004.pt", 2, 2_000_000)]
+    assert record["selected"]["step"] == 2 and record["last"]["step"] == 4
+    assert record["validation"]["2"]["success_rate"] == 0.5 and record["test_seed"] == 2_000_000
+    played.clear()
+    record = selection.select_and_test(run_dir, start=3, val_episodes=1, test_episodes=1, log=lambda line: None)
+    assert record["selected"]["step"] == record["last"]["step"] == 4 and len(played) == 2  # chosen = last: once
+    with pytest.raises(ValueError, match="no snapshots at or after update 5"):
+        selection.select_and_test(run_dir, start=5)
+    with pytest.raises(ValueError, match="val_episodes=0 must be a positive int"):
+        selection.select_and_test(run_dir, val_episodes=0)

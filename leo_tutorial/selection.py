@@ -1,0 +1,98 @@
+"""``leo select RUN_DIR``: choose a run's checkpoint on validation episodes, then test it.
+
+The in-training curve (a few episodes every 500 updates) moves by about 0.1 between points, and
+a run's last checkpoint is not always its best, so reading the test episodes at every checkpoint
+and reporting the highest would overstate the result (the best of several noisy numbers). This
+keeps the two apart, as early stopping does:
+
+1. every weights-only snapshot of the run (``snapshots/step_<N>.pt``, ``leo train
+   --snapshot-every``) from update ``start`` on plays ``val_episodes`` greedy episodes on the
+   *validation* seeds 4,000,000 + i (neither the training, the eval nor the test seeds);
+2. the snapshot with the highest validation success (the later one on a tie) and the run's last
+   snapshot each play ``test_episodes`` on the *test* seeds 2,000,000 + i (``leo eval``'s default).
+
+Both test numbers go into the record (``selected`` and ``last``), with every validation number.
+This was ``results/hb4/select_and_test.py``; its records (``results/hb4/select_*.json``) have the
+same fields.
+"""
+from __future__ import annotations
+
+import json
+import re
+import time
+from pathlib import Path
+
+VALIDATION_SEED, TEST_SEED = 4_000_000, 2_000_000
+
+
+def snapshots_of(run_dir) -> dict[int, Path]:
+    """``{update: snapshots/step_<N>.pt}`` of a run directory."""
+    return {int(re.findall(r"\d+", p.stem)[0]): p for p in sorted(Path(run_dir, "snapshots").glob("step_*.pt"))}
+
+
+def play(checkpoint, episodes: int, seed: int, abstractor_path=None) -> dict:
+    """``evaluate``'s record of ``episodes`` greedy episodes of a checkpoint from env seed ``seed``
+    (plus ``seconds``), acting with ``abstractor_path`` instead of the run's own when given."""
+    from leo_tutorial.evaluate import evaluate
+    from leo_tutorial.train import load_agent
+
+    agent, config = load_agent(checkpoint, abstractor_path)
+    config.network_preset().apply_threads()
+    started = time.perf_counter()
+    result = evaluate(agent, config.task, episodes, seed, n_envs=5, max_steps=config.max_steps)
+    result["seconds"] = round(time.perf_counter() - started, 1)
+    return result
+
+
+def select_and_test(run_dir, start: int = 0, val_episodes: int = 50, test_episodes: int = 100,
+                    abstractor_path=None, log=print) -> dict:
+    """The record of the module docstring's protocol for the run in ``run_dir``."""
+    for name, value in (("start", start), ("val_episodes", val_episodes), ("test_episodes", test_episodes)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < (0 if name == "start" else 1):
+            raise ValueError(f"{name}={value!r} must be a{' non-negative' if name == 'start' else ' positive'} int")
+    steps = snapshots_of(run_dir)
+    candidates = {s: p for s, p in steps.items() if s >= start}
+    if not candidates:
+        raise ValueError(f"{run_dir}: no snapshots at or after update {start} (found {sorted(steps)}); "
+                         "train with --snapshot-every N, or lower --from")
+    validation = {}
+    for step, path in sorted(candidates.items()):
+        validation[step] = play(path, val_episodes, VALIDATION_SEED, abstractor_path)
+        log(f"update {step}: validation success {validation[step]['success_rate']:.2f} "
+            f"({validation[step]['seconds']} s)")
+    chosen = max(validation, key=lambda s: (validation[s]["success_rate"], s))
+    last = max(steps)
+    tests = {step: play(steps[step], test_episodes, TEST_SEED, abstractor_path) for step in sorted({chosen, last})}
+    for step, result in tests.items():
+        log(f"update {step}: test success {result['success_rate']:.2f} over {test_episodes} episodes, "
+            f"abstractor agreement {result['abstractor_agreement']:.3f}")
+    return {"run": str(run_dir), "abstractor_path": abstractor_path, "validation_seed": VALIDATION_SEED,
+            "test_seed": TEST_SEED, "validation_episodes": val_episodes, "test_episodes": test_episodes,
+            "validation": {str(s): {"success_rate": r["success_rate"], "abstractor_agreement": r["abstractor_agreement"]}
+                           for s, r in validation.items()},
+            "selected": {"step": chosen, **tests[chosen]}, "last": {"step": last, **tests[last]}}
+
+
+def add_select_parser(sub) -> None:
+    """Add ``leo select`` to the CLI's subparsers."""
+    s = sub.add_parser("select", help="choose a run's snapshot on validation episodes, then test it on the "
+                                      "held-out test episodes")
+    s.add_argument("run_dir")
+    s.add_argument("--from", dest="start", type=int, default=0, help="first update to consider")
+    s.add_argument("--val-episodes", type=int, default=50)
+    s.add_argument("--test-episodes", type=int, default=100)
+    s.add_argument("--abstractor-path", default=None,
+                   help="act with this abstractor (comma-separated: a committee) instead of the run's own, "
+                        "on validation and test alike (as `leo eval --abstractor-path`)")
+    s.add_argument("--out", required=True, help="the record (JSON)")
+    s.set_defaults(func=_cmd_select)
+
+
+def _cmd_select(args) -> int:
+    from leo_tutorial.atomic import atomic_write_text
+
+    record = select_and_test(args.run_dir, args.start, args.val_episodes, args.test_episodes, args.abstractor_path,
+                             log=lambda line: print(line, flush=True))
+    atomic_write_text(Path(args.out), json.dumps(record, indent=2) + "\n")
+    print(args.out)
+    return 0
