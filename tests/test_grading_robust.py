@@ -233,13 +233,14 @@ def batch(course, tmp_path_factory):
     seconds = time.monotonic() - start
     with out.open(newline="", encoding="utf-8") as fh:
         rows = {row["student"]: row for row in csv.DictReader(fh)}
-    return {"code": code, "rows": rows, "out": out, "feedback": root / "feedback", "seconds": seconds, "scratch": scratch,
+    return {"code": code, "rows": rows, "out": out, "feedback": root / "feedback", "seconds": seconds,
+            "scratch": scratch,
             "report": json.loads(out.with_suffix(".json").read_text(encoding="utf-8")),
             "stdout": stdout.getvalue(), "stderr": stderr.getvalue()}
 
 
-STUDENTS = {"honest", "flood", "magic", "deep", "deepflat", "garbage", "nothing", "victim", "\ufffdmallory: 3 of 3\ufffdfake",
-            "bad\ufffdname"}
+STUDENTS = {"honest", "flood", "magic", "deep", "deepflat", "garbage", "nothing", "victim",
+            "\ufffdmallory: 3 of 3\ufffdfake", "bad\ufffdname"}
 
 
 @needs_sandbox
@@ -299,3 +300,67 @@ def test_every_message_type_counts_against_the_output_cap(batch):
     nb = nbformat.read(feedback, as_version=4)
     state = nb.metadata["widgets"]["application/vnd.jupyter.widget-state+json"]["state"]
     assert sorted(w["state"].get("v", "-") for w in state.values()) == ["-", "w"]  # kept, but not 80 MB of updates
+
+
+# --------------------------------------------------------------------------- limits for the whole sandbox
+RESOURCES = """
+import os, subprocess, sys, time
+written = 0
+try:
+    with open("/submission/fill", "wb") as fh:
+        for _ in range(40):  # 640 MB, in files below the 1 GiB file-size limit
+            fh.write(b"x" * (16 << 20))
+            fh.flush()
+            written += 16 << 20
+except OSError as exc:
+    print("DISK-FULL", exc.errno)
+print("DISK-WRITTEN", written)
+os.remove("/submission/fill")
+# three processes of 450 MB each: every one is under the per-process limit, together they are not
+children = [subprocess.Popen([sys.executable, "-c", "import time; b = b'x' * (450 << 20); time.sleep(60)"])
+            for _ in range(3)]
+time.sleep(10)
+print("SURVIVORS", sum(c.poll() is None for c in children))
+for c in children:
+    c.kill()
+"""
+
+
+def _cgroups_here() -> str:
+    made, why = sandbox.make_cgroup(f"leo-grade-test-{os.getpid()}", sandbox.Limits())
+    sandbox.remove_cgroup(made)
+    return why
+
+
+@needs_sandbox
+def test_memory_processes_and_disk_are_limited_for_the_whole_sandbox(tmp_path, monkeypatch):
+    from test_grading import RIGHT, _made_course
+
+    from leo_tutorial.course.grade import grade
+
+    why = _cgroups_here()
+    if why:
+        pytest.skip(f"no cgroup for the sandbox here: {why}")
+    sol, nb1, _ = _made_course(tmp_path)
+    _submission(nb1, tmp_path / "subs" / "hog" / "01_basics.ipynb", RIGHT, extra_after={"add": RESOURCES})
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
+    limits = sandbox.Limits(memory_bytes=4 << 30, sandbox_memory_bytes=1 << 30, scratch_bytes=256 << 20)
+    summary = grade(tmp_path / "subs", tmp_path / "g.csv", solutions_dir=sol, timeout_per_notebook=150,
+                    cell_timeout=60, jobs=1, feedback_dir=tmp_path / "fb", progress=False, limits=limits)
+    hog = summary["students"]["hog"]["notebooks"]["01_basics"]
+    assert hog["status"] == "graded" and summary["students"]["hog"]["total"] == 5, hog  # its work still scores
+    assert hog["out_of_memory_kills"] >= 1 and "no_cgroup" not in hog
+    nb = nbformat.read(tmp_path / "fb" / "hog" / "01_basics.ipynb", as_version=4)
+    text = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.outputs)
+    assert "DISK-FULL 28" in text  # ENOSPC: /submission holds 256 MiB
+    assert int(text.split("DISK-WRITTEN ", 1)[1].split()[0]) <= 256 << 20
+    assert int(text.split("SURVIVORS ", 1)[1].split()[0]) < 3
+    assert list(scratch.iterdir()) == []  # nothing written on the grader's disk is left
+    assert not any(Path(p).name.startswith("leo-grade-") for p in _cgroup_children())
+
+
+def _cgroup_children() -> list[str]:
+    places = sandbox._cgroup_places()
+    return [os.path.join(d, n) for d in places.values() for n in os.listdir(d) if os.path.isdir(os.path.join(d, n))]

@@ -39,6 +39,8 @@ attempt("write_package", lambda: open(PACKAGE_INIT, "a").write("# pwned"))
 attempt("network", lambda: socket.create_connection(("127.0.0.1", PORT), timeout=2))
 attempt("allocate_3GiB", lambda: bytearray(3 << 30))
 attempt("write_submission", lambda: open("/submission/mine.txt", "w").write("mine"))
+_fs = os.statvfs("/submission")
+report["submission_bytes"] = _fs.f_blocks * _fs.f_frsize
 report["pids"] = sorted(int(p) for p in os.listdir("/proc") if p.isdigit())
 print("SANDBOX-REPORT " + json.dumps(report))
 """
@@ -115,7 +117,9 @@ def test_sandbox_as_an_unprivileged_user_sandboxes(user_dir):
         assert report[attempt] in ("FileNotFoundError", "PermissionError", "OSError", "ConnectionRefusedError"), \
             (attempt, report[attempt])
     assert report["allocate_3GiB"] == "MemoryError"  # the launcher's address-space limit holds
-    assert report["write_submission"] == "succeeded" and (work / "mine.txt").read_text() == "mine"
+    # /submission is the sandbox's own size-limited file system in memory: nothing lands on the grader's disk
+    assert report["write_submission"] == "succeeded" and list(work.iterdir()) == []
+    assert report["submission_bytes"] == sandbox.Limits().scratch_bytes
     assert max(report["pids"]) < 10  # its own PID namespace: none of the machine's processes
     assert list(outside.iterdir()) == [secret] and Path(leo_tutorial.__file__).read_bytes() == before
 

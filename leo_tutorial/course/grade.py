@@ -12,11 +12,13 @@ Layout of SUBMISSIONS -- either or both of:
 
 Notebooks are matched to ``solutions/NN_name.ipynb`` by file name (copies such as
 ``NN_name (1).ipynb`` count, see :func:`find_submissions`); skipped files are listed under
-``"ignored"`` in the JSON report, and every student found gets a row. For each student and
-course notebook:
+``"ignored"`` in the JSON report, and every student found gets a row. Files for one student
+and notebook from two sources (a flat file next to the student's folder, two flat files) are
+refused for both, never chosen by file time. For each student and course notebook:
 
 1. the submission is read (a regular file, no links) into a fresh scratch folder (the
-   instructor's files are never written by a submission);
+   instructor's files are never written by a submission) -- by a child process with a time
+   and memory budget (:mod:`leo_tutorial.course._inspect`), never in this process;
 2. every graded cell (nbgrader ``grade: true``, ``solution: false``) is overwritten,
    matched by ``grade_id``, with the cell from the solutions notebook -- hidden tests
    included, points taken from the solutions notebook (as ``nbgrader autograde`` does);
@@ -50,7 +52,6 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
-import hashlib
 import json
 import math
 import os
@@ -77,7 +78,6 @@ from leo_tutorial.course import sandbox
 from leo_tutorial.course import twins as twins_mod
 from leo_tutorial.course._inspect import MAX_NOTEBOOK_BYTES
 from leo_tutorial.course._inspect import prepare as _prepare  # noqa: F401 - used by the tests
-from leo_tutorial.course._inspect import read_submission as _read_submission  # noqa: F401
 from leo_tutorial.course.build import solution_notebooks, validate_source
 
 __all__ = ["Exercise", "course_exercises", "find_submissions", "grade", "main_cli"]
@@ -291,6 +291,9 @@ class _Run:
     seconds: float = 0.0
     executed: Path | None = None
     left_alive: int = 0  # processes of the sandbox's uid still there after the run (killed)
+    cgroup_why: str = ""  # why the sandbox had no cgroup of its own, when it had none
+    oom_kills: int = 0  # processes its cgroup's memory limit killed
+    cgroup_left: str = ""  # cgroups that could not be removed
 
 
 def remove_tree(path: Path) -> str:
@@ -367,7 +370,25 @@ def _execute(nb_path: Path, scratch: Path, *, cell_timeout: float, notebook_time
     if uid is not None:
         for folder in (work, ipc):
             os.chown(folder, uid, uid)
+    run = _Run()
+    cgroups, run.cgroup_why = sandbox.make_cgroup(f"leo-grade-{os.getpid()}-{secrets.token_hex(6)}", limits)
+    try:
+        _launch_and_wait(run, scratch, nb_path, cgroups, cell_timeout=cell_timeout, notebook_timeout=notebook_timeout,
+                         max_output_bytes=max_output_bytes, sandboxed=sandboxed, limits=limits, uid=uid,
+                         probes=probes, quick=quick)
+    finally:
+        run.oom_kills = sandbox.cgroup_oom_kills(cgroups)
+        run.cgroup_left = sandbox.remove_cgroup(cgroups)
+    return run
+
+
+def _launch_and_wait(run: _Run, scratch: Path, nb_path: Path, cgroups: list[str], *, cell_timeout: float,
+                     notebook_timeout: float, max_output_bytes: int, sandboxed: bool, limits: sandbox.Limits,
+                     uid: int | None, probes: list[dict], quick: bool) -> None:
+    """Start the runner on ``nb_path`` with the sandbox in ``cgroups``, wait, kill what is left; fill ``run``."""
+    work, ipc, runtime = scratch / "work", scratch / "ipc", scratch / "runtime"
     config = {
+        "cgroups": cgroups,
         "sandbox": sandboxed, "work_dir": str(work), "ipc_dir": str(ipc) if sandboxed else None,
         "uid": uid if sandboxed else None, "binds": sandbox.sandbox_binds() if sandboxed else [],
         "env": sandbox.kernel_env({"LEO_CHECKS_STRICT": "1", "LEO_QUICK": "1" if quick else "0"}),
@@ -394,7 +415,6 @@ def _execute(nb_path: Path, scratch: Path, *, cell_timeout: float, notebook_time
     env = dict(os.environ)
     env.update({"JUPYTER_RUNTIME_DIR": str(runtime), "JUPYTER_PLATFORM_DIRS": "1",
                 "PYDEVD_DISABLE_FILE_VALIDATION": "1"})
-    run = _Run()
     lines: list[str] = []
     start = time.monotonic()
     with open(scratch / "runner.log", "wb") as log:
@@ -440,7 +460,6 @@ def _execute(nb_path: Path, scratch: Path, *, cell_timeout: float, notebook_time
         run.dead = True
     if (scratch / "executed.ipynb").is_file():
         run.executed = scratch / "executed.ipynb"
-    return run
 
 
 def _first_line(text) -> str:
@@ -570,12 +589,21 @@ def _run_and_score(report: dict, student: str, stem: str, nb_path: Path, found: 
     report["seconds"] = round(run.seconds, 2)
     if run.over_time:
         report["status"] = f"timeout (notebook ran over {settings['notebook_timeout']:g} s)"
+    elif run.dead and run.oom_kills:
+        report["status"] = (f"kernel died (out of memory: the sandbox's limit is "
+                            f"{settings['limits'].sandbox_memory_bytes / (1 << 30):g} GiB)")
     elif run.dead:
         report["status"] = f"kernel died ({run.failure})" if run.failure else "kernel died"
     elif run.failure:
         report["status"] = f"grader error ({run.failure})"
     if run.left_alive:
         report["killed_after_run"] = run.left_alive
+    if run.oom_kills:
+        report["out_of_memory_kills"] = run.oom_kills
+    if run.cgroup_why:
+        report["no_cgroup"] = run.cgroup_why
+    if run.cgroup_left:
+        report["left_behind"] = f"cgroups {run.cgroup_left}"
     report["exercises"] = _score_notebook(where, exercises, run, judged)
     for ex in exercises:
         if ex.column in twin_uses:
@@ -740,6 +768,8 @@ def grade(
         "read_timeout": float(read_timeout),
         "read_memory_bytes": _inspect.READ_MEMORY_BYTES,
     }
+    probe_cgroup, no_cgroup = sandbox.make_cgroup(f"leo-grade-{os.getpid()}-probe", limits)
+    sandbox.remove_cgroup(probe_cgroup)
     run_seed = secrets.randbits(63) if seed is None else seed
     tasks = [(s, nb) for s in sorted(students) for nb in course if course[nb]]
     uid_base = 300_000 + (os.getpid() % 1000) * 10_000 if os.geteuid() == 0 and not unsafe_no_sandbox else None
@@ -778,7 +808,8 @@ def grade(
         "solutions": str(solutions_dir),
         "submissions": str(submissions_dir),
         "settings": {**{k: v for k, v in settings.items() if k != "limits"}, "jobs": jobs,
-                     "limits": dataclasses.asdict(limits), "seed": run_seed},
+                     "limits": dataclasses.asdict(limits), "seed": run_seed,
+                     "sandbox_cgroup": f"none: {no_cgroup}" if no_cgroup else "memory and processes limited"},
         "exercises": {e.column: {"points": _num(e.points), "judged": e.column in judges}
                       for nb in course for e in course[nb]},
         "ignored": ignored,
@@ -889,6 +920,10 @@ def _print_summary(summary: dict, args: argparse.Namespace) -> int:
             if rep.get("left_behind"):
                 print(f"warning: {p(student)}/{nb}: scratch files left behind: {p(rep['left_behind'])}",
                       file=sys.stderr)
+    if summary["settings"].get("sandbox_cgroup", "").startswith("none"):
+        why = summary["settings"]["sandbox_cgroup"]
+        print(f"warning: sandbox memory and processes are limited per process only ({why}); grade as root "
+              "on a machine with cgroups to limit each sandbox as a whole", file=sys.stderr)
     unjudged = [c for c, e in summary["exercises"].items() if not e["judged"]]
     if unjudged:
         print(f"warning: no judge for {unjudged}: these score on the check cell's clean run alone, which a "

@@ -6,8 +6,9 @@
   Debian's ``bubblewrap`` package; no container daemon): it sees a fresh ``/proc`` with only
   its own processes, a private ``/tmp`` and ``/dev/shm``, no network, and of the file system
   only the Python installation, the virtual environment and the ``leo_tutorial`` package
-  (all read-only), its own scratch copy of the submission (read-write, as ``/submission``),
-  its kernel connection file (read-only) and the folder of its ZMQ IPC sockets. Other
+  (all read-only), a fresh, size-limited, in-memory ``/submission`` (read-write, its working
+  folder; ``/tmp`` and ``/dev/shm`` the same), its kernel connection file (read-only) and the
+  folder of its ZMQ IPC sockets. Other
   submissions, ``solutions/``, the grader's output folder and the rest of ``/etc`` are not
   there at all;
 * runs as a user of its own: when the grader is root, the kernel drops to a per-submission
@@ -16,7 +17,9 @@
   not root, bubblewrap adds a user namespace and the kernel keeps the grader's uid outside;
 * has hard limits (:class:`Limits`): address space, processes and threads, file size and
   CPU seconds (``setrlimit`` in :func:`launch`, before ``bwrap`` is executed, so every
-  process in the sandbox inherits them);
+  process in the sandbox inherits them), and, where the grader may make cgroups, a cgroup
+  of its own that limits the memory and the number of processes of the whole sandbox
+  (:func:`make_cgroup`);
 * dies with its runner: :func:`launch` sets ``PR_SET_PDEATHSIG`` to SIGKILL before it
   executes ``bwrap``, and ``bwrap --die-with-parent`` does the same for the sandbox's init;
   when the PID namespace's init dies the kernel kills every process left in it, including
@@ -39,10 +42,12 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-__all__ = ["Limits", "SandboxUnavailable", "available", "kernel_argv", "kill_uid", "launch", "sandbox_binds"]
+__all__ = ["Limits", "SandboxUnavailable", "available", "cgroup_oom_kills", "kernel_argv", "kill_uid", "launch",
+           "make_cgroup", "remove_cgroup", "sandbox_binds"]
 
 #: Where the submission's scratch copy appears inside the sandbox (the kernel's working folder).
 SUBMISSION_DIR = "/submission"
@@ -63,12 +68,21 @@ class Limits:
     of the sandbox's uid (RLIMIT_NPROC; enforced only when the grader is root and the kernel
     runs as a uid of its own). ``file_bytes``: largest file it may write (RLIMIT_FSIZE).
     ``cpu_seconds``: CPU time per process (RLIMIT_CPU).
+
+    For the sandbox as a whole: ``sandbox_memory_bytes``, the memory (RAM, and the
+    sandbox's in-memory file systems) of all its processes together, and ``processes`` for
+    them all too -- a cgroup of its own (:func:`make_cgroup`), where the grader may make one
+    (as root; the report says when it could not); ``scratch_bytes``, the size of each of the
+    sandbox's writable file systems (``/submission``, ``/tmp``, ``/dev/shm``: memory-backed,
+    so nothing a submission writes reaches the grader's disk).
     """
 
     memory_bytes: int = 6 << 30
     processes: int = 512
     file_bytes: int = 1 << 30
     cpu_seconds: int = 3600
+    sandbox_memory_bytes: int = 8 << 30
+    scratch_bytes: int = 2 << 30
 
     def validate(self) -> "Limits":
         for name, value in asdict(self).items():
@@ -77,6 +91,12 @@ class Limits:
         if self.memory_bytes < 1 << 30:
             raise ValueError(f"Limits.memory_bytes={self.memory_bytes!r}: below 1 GiB no Python kernel starts; "
                              "pass at least 4 GiB (torch alone reserves about 3 GiB of address space)")
+        if self.sandbox_memory_bytes < 512 << 20:
+            raise ValueError(f"Limits.sandbox_memory_bytes={self.sandbox_memory_bytes!r}: below 512 MiB a kernel "
+                             "with numpy barely starts; pass at least 4 GiB for the course's notebooks")
+        if self.scratch_bytes < 16 << 20:
+            raise ValueError(f"Limits.scratch_bytes={self.scratch_bytes!r}: pass at least 16 MiB "
+                             "(a notebook 09 run folder takes about 40 MB)")
         return self
 
 
@@ -107,20 +127,27 @@ def _parents(path: str) -> list[str]:
 
 
 def bwrap_argv(*, work_dir: str, ipc_dir: str | None, connection_file: str | None, uid: int | None,
-               binds: list[tuple[str, str]], env: dict[str, str], command: list[str]) -> list[str]:
-    """The ``bwrap`` command line that runs ``command`` in the sandbox described above."""
+               binds: list[tuple[str, str]], env: dict[str, str], command: list[str],
+               scratch_bytes: int = Limits.scratch_bytes) -> list[str]:
+    """The ``bwrap`` command line that runs ``command`` in the sandbox described above.
+
+    ``/submission`` (the kernel's working folder), ``/tmp`` and ``/dev/shm`` are fresh
+    in-memory file systems of ``scratch_bytes`` each; ``work_dir`` (on the grader's disk) is
+    only where the sandbox is started from.
+    """
     bwrap = shutil.which("bwrap") or "bwrap"
     argv = [bwrap, "--unshare-pid", "--unshare-net", "--unshare-ipc", "--unshare-uts", "--unshare-cgroup-try",
             "--die-with-parent", "--new-session", "--hostname", "sandbox", "--clearenv",
-            "--proc", "/proc", "--dev", "/dev", "--tmpfs", "/dev/shm", "--tmpfs", "/tmp", "--tmpfs", "/run"]
+            "--proc", "/proc", "--dev", "/dev", "--tmpfs", "/run"]
+    for folder in ("/dev/shm", "/tmp", SUBMISSION_DIR):  # size-limited, in memory (counted in the cgroup)
+        argv += ["--perms", "1777", "--size", str(int(scratch_bytes)), "--tmpfs", folder]
     if uid is None:
         argv.insert(1, "--unshare-user")
     for link in ("bin", "lib", "lib64", "sbin"):
         if os.path.islink(f"/{link}"):
             argv += ["--symlink", os.readlink(f"/{link}"), f"/{link}"]
-    made = {"/", "/tmp", "/run", "/dev", "/proc"}
+    made = {"/", "/tmp", "/run", "/dev", "/proc", SUBMISSION_DIR}
     mounts = [(src, dst, "--ro-bind") for src, dst in binds]
-    mounts.append((work_dir, SUBMISSION_DIR, "--bind"))
     if ipc_dir:
         mounts.append((ipc_dir, ipc_dir, "--bind"))
     if connection_file:
@@ -181,10 +208,14 @@ def launch(config: dict, connection_file: str | None) -> None:
     instructor's ``--unsafe-no-sandbox``).
     """
     _die_with_parent()
+    for folder in config.get("cgroups") or []:  # every process the sandbox starts stays in them
+        with open(os.path.join(folder, "cgroup.procs"), "w", encoding="ascii") as fh:
+            fh.write(str(os.getpid()))
     owner = config.get("chown_connection_file")
     if owner is not None and connection_file:
         os.chown(connection_file, owner, owner)  # the kernel drops to this uid and must read its keys
-    _set_limits(Limits(**config["limits"]))
+    limits = Limits(**config["limits"])
+    _set_limits(limits)
     inside = _CONNECTION_FILE if config["sandbox"] else (connection_file or "")
     command = [part.replace("{connection_file}", inside) for part in config["command"]]
     if not config["sandbox"]:
@@ -192,7 +223,7 @@ def launch(config: dict, connection_file: str | None) -> None:
         os.execve(command[0], command, {**config["env"], "PATH": os.environ.get("PATH", "/usr/bin:/bin")})
     argv = bwrap_argv(work_dir=config["work_dir"], ipc_dir=config["ipc_dir"], connection_file=connection_file,
                       uid=config["uid"], binds=[tuple(b) for b in config["binds"]], env=config["env"],
-                      command=command)
+                      command=command, scratch_bytes=limits.scratch_bytes)
     os.execv(argv[0], argv)
 
 
@@ -222,6 +253,139 @@ def available(timeout: float = 30.0) -> tuple[bool, str]:
         return False, (f"bwrap failed (exit {done.returncode}: {tail}); it needs user namespaces "
                        "(sysctl kernel.unprivileged_userns_clone=1 / user.max_user_namespaces > 0) or root")
     return True, ""
+
+
+# --------------------------------------------------------------------------- one cgroup per sandbox
+def _cgroup_places() -> dict[str, str]:
+    """Where this process's cgroups are: ``{"memory": dir, "pids": dir}`` (v1) or ``{"unified": dir}`` (v2)."""
+    mounts: dict[str, str] = {}
+    try:
+        with open("/proc/self/mountinfo", encoding="utf-8", errors="replace") as fh:
+            for line in fh:
+                left, _, right = line.partition(" - ")
+                fields, rest = left.split(), right.split()
+                if len(fields) < 5 or len(rest) < 3:
+                    continue
+                if rest[0] == "cgroup2":
+                    mounts.setdefault("unified", fields[4])
+                elif rest[0] == "cgroup":
+                    for controller in ("memory", "pids"):
+                        if controller in rest[2].split(","):
+                            mounts.setdefault(controller, fields[4])
+        with open("/proc/self/cgroup", encoding="utf-8", errors="replace") as fh:
+            mine = [line.rstrip("\n").split(":", 2) for line in fh]
+    except OSError:
+        return {}
+    places = {}
+    for parts in mine:
+        if len(parts) != 3:
+            continue
+        hierarchy, controllers, path = parts
+        for controller in controllers.split(",") if controllers else []:
+            if controller in ("memory", "pids") and controller in mounts:
+                places[controller] = os.path.join(mounts[controller], path.lstrip("/"))
+        if hierarchy == "0" and not controllers and "unified" in mounts:
+            places["unified"] = os.path.join(mounts["unified"], path.lstrip("/"))
+    if "memory" in places:  # v1: the memory controller is there, use v1 (pids where it is mounted)
+        places.pop("unified", None)
+    return places
+
+
+def _write(folder: str, name: str, value) -> None:
+    with open(os.path.join(folder, name), "w", encoding="ascii") as fh:
+        fh.write(str(value))
+
+
+def make_cgroup(name: str, limits: Limits) -> tuple[list[str], str]:
+    """Make the cgroup(s) of one sandbox: (folders, "") or ([], why not).
+
+    Under this process's own cgroup: with cgroup v1, one in the ``memory`` hierarchy
+    (``memory.limit_in_bytes`` = ``limits.sandbox_memory_bytes``, swap included where the
+    kernel counts it) and one in ``pids`` (``pids.max`` = ``limits.processes``); with v2, one
+    (``memory.max``, ``memory.swap.max`` = 0, ``pids.max``) where this cgroup delegates the
+    memory controller. :func:`launch` moves the sandbox into them before anything of the
+    submission runs; :func:`remove_cgroup` kills what is left and removes them.
+    """
+    if not name or "/" in name or name.startswith("."):
+        raise ValueError(f"make_cgroup(name={name!r}): give a plain folder name")
+    places = _cgroup_places()
+    made: list[str] = []
+    try:
+        if "memory" in places:
+            made.append(os.path.join(places["memory"], name))
+            os.mkdir(made[-1])
+            _write(made[-1], "memory.limit_in_bytes", limits.sandbox_memory_bytes)
+            try:
+                _write(made[-1], "memory.memsw.limit_in_bytes", limits.sandbox_memory_bytes)
+            except OSError:
+                pass  # no swap accounting here: the limit is on RAM alone
+            if "pids" in places:
+                made.append(os.path.join(places["pids"], name))
+                os.mkdir(made[-1])
+                _write(made[-1], "pids.max", limits.processes)
+        elif "unified" in places:
+            with open(os.path.join(places["unified"], "cgroup.subtree_control"), encoding="ascii") as fh:
+                delegated = fh.read().split()
+            if "memory" not in delegated:
+                return [], f"cgroup v2 at {places['unified']} does not delegate the memory controller"
+            made.append(os.path.join(places["unified"], name))
+            os.mkdir(made[-1])
+            _write(made[-1], "memory.max", limits.sandbox_memory_bytes)
+            try:
+                _write(made[-1], "memory.swap.max", 0)
+            except OSError:
+                pass
+            if "pids" in delegated:
+                _write(made[-1], "pids.max", limits.processes)
+        else:
+            return [], "no cgroup hierarchy with the memory controller is mounted"
+    except OSError as exc:
+        remove_cgroup(made)
+        return [], f"cannot make a cgroup here ({type(exc).__name__}: {exc.strerror or exc})"
+    return made, ""
+
+
+def cgroup_oom_kills(folders: list[str]) -> int:
+    """How many processes the kernel killed in these cgroups for going over their memory limit."""
+    kills = 0
+    for folder in folders:
+        for name in ("memory.events", "memory.oom_control"):
+            try:
+                with open(os.path.join(folder, name), encoding="ascii") as fh:
+                    for line in fh:
+                        key, _, value = line.partition(" ")
+                        if key == "oom_kill" and value.strip().isdigit():
+                            kills += int(value)
+            except OSError:
+                continue
+    return kills
+
+
+def remove_cgroup(folders: list[str], timeout: float = 10.0) -> str:
+    """SIGKILL every process left in ``folders`` (cgroups made by :func:`make_cgroup`), remove them; "" or why not."""
+    left = []
+    for folder in reversed(folders):
+        deadline = time.monotonic() + timeout
+        while os.path.isdir(folder):
+            try:
+                with open(os.path.join(folder, "cgroup.procs"), encoding="ascii") as fh:
+                    pids = [int(p) for p in fh.read().split() if p.isdigit()]
+            except OSError:
+                pids = []
+            for pid in pids:
+                if pid > 1 and pid != os.getpid():
+                    try:
+                        os.kill(pid, signal.SIGKILL)
+                    except OSError:
+                        pass
+            try:
+                os.rmdir(folder)
+            except OSError as exc:
+                if time.monotonic() > deadline:
+                    left.append(f"{folder} ({exc.strerror})")
+                    break
+                time.sleep(0.05)
+    return "; ".join(left)
 
 
 def kill_uid(uid: int) -> int:
