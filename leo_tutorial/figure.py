@@ -52,6 +52,7 @@ EXPECTED = {
 UPDATES = (500, 1000, 3000)  #: the table compares ours with the authors' at these updates
 SHORTFALL = 0.1  # a cell this far below the paper gets a note
 ABSTRACTOR_WORDS_TASKS = ("HB4",)  #: tasks whose learned-abstractor curves say what the abstractor saw
+SIMULATOR_LABELLED = {"near-miss", "off-path", "on-policy"}  #: abstractor data labelled by the task's checks
 FAINT = 0.35  #: alpha of the authors' curves beyond our last update
 NETWORKS_CELL = 20  #: longer networks ({...}) of a curve label become a footnote in the Markdown table
 ROOT = Path(__file__).resolve().parents[1]
@@ -125,7 +126,9 @@ def abstractor_words(config) -> str:
     "true abstract state", "expert states only (paper)" (a checkpoint whose meta names no
     near-miss, perturbed or visited data: the paper's recipe), "near-miss (simulator labels)",
     "off-path ...", "on-policy ..." (states labelled by the simulator's true abstract state), or
-    "committee: expert + near-miss + off-path (simulator labels)" for several checkpoints."""
+    "committee: expert + near-miss + off-path (simulator labels)" for several checkpoints; an
+    abstractor that also saw wrong stacks (``--wrong-stacks``, labelled by construction, issue #21)
+    is "wrong-stack (expert observations only)"."""
     from leo_tutorial.agent.goals import abstractor_paths
 
     if config.abstractor == "true":
@@ -135,7 +138,8 @@ def abstractor_words(config) -> str:
     if not paths or None in kinds:
         missing = [p for p, k in zip(paths, kinds) if k is None]
         return f"abstractor checkpoint not found ({', '.join(missing) or 'none given'})"
-    extra = " (simulator labels)" if set(kinds) != {"expert"} else ""
+    simulator = set(kinds) & SIMULATOR_LABELLED
+    extra = " (simulator labels)" if simulator else " (expert observations only)" if set(kinds) != {"expert"} else ""
     if len(kinds) > 1:
         return "committee: " + " + ".join(kinds) + extra
     return f"{kinds[0]}{extra}" if extra else "expert states only (paper)"

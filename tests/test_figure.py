@@ -111,6 +111,10 @@ def test_hb4_curves_say_what_their_abstractor_was_trained_on(runs, tmp_path):
         "expert": "LEO-SDQfD-25: expert states only (paper) {cpu-film-wide}",
         "true": "LEO-SDQfD-25: true abstract state {cpu-film-wide}"}
     assert curve_label(load_config(sweep / "a")) == "LEO-SDQfD-5"  # other tasks: train.run_label's words
+    wrong = _abstractor(tmp_path / "wrong.pt", wrong_stack_episodes=10)  # labelled by construction (#21)
+    expert_only = dataclasses.replace(load_config(hb4 / "expert"), abstractor_path=f"{wrong},{wrong}")
+    assert curve_label(expert_only) == \
+        "LEO-SDQfD-25: committee: wrong-stack + wrong-stack (expert observations only) {cpu-film-wide}"
     gone = dataclasses.replace(load_config(hb4 / "expert"), abstractor_path=str(tmp_path / "gone.pt"))
     assert curve_label(gone).startswith("LEO-SDQfD-25: abstractor checkpoint not found (")
     fig = paper_figure(run_dirs_of([hb4]), load_authors(authors_csv))
