@@ -205,6 +205,9 @@ def batch(course, tmp_path_factory):
     _submission(student, subs / "magic" / "01_goals.ipynb",
                 {**HONEST, "next_goal": "%time " * MAGICS + "x = 1\n" + HONEST["next_goal"]})
     _submission(student, subs / "flood" / "01_goals.ipynb", HONEST, extra_after={"next_goal": FLOOD})
+    _submission(student, subs / "surrogate" / "01_goals.ipynb",  # a lone surrogate in the hidden test's reason
+                {**HONEST, "double": "def double(x):\n    if x == 2:\n        return 4\n"
+                                     "    raise ValueError('bad \\udcff' + chr(0xdc80) + ' \\x1b[2J')"})
     _deep_notebook(subs / "deep" / "01_goals.ipynb", "metadata")
     _deep_notebook(subs / "deepflat__01_goals.ipynb", "source")
     (subs / "garbage").mkdir()
@@ -239,7 +242,7 @@ def batch(course, tmp_path_factory):
             "stdout": stdout.getvalue(), "stderr": stderr.getvalue()}
 
 
-STUDENTS = {"honest", "flood", "magic", "deep", "deepflat", "garbage", "nothing", "victim",
+STUDENTS = {"honest", "flood", "surrogate", "magic", "deep", "deepflat", "garbage", "nothing", "victim",
             "\ufffdmallory: 3 of 3\ufffdfake", "bad\ufffdname"}
 
 
@@ -268,6 +271,13 @@ def test_pathological_files_cost_their_own_points(batch):
     assert rows["nothing"]["reasons"].startswith("nothing graded:")
     magic = rows["magic"]
     assert magic["01_goals:check_next_goal"] == "0" and "more than 4 nested timing magics" in magic["reasons"]
+
+
+@needs_sandbox
+def test_escapes_and_surrogates_in_a_reason_do_not_reach_the_csv(batch):
+    row = batch["rows"]["surrogate"]
+    assert (row["01_goals:check_next_goal"], row["01_goals:check_double"]) == ("2", "0")
+    assert "01_goals:check_double: hidden test:" in row["reasons"] and row["reasons"] == printable(row["reasons"])
 
 
 @needs_sandbox
