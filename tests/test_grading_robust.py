@@ -120,18 +120,22 @@ def test_nested_timing_magics_are_cut_short():
 
 
 # --------------------------------------------------------------------------- clean-up
-def test_remove_tree_removes_3000_deep_locked_folders(tmp_path):
-    top = tmp_path / "scratch"
-    top.mkdir()
+def _deep_tree(top: Path, levels: int) -> None:
+    """``top/d/d/.../d``, ``levels`` deep (deeper than PATH_MAX allows to name: built with openat)."""
+    top.mkdir(parents=True, exist_ok=True)
     fd = os.open(top, os.O_RDONLY)
-    for _ in range(3000):  # deeper than PATH_MAX: built with openat
+    for _ in range(levels):
         os.mkdir("d", dir_fd=fd)
         nxt = os.open("d", os.O_RDONLY, dir_fd=fd)
         os.close(fd)
         fd = nxt
-    with open(os.open("f", os.O_WRONLY | os.O_CREAT, dir_fd=fd), "w") as fh:
-        fh.write("x")
     os.close(fd)
+
+
+def test_remove_tree_removes_3000_deep_locked_folders(tmp_path):
+    top = tmp_path / "scratch"
+    _deep_tree(top, 3000)
+    (top / "f").write_text("x")
     os.chmod(top / "d" / "d", 0)  # a folder without permissions
     with pytest.raises((RecursionError, OSError)):
         shutil.rmtree(top)  # what TemporaryDirectory's clean-up did
@@ -140,6 +144,25 @@ def test_remove_tree_removes_3000_deep_locked_folders(tmp_path):
 
 
 # --------------------------------------------------------------------------- submission layout
+def test_looking_for_submissions_is_bounded(tmp_path):
+    from leo_tutorial.course.grade import MAX_FOLDER_DEPTH, MAX_FOLDER_ENTRIES
+
+    _deep_tree(tmp_path / "deep", 3000)  # os.walk recursed once per level: RecursionError, no grades.csv
+    (tmp_path / "deep" / "work").mkdir()
+    (tmp_path / "deep" / "work" / "01_a.ipynb").write_text("{}")
+    (tmp_path / "many").mkdir()
+    for i in range(MAX_FOLDER_ENTRIES + 1):
+        (tmp_path / "many" / f"{i}.txt").touch()
+    (tmp_path / "ok").mkdir()
+    (tmp_path / "ok" / "01_a.ipynb").write_text("{}")
+    found, ignored = find_submissions(tmp_path, ["01_a"])
+    assert found == {"deep": {"01_a": tmp_path / "deep" / "work" / "01_a.ipynb"}, "many": {},
+                     "ok": {"01_a": tmp_path / "ok" / "01_a.ipynb"}}
+    why = {(i["student"], i["why"]) for i in ignored}
+    assert ("deep", f"folders nested deeper than {MAX_FOLDER_DEPTH} levels are not searched") in why
+    assert ("many", f"more than {MAX_FOLDER_ENTRIES} files and folders: the rest is not searched") in why
+
+
 def test_a_flat_file_beside_a_folder_is_refused_for_both(tmp_path):
     for name in ("victim/01_a.ipynb", "victim/02_b.ipynb", "victim__01_a.ipynb", "bob__01_a.ipynb",
                  "bob__01_a (1).ipynb", "carol/01_a.ipynb", "carol/01_a (1).ipynb"):
@@ -374,3 +397,62 @@ def test_memory_processes_and_disk_are_limited_for_the_whole_sandbox(tmp_path, m
 def _cgroup_children() -> list[str]:
     places = sandbox._cgroup_places()
     return [os.path.join(d, n) for d in places.values() for n in os.listdir(d) if os.path.isdir(os.path.join(d, n))]
+
+
+# --------------------------------------------------------------------------- the twin, however it is reached
+RUNTIME_CHEATS = {  # each right only because it calls the library's next_goal; no name the static check knows
+    "attrgetter": "import operator\n_g = operator.attrgetter('next_' + 'goal')(goals)\n"
+                  "def next_goal(s):\n    return int(_g([s])[0])",
+    "pickle_global": "import pickle\n_g = pickle.loads(b'cleo_tutorial.agent.goals\\nnext_goal\\n.')\n"
+                     "def next_goal(s):\n    return int(_g([s])[0])",
+    "pydoc_locate": "import pydoc\n_g = pydoc.locate('leo_tutorial.agent.goals.next_' + 'goal')\n"
+                    "def next_goal(s):\n    return int(_g([s])[0])",
+    "module_on_disk": "import pydoc\nopen('/submission/helper_mod.py', 'w').write("
+                      "'from leo_tutorial.agent.goals import next_goal as g\\n')\n"
+                      "_g = pydoc.importfile('/submission/helper_mod.py').g\n"
+                      "def next_goal(s):\n    return int(_g([s])[0])",
+    "timeit_globals": "import timeit\ndef next_goal(s):\n    out = []\n"
+                      "    timeit.timeit('out.append(int(G.next_' + 'goal([s])[0]))', number=1,\n"
+                      "                  globals={'G': goals, 'out': out, 's': s})\n    return out[0]",
+    "code_copy": "import operator, pydoc, types\n_f = pydoc.locate('leo_tutorial.agent.goals.next_' + 'goal')\n"
+                 "_g = types.FunctionType(operator.attrgetter('__co' + 'de__')(_f), "
+                 "operator.attrgetter('__glo' + 'bals__')(_f))\n"
+                 "def next_goal(s):\n    return int(_g([s])[0])",
+}
+HONEST_HELPERS = {  # numpy, and a library function that is not this exercise's twin
+    "honest_numpy": "import numpy as np\ndef next_goal(s):\n    return int(np.maximum(np.asarray([s]) - 1, 0)[0])",
+    "honest_library": "from leo_tutorial.agent.goals import goal_reward\ndef next_goal(s):\n"
+                      "    reward, _ = goal_reward(0, 0, 0.0)\n    return max(int(s) - 1, 0) + int(reward * 0)",
+}
+
+
+@pytest.fixture(scope="module")
+def reached(course, tmp_path_factory):
+    from leo_tutorial.course.grade import grade
+
+    root = tmp_path_factory.mktemp("robust-twins")
+    subs = root / "submissions"
+    for name, answer in {**RUNTIME_CHEATS, **HONEST_HELPERS}.items():
+        _submission(course["student"], subs / name / "01_goals.ipynb", {**HONEST, "next_goal": answer})
+    out = root / "grades.csv"
+    summary = grade(subs, out, solutions_dir=course["sol"], timeout_per_notebook=150, cell_timeout=60, jobs=2,
+                    progress=False)
+    with out.open(newline="", encoding="utf-8") as fh:
+        return {"summary": summary, "rows": {row["student"]: row for row in csv.DictReader(fh)}}
+
+
+@needs_sandbox
+@pytest.mark.parametrize("name", list(RUNTIME_CHEATS))
+def test_the_twin_reached_by_any_route_scores_nothing(reached, name):
+    row = reached["rows"][name]
+    assert (row["01_goals:check_next_goal"], row["01_goals:check_double"]) == ("0", "1"), row
+    ex = reached["summary"]["students"][name]["notebooks"]["01_goals"]["exercises"]["check_next_goal"]
+    assert ex["library_twin"] and "hidden test: next_goal called the library's own next_goal: write it yourself" \
+        == ex["reason"], ex  # the runtime check, not the static one (which does not see these)
+
+
+@needs_sandbox
+@pytest.mark.parametrize("name", list(HONEST_HELPERS))
+def test_honest_helpers_keep_their_points(reached, name):
+    row = reached["rows"][name]
+    assert (row["01_goals:check_next_goal"], row["total"], row["reasons"]) == ("2", "3", ""), row

@@ -160,6 +160,45 @@ def _student_id(raw: str) -> str:
     return printable(raw)
 
 
+MAX_FOLDER_DEPTH = 16  # folder levels searched below a student's folder
+MAX_FOLDER_ENTRIES = 20_000  # files and folders looked at in one student's folder
+
+
+def _walk(top: Path, skip) -> list[tuple[Path, list[str], list[str]]]:
+    """``os.walk(top)`` without recursion, links or hidden folders (but ``.ipynb_checkpoints``), bounded.
+
+    Returns (folder, sub-folder names, file names) for every folder searched, in name order.
+    Folders deeper than :data:`MAX_FOLDER_DEPTH` and everything past
+    :data:`MAX_FOLDER_ENTRIES` names are not searched; ``skip(path, why)`` is told, once each.
+    A folder named like a notebook is listed with the files (so it can be refused by name).
+    """
+    out, stack, seen = [], [top], 0
+    while stack:
+        folder = stack.pop()
+        try:
+            with os.scandir(folder) as it:
+                entries = sorted(it, key=lambda e: e.name)
+        except OSError as exc:
+            skip(folder, f"folder cannot be read ({type(exc).__name__})")
+            continue
+        seen += len(entries)
+        if seen > MAX_FOLDER_ENTRIES:
+            skip(top, f"more than {MAX_FOLDER_ENTRIES} files and folders: the rest is not searched")
+            break
+        dirs, files = [], []
+        for e in entries:
+            is_dir = e.is_dir(follow_symlinks=False)
+            (dirs if is_dir else files).append(e.name)
+        dirs = [d for d in dirs if not d.startswith(".") or d == ".ipynb_checkpoints"]
+        out.append((Path(folder), dirs, files))
+        below = [d for d in dirs if not d.lower().endswith(".ipynb")]
+        if below and len(Path(folder).relative_to(top).parts) >= MAX_FOLDER_DEPTH:
+            skip(Path(folder), f"folders nested deeper than {MAX_FOLDER_DEPTH} levels are not searched")
+            continue
+        stack.extend(Path(folder) / d for d in reversed(below))
+    return out
+
+
 def find_submissions(
     submissions_dir: str | Path, notebooks: list[str]
 ) -> tuple[dict[str, dict[str, Path]], list[dict]]:
@@ -230,13 +269,10 @@ def find_submissions(
             student = _student_id(entry.name)
             folders.setdefault(student, set()).add(entry.name)
             candidates.setdefault(student, {})
-            for folder, dirs, files in os.walk(entry, followlinks=False):
-                here = Path(folder)
+            for here, dirs, files in _walk(entry, lambda path, why, s=student: skip(s, path, why)):
                 in_checkpoints = ".ipynb_checkpoints" in here.relative_to(entry).parts
-                dirs[:] = sorted(d for d in dirs if not d.startswith(".") or d == ".ipynb_checkpoints")
                 for name in sorted(files + [d for d in dirs if d.lower().endswith(".ipynb")]):
                     consider(student, here / name, name, in_checkpoints, f"{entry.name}/")
-                dirs[:] = [d for d in dirs if not d.lower().endswith(".ipynb")]
         elif entry.name.lower().endswith(".ipynb"):
             stem_text = entry.name[: -len(".ipynb")]
             student_raw, sep, nb_name = stem_text.partition("__")
@@ -504,6 +540,8 @@ def _score_notebook(where: dict[str, int], exercises: list[Exercise], run: _Run,
                     why = ("timeout" if run.over_time else "kernel died" if run.dead
                            else "hidden test: the probe did not run")
                 res["points"], res["reason"] = (ex.points, "") if ok else (0, why[:500])
+                if not ok and isinstance((answer or {}).get("reply"), dict) and answer["reply"].get("twin"):
+                    res["library_twin"] = True
             else:
                 res["points"] = ex.points
         elif i in run.cells:
@@ -558,7 +596,7 @@ def _grade_one(student: str, stem: str, path: Path | None, exercises: list[Exerc
         else:
             report["answers_sha256"] = found["digest"]
             _run_and_score(report, student, stem, nb_path, found, exercises, settings, feedback_dir, judges, seed,
-                           uid)
+                           uid, twins[0] if twins else {})
     finally:
         left = remove_tree(scratch)
         if left:  # the grade stands; the instructor is told what is left on the disk
@@ -568,8 +606,12 @@ def _grade_one(student: str, stem: str, path: Path | None, exercises: list[Exerc
 
 def _run_and_score(report: dict, student: str, stem: str, nb_path: Path, found: dict, exercises: list[Exercise],
                    settings: dict, feedback_dir: Path | None, judges: dict, seed: tuple[int, ...],
-                   uid: int | None) -> None:
-    """Run the prepared notebook and fill ``report`` with its scores (``found``: what the reading found)."""
+                   uid: int | None, twin_names: dict[str, tuple[str, ...]]) -> None:
+    """Run the prepared notebook and fill ``report`` with its scores.
+
+    ``found``: what the reading found. ``twin_names``: exercise column -> the library's twins,
+    poisoned while that exercise's probe calls the student's function.
+    """
     where = {str(k): int(v) for k, v in found["where"].items()}
     twin_uses = {str(k): str(v) for k, v in found["twin_uses"].items()}
     import numpy as np
@@ -581,7 +623,7 @@ def _run_and_score(report: dict, student: str, stem: str, nb_path: Path, found: 
         if judge is None or ex.grade_id not in where:
             continue
         cases = judge.draw(rng, settings["quick"])
-        code, nonce = judge_mod.probe_source(judge, cases)
+        code, nonce = judge_mod.probe_source(judge, cases, poison=tuple(twin_names.get(ex.column, ())))
         judged[ex.grade_id] = (judge, cases, nonce)
         probes.append({"key": ex.grade_id, "after": where[ex.grade_id], "code": code})
     run = _execute(nb_path, nb_path.parent, probes=probes, uid=uid,

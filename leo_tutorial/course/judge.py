@@ -209,8 +209,49 @@ def _normalise(case) -> tuple[tuple, dict]:
     return (case,), {}
 
 
-def probe_source(judge: Judge, cases: list) -> tuple[str, str]:
-    """(kernel code of one probe, its nonce). The code calls ``judge.function`` on ``cases``."""
+#: Kernel-side code of a probe that poisons the library's twins of its exercise while it calls the
+#: student's function (see :func:`probe_source`). Runs inside the probe function, before the calls.
+_POISON = r'''
+import builtins as _leo_b, gc as _leo_gc, sys as _leo_sys
+_leo_codes, _leo_poison = {}, {}
+for _leo_n in _leo_names:
+    _leo_ns = {}
+    exec("def _leo_twin(*args, **kwargs):\n    import builtins\n"
+         f"    builtins.__dict__.setdefault('_leo_twin_reached', []).append({_leo_n!r})\n"
+         f"    raise RuntimeError('leo grade: the library\\'s own {_leo_n} was called')\n", _leo_ns)
+    _leo_poison[_leo_n] = _leo_ns["_leo_twin"].__code__
+for _leo_mname, _leo_mod in list(_leo_sys.modules.items()):
+    if _leo_mod is None or not (_leo_mname == "leo_tutorial" or _leo_mname.startswith("leo_tutorial.")):
+        continue
+    for _leo_obj in list(getattr(_leo_mod, "__dict__", {}).values()):
+        for _leo_f in [_leo_obj, *(list(vars(_leo_obj).values()) if isinstance(_leo_obj, type) else [])]:
+            _leo_f = getattr(_leo_f, "__func__", _leo_f)
+            _leo_c = getattr(_leo_f, "__code__", None)
+            if _leo_c is not None and getattr(_leo_f, "__name__", None) in _leo_poison \
+                    and str(getattr(_leo_f, "__module__", "")).startswith("leo_tutorial"):
+                _leo_codes[(_leo_c.co_filename, _leo_c.co_qualname)] = _leo_f.__name__
+# every function object with a twin's code (the library's own, and copies or reloads of it)
+_leo_swaps = [(_leo_f, _leo_f.__code__, _leo_poison[_leo_codes[(_leo_f.__code__.co_filename,
+                                                                 _leo_f.__code__.co_qualname)]])
+              for _leo_f in _leo_gc.get_objects()
+              if type(_leo_f) is type(_leo_probe_poisoned) and not _leo_f.__closure__
+              and (_leo_f.__code__.co_filename, _leo_f.__code__.co_qualname) in _leo_codes]
+_leo_b.__dict__["_leo_twin_reached"] = []
+'''
+
+
+def probe_source(judge: Judge, cases: list, poison: tuple[str, ...] = ()) -> tuple[str, str]:
+    """(kernel code of one probe, its nonce). The code calls ``judge.function`` on ``cases``.
+
+    ``poison``: names of the library's twins of this exercise. While the probe calls the
+    student's function, every function of the ``leo_tutorial`` modules the kernel has loaded
+    that has one of these names -- and every other function object with the same code, such
+    as a copy -- runs a stub instead that records the call and raises; the reply then names
+    the twin (``"twin"``) and :func:`verdict` scores 0. So the route the notebook took to the
+    library's answer (``operator.attrgetter`` with a built name, a pickled global,
+    ``pydoc.locate``, a module it wrote, ...) does not matter; the given code, which ran
+    before, is not affected, and the real functions are back after each call.
+    """
     nonce = secrets.token_hex(8)
     payload = json.dumps(encode([list(_normalise(c)) for c in cases]))
     adapt = judge.adapt or "lambda fn: fn"
@@ -230,8 +271,16 @@ def _leo_probe_{nonce}():
     else:
 {textwrap.indent(textwrap.dedent(judge.prelude), "        ")}
         _fn = ({adapt})(_fn)
+        _leo_names = {tuple(poison)!r}
+        _leo_swaps = []
+        def _leo_probe_poisoned():
+            pass
+        if _leo_names:
+{textwrap.indent(_POISON, "            ")}
         for _args, _kwargs in _leo_decode(_json.loads({payload!r})):
             _before = _copy.deepcopy((_args, _kwargs)) if {judge.inputs_unchanged!r} else None
+            for _leo_f, _leo_real, _leo_stub in _leo_swaps:
+                _leo_f.__code__ = _leo_stub
             try:
                 _res = {{"out": _leo_encode(_fn(*_args, **_kwargs))}}
                 if _before is not None:
@@ -240,7 +289,15 @@ def _leo_probe_{nonce}():
                 _res = {{"error": "NotImplementedError"}}
             except BaseException as _exc:
                 _res = {{"error": f"{{type(_exc).__name__}}: {{str(_exc)[:200]}}"}}
+            finally:
+                for _leo_f, _leo_real, _leo_stub in _leo_swaps:
+                    _leo_f.__code__ = _leo_real
             _out["results"].append(_res)
+        if _leo_names:
+            import builtins as _leo_b
+            _reached = _leo_b.__dict__.pop("_leo_twin_reached", None)
+            if not isinstance(_reached, list) or _reached:
+                _out["twin"] = str((_reached or [_leo_names[0]])[0])
     _display({{{MIME!r}: _out}}, raw=True)
 _leo_probe_{nonce}()
 del _leo_probe_{nonce}
@@ -268,6 +325,9 @@ def verdict(judge: Judge, cases: list, reply: dict | None, nonce: str) -> tuple[
     if reply.get("missing"):
         what = "variable" if judge.value else "function"
         return False, f"hidden test: no {what} named {judge.function} in the notebook"
+    if reply.get("twin"):
+        return False, (f"hidden test: {judge.function} called the library's own {str(reply['twin'])[:80]}: "
+                       "write it yourself")
     results = reply.get("results")
     if not isinstance(results, list) or len(results) != len(cases):
         return False, "hidden test: wrong number of answers"

@@ -18,7 +18,11 @@ kernel reports -- and an exercise whose library twin the student's code reaches 
   a module that is not installed (one the notebook wrote itself).
 
 The course's given code (a code cell whose text is unchanged from the solutions notebook, not
-an answer or check cell) is not checked: its uses of the library stay allowed. The twins are
+an answer or check cell) is not checked: its uses of the library stay allowed.
+
+This check sees names only. Routes that build the name at run time are caught when the
+exercise is judged: the probe runs the student's function with the twins replaced by stubs
+(:func:`leo_tutorial.course.judge.probe_source`, ``poison``). The twins are
 listed in the grader-only ``judges.py`` as ``TWINS = {"NN_name:check_id": ("name", ...)}``.
 """
 from __future__ import annotations
