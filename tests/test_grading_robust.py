@@ -414,6 +414,10 @@ RUNTIME_CHEATS = {  # each right only because it calls the library's next_goal; 
     "timeit_globals": "import timeit\ndef next_goal(s):\n    out = []\n"
                       "    timeit.timeit('out.append(int(G.next_' + 'goal([s])[0]))', number=1,\n"
                       "                  globals={'G': goals, 'out': out, 's': s})\n    return out[0]",
+    "reload_in_call": "import operator, pydoc\n_imp = pydoc.locate('importlib')\n"
+                      "def next_goal(s):\n    _m = pydoc.locate('leo_tutorial.agent.go' + 'als')\n"
+                      "    _m = operator.attrgetter('rel' + 'oad')(_imp)(_m)\n"
+                      "    return int(operator.attrgetter('next_' + 'goal')(_m)([s])[0])",
     "code_copy": "import operator, pydoc, types\n_f = pydoc.locate('leo_tutorial.agent.goals.next_' + 'goal')\n"
                  "_g = types.FunctionType(operator.attrgetter('__co' + 'de__')(_f), "
                  "operator.attrgetter('__glo' + 'bals__')(_f))\n"

@@ -237,6 +237,14 @@ _leo_swaps = [(_leo_f, _leo_f.__code__, _leo_poison[_leo_codes[(_leo_f.__code__.
               if type(_leo_f) is type(_leo_probe_poisoned) and not _leo_f.__closure__
               and (_leo_f.__code__.co_filename, _leo_f.__code__.co_qualname) in _leo_codes]
 _leo_b.__dict__["_leo_twin_reached"] = []
+
+
+def _leo_watch(frame, event, arg, _codes=_leo_codes, _b=_leo_b):
+    """Profile hook during the calls: a twin's code run from a function made after the scan (a reload)."""
+    if event == "call":
+        _name = _codes.get((frame.f_code.co_filename, frame.f_code.co_qualname))
+        if _name is not None:
+            _b.__dict__.setdefault("_leo_twin_reached", []).append(_name)
 '''
 
 
@@ -246,11 +254,14 @@ def probe_source(judge: Judge, cases: list, poison: tuple[str, ...] = ()) -> tup
     ``poison``: names of the library's twins of this exercise. While the probe calls the
     student's function, every function of the ``leo_tutorial`` modules the kernel has loaded
     that has one of these names -- and every other function object with the same code, such
-    as a copy -- runs a stub instead that records the call and raises; the reply then names
-    the twin (``"twin"``) and :func:`verdict` scores 0. So the route the notebook took to the
-    library's answer (``operator.attrgetter`` with a built name, a pickled global,
-    ``pydoc.locate``, a module it wrote, ...) does not matter; the given code, which ran
-    before, is not affected, and the real functions are back after each call.
+    as a copy -- runs a stub instead that records the call and raises, and a profile hook
+    records any other run of a twin's code (a function re-made from the library's file during
+    the call); the reply then names the twin (``"twin"``) and :func:`verdict` scores 0. So
+    the route the notebook took to the library's answer (``operator.attrgetter`` with a built
+    name, a pickled global, ``pydoc.locate``, a module it wrote, ...) does not matter; the
+    given code, which ran before, is not affected, and the real functions are back after
+    each call. All of this runs in the student's kernel: a notebook that sabotages the probe
+    itself there is the static check's to refuse (:mod:`leo_tutorial.course.twins`).
     """
     nonce = secrets.token_hex(8)
     payload = json.dumps(encode([list(_normalise(c)) for c in cases]))
@@ -281,6 +292,10 @@ def _leo_probe_{nonce}():
             _before = _copy.deepcopy((_args, _kwargs)) if {judge.inputs_unchanged!r} else None
             for _leo_f, _leo_real, _leo_stub in _leo_swaps:
                 _leo_f.__code__ = _leo_stub
+            if _leo_names:
+                import sys as _leo_sys, threading as _leo_threading
+                _leo_sys.setprofile(_leo_watch)
+                _leo_threading.setprofile(_leo_watch)
             try:
                 _res = {{"out": _leo_encode(_fn(*_args, **_kwargs))}}
                 if _before is not None:
@@ -290,6 +305,9 @@ def _leo_probe_{nonce}():
             except BaseException as _exc:
                 _res = {{"error": f"{{type(_exc).__name__}}: {{str(_exc)[:200]}}"}}
             finally:
+                if _leo_names:
+                    _leo_sys.setprofile(None)
+                    _leo_threading.setprofile(None)
                 for _leo_f, _leo_real, _leo_stub in _leo_swaps:
                     _leo_f.__code__ = _leo_real
             _out["results"].append(_res)
