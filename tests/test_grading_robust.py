@@ -54,6 +54,17 @@ def course(tmp_path_factory):
 HONEST = {"next_goal": "def next_goal(s):\n    return max(int(s) - 1, 0)", "double": "def double(x):\n    return x + x"}
 
 
+def test_size_flags_refuse_bad_values(course, tmp_path):
+    (tmp_path / "subs" / "a").mkdir(parents=True)
+    base = [str(tmp_path / "subs"), "--solutions", str(course["sol"]), "--out", str(tmp_path / "g.csv")]
+    for flag, value, match in (("--scratch", "nan", "--scratch nan: give a size in GiB > 0, e.g. --scratch 2"),
+                               ("--sandbox-memory", "-1", "--sandbox-memory -1.0: give a size in GiB > 0"),
+                               ("--scratch", "0.001", "Limits.scratch_bytes=1073741: pass at least 16 MiB")):
+        with pytest.raises(ValueError, match=match.replace("(", "\\(").replace(".", "\\.")):
+            main_cli([*base, flag, value])
+    assert not (tmp_path / "g.csv").exists()
+
+
 # --------------------------------------------------------------------------- the reading child
 def test_reading_gives_what_the_grader_needs(course, tmp_path):
     path = tmp_path / "s.ipynb"
@@ -137,9 +148,11 @@ def test_remove_tree_removes_3000_deep_locked_folders(tmp_path):
     _deep_tree(top, 3000)
     (top / "f").write_text("x")
     os.chmod(top / "d" / "d", 0)  # a folder without permissions
-    with pytest.raises((RecursionError, OSError)):
-        shutil.rmtree(top)  # what TemporaryDirectory's clean-up did
-    assert remove_tree(top) == "" and not top.exists()
+    try:
+        with pytest.raises((RecursionError, OSError)):
+            shutil.rmtree(top)  # what TemporaryDirectory's clean-up did
+    finally:
+        assert remove_tree(top) == "" and not top.exists()
     assert remove_tree(top) == ""  # nothing there: nothing to do
 
 
@@ -155,7 +168,10 @@ def test_looking_for_submissions_is_bounded(tmp_path):
         (tmp_path / "many" / f"{i}.txt").touch()
     (tmp_path / "ok").mkdir()
     (tmp_path / "ok" / "01_a.ipynb").write_text("{}")
-    found, ignored = find_submissions(tmp_path, ["01_a"])
+    try:
+        found, ignored = find_submissions(tmp_path, ["01_a"])
+    finally:  # pytest's own clean-up of old tmp folders (shutil.rmtree) would fail on this tree
+        assert remove_tree(tmp_path / "deep" / "d") == ""
     assert found == {"deep": {"01_a": tmp_path / "deep" / "work" / "01_a.ipynb"}, "many": {},
                      "ok": {"01_a": tmp_path / "ok" / "01_a.ipynb"}}
     why = {(i["student"], i["why"]) for i in ignored}

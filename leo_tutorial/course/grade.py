@@ -900,6 +900,9 @@ def grade(
     return summary
 
 
+_GIB_DEFAULTS = {"memory_limit": 6.0, "sandbox_memory": 8.0, "scratch": 2.0}
+
+
 def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.ArgumentParser:
     """The ``leo grade`` arguments, added to ``parser`` (a subparser) or a new parser."""
     p = parser or argparse.ArgumentParser(prog="leo grade", description="grade student submissions in batch")
@@ -914,7 +917,12 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--unsafe-no-sandbox", action="store_true",
                    help="run kernels without the sandbox (limits only): only for notebooks you trust")
-    p.add_argument("--memory-limit", type=float, default=6.0, help="GiB of address space per sandboxed process")
+    p.add_argument("--memory-limit", type=float, default=_GIB_DEFAULTS["memory_limit"],
+                   help="GiB of address space per sandboxed process")
+    p.add_argument("--sandbox-memory", type=float, default=_GIB_DEFAULTS["sandbox_memory"],
+                   help="GiB of memory for all of one sandbox's processes and in-memory files (its cgroup)")
+    p.add_argument("--scratch", type=float, default=_GIB_DEFAULTS["scratch"],
+                   help="GiB of each of the sandbox's writable file systems (/submission, /tmp, /dev/shm)")
     p.add_argument("--judges", default=None, help="grader-only hidden tests (default: SOLUTIONS/judges.py)")
     p.add_argument("--seed", type=int, default=None, help="seed of the judges' inputs (default: fresh)")
     p.add_argument("--full", action="store_true", help="run notebooks in full mode (default: LEO_QUICK=1 for all)")
@@ -941,11 +949,18 @@ def main_cli(args: argparse.Namespace | list[str] | None = None) -> int:
 
 
 def _grade_from_args(args: argparse.Namespace) -> dict:
+    for flag in ("memory_limit", "sandbox_memory", "scratch"):
+        value = getattr(args, flag)
+        if not math.isfinite(value) or value <= 0:
+            raise ValueError(f"--{flag.replace('_', '-')} {value!r}: give a size in GiB > 0, e.g. "
+                             f"--{flag.replace('_', '-')} {_GIB_DEFAULTS[flag]:g}")
     return grade(
         args.submissions, args.out, solutions_dir=args.solutions, timeout_per_notebook=args.timeout,
         cell_timeout=args.cell_timeout, jobs=args.jobs, max_output_bytes=args.max_output,
         feedback_dir=args.feedback, progress=not args.no_progress, unsafe_no_sandbox=args.unsafe_no_sandbox,
-        limits=sandbox.Limits(memory_bytes=int(args.memory_limit * (1 << 30))), judges_file=args.judges,
+        limits=sandbox.Limits(memory_bytes=int(args.memory_limit * (1 << 30)),
+                              sandbox_memory_bytes=int(args.sandbox_memory * (1 << 30)),
+                              scratch_bytes=int(args.scratch * (1 << 30))), judges_file=args.judges,
         seed=args.seed, quick=not args.full, read_timeout=args.read_timeout,
     )
 
