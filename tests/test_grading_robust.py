@@ -375,6 +375,19 @@ for c in children:
 """
 
 
+@pytest.mark.parametrize("sized", [True, False])
+def test_scratch_file_systems_in_the_bwrap_command(monkeypatch, sized):
+    monkeypatch.setattr(sandbox, "_bwrap_sizes_tmpfs", lambda bwrap: sized)
+    argv = sandbox.bwrap_argv(work_dir="/host/work", ipc_dir=None, connection_file=None, uid=None, binds=[],
+                              env={}, command=["python"], scratch_bytes=123 << 20)
+    pairs = list(zip(argv, argv[1:], argv[2:]))
+    if sized:  # three size-limited tmpfs, nothing of the grader's disk
+        assert argv.count("--size") == 3 and str(123 << 20) in argv and "/host/work" not in argv
+        assert ("--size", str(123 << 20), "--tmpfs") in pairs and ("--bind", "/host/work", "/submission") not in pairs
+    else:  # bubblewrap < 0.5: the old layout
+        assert "--size" not in argv and ("--bind", "/host/work", "/submission") in pairs
+
+
 def _cgroups_here() -> str:
     made, why = sandbox.make_cgroup(f"leo-grade-test-{os.getpid()}", sandbox.Limits())
     sandbox.remove_cgroup(made)

@@ -126,6 +126,21 @@ def _parents(path: str) -> list[str]:
     return ["/" + "/".join(parts[:i]) for i in range(1, len(parts))]
 
 
+_SIZES: dict[str, bool] = {}
+
+
+def _bwrap_sizes_tmpfs(bwrap: str) -> bool:
+    """Whether this ``bwrap`` has ``--size`` and ``--perms`` for ``--tmpfs`` (bubblewrap >= 0.5)."""
+    if bwrap not in _SIZES:
+        try:
+            done = subprocess.run([bwrap, "--help"], capture_output=True, text=True, timeout=30,
+                                  stdin=subprocess.DEVNULL)
+            _SIZES[bwrap] = "--size" in done.stdout + done.stderr
+        except (OSError, subprocess.TimeoutExpired):
+            _SIZES[bwrap] = False
+    return _SIZES[bwrap]
+
+
 def bwrap_argv(*, work_dir: str, ipc_dir: str | None, connection_file: str | None, uid: int | None,
                binds: list[tuple[str, str]], env: dict[str, str], command: list[str],
                scratch_bytes: int = Limits.scratch_bytes) -> list[str]:
@@ -133,14 +148,18 @@ def bwrap_argv(*, work_dir: str, ipc_dir: str | None, connection_file: str | Non
 
     ``/submission`` (the kernel's working folder), ``/tmp`` and ``/dev/shm`` are fresh
     in-memory file systems of ``scratch_bytes`` each; ``work_dir`` (on the grader's disk) is
-    only where the sandbox is started from.
+    only where the sandbox is started from. With a bubblewrap older than 0.5 (no ``--size``)
+    ``work_dir`` is bound as ``/submission`` instead and the in-memory ones have no size limit.
     """
     bwrap = shutil.which("bwrap") or "bwrap"
     argv = [bwrap, "--unshare-pid", "--unshare-net", "--unshare-ipc", "--unshare-uts", "--unshare-cgroup-try",
             "--die-with-parent", "--new-session", "--hostname", "sandbox", "--clearenv",
             "--proc", "/proc", "--dev", "/dev", "--tmpfs", "/run"]
-    for folder in ("/dev/shm", "/tmp", SUBMISSION_DIR):  # size-limited, in memory (counted in the cgroup)
-        argv += ["--perms", "1777", "--size", str(int(scratch_bytes)), "--tmpfs", folder]
+    sized = _bwrap_sizes_tmpfs(bwrap)
+    for folder in ("/dev/shm", "/tmp", SUBMISSION_DIR) if sized else ("/dev/shm", "/tmp"):
+        # size-limited, in memory (counted in the cgroup); bwrap < 0.5 knows neither --perms nor --size
+        argv += ["--perms", "1777", "--size", str(int(scratch_bytes)), "--tmpfs", folder] if sized \
+            else ["--tmpfs", folder]
     if uid is None:
         argv.insert(1, "--unshare-user")
     for link in ("bin", "lib", "lib64", "sbin"):
@@ -148,6 +167,8 @@ def bwrap_argv(*, work_dir: str, ipc_dir: str | None, connection_file: str | Non
             argv += ["--symlink", os.readlink(f"/{link}"), f"/{link}"]
     made = {"/", "/tmp", "/run", "/dev", "/proc", SUBMISSION_DIR}
     mounts = [(src, dst, "--ro-bind") for src, dst in binds]
+    if not sized:  # the old layout: the scratch folder on the grader's disk
+        mounts.append((work_dir, SUBMISSION_DIR, "--bind"))
     if ipc_dir:
         mounts.append((ipc_dir, ipc_dir, "--bind"))
     if connection_file:
