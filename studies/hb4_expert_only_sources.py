@@ -12,10 +12,12 @@ first scene). The script refuses any other. Every threshold
 is calibrated on a calibration set of expert states (200 fresh expert episodes, seed 50,000),
 not on the visited states. The visited states only grade (``outliers.label_report``: agreement,
 false progress = a label closer to the goal than the truth, false reset = "nothing built" on a
-scene that is something else). Expert agreement is on 200 other fresh expert episodes (seed 10,000).
+scene that is something else). Expert agreement is on 200 other fresh expert episodes (seed 10,000);
+the held-out wrong stacks (seed 70,000) show whether a source is fooled by the stacks an agent builds.
 
 Sources (names as in the table):
-* ``argmax``: the first member's most likely class (the paper's recipe).
+* ``argmax``: the first member's most likely class (the paper's recipe); ``argmax (NAME)``: another
+  member's alone.
 * ``softmax 0.5``: the course rule, "nothing built" where no class has probability >= 0.5.
 * ``mahalanobis``: the first member with its Mahalanobis detector (``--detector``, fitted and
   calibrated on expert states only).
@@ -37,6 +39,7 @@ import numpy as np
 import torch
 
 CALIBRATION_SEED = 50_000
+WRONG_STACK_TEST_SEED = 70_000  # the training sets' wrong stacks use seed + 50,000
 EXPERT_TEST_SEED = 10_000
 
 
@@ -80,17 +83,19 @@ def sources(models, names, detector, thresholds, quantiles):
             return labels
         return label
 
-    def single(rule, q=None):
+    def single(rule, q=None, member=0):
         def label(hm, ih):
-            soft, arg, energy = _outputs(models[:1], hm, ih)[0]
+            soft, arg, energy = _outputs(models[member:member + 1], hm, ih)[0]
             if rule == "argmax":
                 return arg
             if rule == "softmax":
                 return soft
-            return np.where(energy > thresholds[q][0], outlier, arg)
+            return np.where(energy > thresholds[q][member], outlier, arg)
         return label
 
     table = {"argmax": single("argmax"), "softmax 0.5": single("softmax")}
+    for member in range(1, len(models)):
+        table[f"argmax ({names[member]})"] = single("argmax", member=member)
     if detector is not None:
         table["mahalanobis"] = lambda hm, ih: predict_with_detector(models[0], detector, hm, ih, outlier_threshold=0.0)
     for q in quantiles:
@@ -115,6 +120,8 @@ def main() -> None:
                         help="Mahalanobis detector of the first member (expert-only); '' for none")
     parser.add_argument("--visited", nargs="+", required=True, help="visited.py npz files (true labels)")
     parser.add_argument("--quantiles", default="0.99,0.995", help="energy thresholds: quantiles of calibration energy")
+    parser.add_argument("--wrong-stack-episodes", type=int, default=100,
+                        help="held-out wrong stacks (outliers.wrong_stack_scenes, seed 70,000) to score too; 0: none")
     parser.add_argument("--out", required=True, help="JSON of every source on every set")
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -125,8 +132,7 @@ def main() -> None:
     for path in paths:
         _expert_only(path)
     models = [load_abstractor(p, task="HB4") for p in paths]
-    names = [f"{'inv' if m.meta.get('invariant', True) else 'cnn'}{Path(p).stem.split('_s')[-1] if '_s' in Path(p).stem else '0'}"
-             for m, p in zip(models, paths)]
+    names = [Path(p).stem.removeprefix("HB4_cpu_") for p in paths]  # invariant, invariant_wrongstacks, cnn_expert_s0
     quantiles = [float(q) for q in args.quantiles.split(",") if q]
     calibration = class_dataset("HB4", 200, seed=CALIBRATION_SEED, progress=False)
     cal_energy = [o[2] for o in _outputs(models, calibration["heightmaps"], calibration["in_hands"])]
@@ -136,6 +142,11 @@ def main() -> None:
 
     expert = class_dataset("HB4", 200, seed=EXPERT_TEST_SEED, progress=False)
     sets = {"expert held out": (expert["heightmaps"], expert["in_hands"], expert["labels"])}
+    if args.wrong_stack_episodes:
+        from leo_tutorial.outliers import wrong_stack_scenes
+
+        wrong = wrong_stack_scenes("HB4", args.wrong_stack_episodes, seed=WRONG_STACK_TEST_SEED)
+        sets["wrong stacks held out"] = (wrong["heightmaps"], wrong["in_hands"], wrong["true_states"])
     for path in args.visited:
         with np.load(path) as f:
             sets[Path(path).stem] = (f["heightmaps"], f["in_hands"], f["true_states"])
@@ -146,15 +157,16 @@ def main() -> None:
         per_set = {}
         for set_name, (hm, ih, truth) in sets.items():
             per_set[set_name] = label_report(label(hm, ih), truth, outlier)
-        visited = [k for k in per_set if k != "expert held out"]
+        visited = [k for k in per_set if not k.endswith("held out")]
         n = sum(per_set[k]["scenes"] for k in visited)
         pooled = {m: round(sum(per_set[k][m] * per_set[k]["scenes"] for k in visited) / n, 4)
                   for m in ("agreement", "false_progress", "false_reset")}
         results["sources"][name] = {"visited_pooled": dict(pooled, scenes=n),
                                     "expert_agreement": round(per_set["expert held out"]["agreement"], 4),
                                     "per_set": per_set}
-        print(f"{name:<60} expert {per_set['expert held out']['agreement']:.4f}  visited agreement "
-              f"{pooled['agreement']:.4f}  false progress {pooled['false_progress']:.4f}  "
+        wrong = per_set.get("wrong stacks held out", {}).get("agreement", float("nan"))
+        print(f"{name:<60} expert {per_set['expert held out']['agreement']:.4f}  wrong stacks {wrong:.3f}  "
+              f"visited agreement {pooled['agreement']:.4f}  false progress {pooled['false_progress']:.4f}  "
               f"false reset {pooled['false_reset']:.4f}", flush=True)
     Path(args.out).write_text(json.dumps(results, indent=1))
 
