@@ -19,6 +19,7 @@ LONGEST_FIRST = (
     "test_sweep.py",              # Ray sweep with a killed worker, then the same runs alone (4-5 min)
     "test_train.py",              # kill -9 and resume, snapshots, other abstractors (4-5 min)
     "test_grading_adversarial.py",
+    "test_grading_robust.py",     # attacks graded through `leo grade`: three kernel fixtures (about 2.5 min)
     "test_checkpoints.py",
     "test_book.py",
     "test_grading.py",
