@@ -28,6 +28,15 @@ LONGEST_FIRST = (
 )
 
 
+def pytest_configure(config):
+    """``LEO_SLOW=1`` (pyproject's marker text) opts in to the slow tests too: it lifts addopts'
+    ``-m 'not slow'`` when no other -m was given."""
+    import os
+
+    if os.environ.get("LEO_SLOW") == "1" and config.option.markexpr == "not slow":
+        config.option.markexpr = ""
+
+
 def pytest_collection_modifyitems(session, config, items):
     rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
     items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
