@@ -43,7 +43,9 @@ cells = [
     EVAL_EVERY = 500                # updates between evaluations = one chunk
     EVAL_EPISODES = 20              # greedy episodes per evaluation
     ABSTRACTOR = "invariant"        # "invariant" (notebook 04's), "cnn", or "true" (perfect labels)
-    COMMITTEE = True                # three abstractors must agree, else "nothing built" and LEO resets (see below)
+    COMMITTEE = "expert-only"       # three abstractors must agree, else "nothing built" and LEO resets (see below):
+    #         "expert-only" (expert observations only), "simulator-labelled" (a course extension that needs
+    #         the simulator's task checks), or None (one abstractor, the paper's recipe)
     OUTLIER_DETECTOR = False        # or: flag scenes unlike any expert state (results/outliers/); used without COMMITTEE
     EPSILON = 0.0                   # exploration; the authors' HB4 runs use 0 throughout
     ASYNC_ENVS = True               # step the 5 envs in a second process while the update runs
@@ -77,8 +79,12 @@ cells = [
     if ABSTRACTOR == "invariant" and not abstractor_path.exists():
         print(f"{abstractor_path} not found (train it in notebook 04): using the perfect labels instead")
         ABSTRACTOR = "true"
-    committee = [REPO / "results" / "abstractors" / f"{TASK}_cpu_invariant{kind}.pt" for kind in ("", "_nearmiss", "_offpath")]
-    if COMMITTEE and ABSTRACTOR == "invariant" and all(p.exists() for p in committee):
+    MEMBERS = {"expert-only": ("", "_wrongstacks", "_expert_s1"),       # trained on expert observations only
+               "simulator-labelled": ("", "_nearmiss", "_offpath")}       # + scenes the task's checks labelled
+    if COMMITTEE not in (None, False, *MEMBERS):
+        raise ValueError(f"COMMITTEE={COMMITTEE!r}: use 'expert-only', 'simulator-labelled' or None")
+    committee = [REPO / "results" / "abstractors" / f"{TASK}_cpu_invariant{kind}.pt" for kind in MEMBERS.get(COMMITTEE, ())]
+    if committee and ABSTRACTOR == "invariant" and all(p.exists() for p in committee):
         abstractor_path = ",".join(str(p) for p in committee)   # one answer only where all three agree
     use_detector = OUTLIER_DETECTOR and ABSTRACTOR != "true" and detector_path.exists() and "," not in str(abstractor_path)
 
@@ -105,7 +111,7 @@ cells = [
     > | learning rate | Adam 1e-4 (+ weight decay 1e-5, gradients clamped to +-1) | Adam 1e-3, no decay, no clamp: at 1e-4 our 250 times smaller networks did not fit the 25 demos in 1000 updates (the probe) |
     > | exploration | the authors' HB4 runs: epsilon 0 throughout (their `parameters.json`) | `EPSILON = 0.0`, the same |
     > | a missed goal | reward -1, the environment resets; the transition bootstraps from the reset state | reward -1, reset, and the transition is terminal (nothing to bootstrap: the goal is over) |
-    > | state abstractor | trained 12,000 steps; no outlier handling ("cannot currently handle outliers", future work) | trained 6,000 steps (99.8 % on held-out expert states) and by default a committee of three (`COMMITTEE`: the paper's recipe, plus near misses, plus near misses and random picks and places) that must agree, else the scene counts as "nothing built" and LEO resets there, as the paper proposes for outliers; or an outlier detector on the abstractor's features (`OUTLIER_DETECTOR`, `results/outliers/`) |
+    > | state abstractor | trained 12,000 steps; no outlier handling ("cannot currently handle outliers", future work) | trained 6,000 steps (99.8 % on held-out expert states) and by default a committee of three that must agree, else the scene counts as "nothing built" and LEO resets there, as the paper proposes for outliers. `COMMITTEE = "expert-only"`: the paper's recipe, a second seed, and one also trained on *wrong stacks* (objects stacked in relations the expert never builds, labelled "nothing built" by construction); no label from the simulator's task checks. `"simulator-labelled"`: the paper's recipe, plus near misses, plus near misses and random picks and places, labelled by the task's checks, which a real robot would not have. Or an outlier detector on the abstractor's features (`OUTLIER_DETECTOR`, `results/outliers/`) |
     > | evaluation | 100 episodes every 500 steps, 4 seeds | 20 episodes every 500 updates (each costs minutes here), 100 at the end; one or two seeds |
     """),
     md("""
@@ -140,14 +146,17 @@ cells = [
           f"{len(SEEDS) * estimate / 3600:.1f} h ({len(SEEDS) * estimate:.0f} s)")
     """),
     md("""
-    Measured on the course's 2-core CPUs with these settings (`cpu-film-wide`, the committee, one
-    torch thread, the environments in a second process, the other core busy with a second run):
+    Measured on the course's 2-core CPUs with these settings (`cpu-film-wide`, a committee, one
+    torch thread, the environments in a second process, the other core busy with a second run;
+    the first two rows used the simulator-labelled committee, the last two the expert-only one):
 
     | recorded run | CPU | updates | run time (log's `wall_time`) | 100 held-out episodes |
     |---|---|---|---|---|
     | `hb4-leo-sdqfd-25-committee-s0-filmwide` | AMD EPYC, AVX2 only (fp32) | 1,000 | 3,974 s (1 h 6 min) | 0.85 |
     | `hb4-leo-sdqfd-25-committee-s1-filmwide` | AMD EPYC, AVX2 only (fp32) | 1,000 | 2,321 s (39 min) | 0.84 |
     | `hb4-leo-sdqfd-25-true-s0-filmwide` (perfect labels) | a CPU with bf16 | 10,000 | 7,384 s (2 h 3 min) | 0.89 |
+    | `hb4-leo-sdqfd-25-expertonly-s0-filmwide` (expert-only committee) | AMD EPYC with bf16 | 3,000 | 2,940 s (49 min) | 0.83 |
+    | `hb4-leo-sdqfd-25-expertonly-s1-filmwide` (expert-only committee) | AMD EPYC with bf16 | 2,500 (chosen) | 2,547 s (42 min) | 0.82 |
 
     So on a CPU without native bf16 an update costs 2.3-4 s here: the default 25,000 updates
     would take 16-28 h, and the class option of 1,000 updates 40-66 min. On a CPU with bf16 an
@@ -411,11 +420,21 @@ cells = [
     A learning agent is an optimiser, and it also finds the scenes an abstractor misreads: one
     recorded HB4 run learned to stack a cube on a brick lying on the ground, a scene that the
     abstractor trained with near misses reads as "two cubes side by side", and was paid for it
-    (`results/hb4/README.md`). `COMMITTEE = True` (the default here) answers that with three abstractors trained on
-    different scenes (the paper's recipe; plus near misses; plus near misses and random picks and
-    places): where any two disagree, the scene counts as "nothing built" and LEO resets. This is
-    a course extension, not the paper's method; `results/runs/hb4-leo-sdqfd-25-committee-s0-filmwide/`
-    and `-s1-` are the recorded runs with it (`results/hb4/README.md` says how far they got).
+    (`results/hb4/README.md`). `COMMITTEE = "expert-only"` (the default here) answers that with
+    three abstractors that must agree, else the scene counts as "nothing built" and LEO resets:
+    the paper's recipe, a second seed of it, and one also trained on *wrong stacks*: from an
+    expert's first scene (nothing built), an object placed on another in a relation the expert
+    never builds, such as a cube on a brick lying on the ground. Such a scene is "nothing built"
+    by construction, so no task check labels it: the committee learns from expert observations
+    only, the paper's setting. The paper's abstractor reads 96 % of those scenes as progress;
+    the wrong-stack one reads 97.5 % of held-out ones as "nothing built". Both recorded runs with
+    it (`results/runs/hb4-leo-sdqfd-25-expertonly-s{0,1}-filmwide/`, 3,000 updates, a snapshot
+    chosen on 50 validation episodes with `leo select`) succeed on **0.83 and 0.82** of 100
+    held-out episodes. `COMMITTEE = "simulator-labelled"` is the earlier committee (plus near
+    misses, plus near misses and random picks and places, labelled by the simulator's task
+    checks, which a real robot does not have): 0.85 and 0.84 at update 1,000. Both are course
+    extensions, not the paper's method; `results/hb4/README.md` compares them, and the paper's
+    recipe, on the same states.
 
     Where is the abstractor still wrong? On the states the two committee agents visit (100
     episodes each, goals from the on-policy abstractor named below) it is right on 0.99 of the
