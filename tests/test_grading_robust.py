@@ -420,7 +420,8 @@ def test_memory_processes_and_disk_are_limited_for_the_whole_sandbox(tmp_path, m
     assert int(text.split("DISK-WRITTEN ", 1)[1].split()[0]) <= 256 << 20
     assert int(text.split("SURVIVORS ", 1)[1].split()[0]) < 3
     assert list(scratch.iterdir()) == []  # nothing written on the grader's disk is left
-    assert not any(Path(p).name.startswith("leo-grade-") for p in _cgroup_children())
+    # this process's cgroups only: under `pytest -n 2` the other worker may be grading at the same time
+    assert not any(Path(p).name.startswith(f"leo-grade-{os.getpid()}-") for p in _cgroup_children())
 
 
 def _cgroup_children() -> list[str]:
