@@ -12,7 +12,7 @@ keeps the two apart, as early stopping does:
    snapshot each play ``test_episodes`` on the *test* seeds 2,000,000 + i (``leo eval``'s default).
 
 Both test numbers go into the record (``selected`` and ``last``), with every validation number.
-This was ``results/hb4/select_and_test.py``; its records (``results/hb4/select_*.json``) have the
+It was once the script ``results/hb4/select_and_test.py``; its records (``results/hb4/select_*.json``) have the
 same fields.
 """
 from __future__ import annotations

@@ -2,7 +2,7 @@
 import json
 from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
+HERE = Path(__file__).resolve().parents[2] / "results" / "abstractors"  # the runs it summarises
 fresh = json.loads((HERE / "fresh_physics_held_out.json").read_text()) if (HERE / "fresh_physics_held_out.json").exists() else {}
 print("| run | samples/class (train+val) | steps | best step | train s | val acc | held-out acc | worst class | "
       "held-out, today's physics |")

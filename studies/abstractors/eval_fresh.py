@@ -3,7 +3,7 @@
 The training sets (and the held-out sets inside each run's JSON) were generated before a
 physics change (solver iterations / closing steps, commit 482c505); this regenerates 200
 held-out episodes per task (seed 10000) in a separate cache and scores every
-results/abstractors/<TASK>_cpu_invariant.pt on them. Run: python results/abstractors/eval_fresh.py
+results/abstractors/<TASK>_cpu_invariant.pt on them. Run: python studies/abstractors/eval_fresh.py
 """
 import json
 import sys

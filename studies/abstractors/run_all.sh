@@ -1,5 +1,5 @@
 #!/bin/bash
-# The abstractor measurements of results/abstractors/: one run at a time, 1 torch thread
+# The abstractor measurements written to results/abstractors/: one run at a time, 1 torch thread
 # (steadier than 2 on a shared 2-core machine). STEPS is the number of batch-32 updates.
 set -e
 cd "$(dirname "$0")/../.."
