@@ -30,16 +30,17 @@ def snapshots_of(run_dir) -> dict[int, Path]:
     return {int(re.findall(r"\d+", p.stem)[0]): p for p in sorted(Path(run_dir, "snapshots").glob("step_*.pt"))}
 
 
-def play(checkpoint, episodes: int, seed: int, abstractor_path=None) -> dict:
-    """``evaluate``'s record of ``episodes`` greedy episodes of a checkpoint from env seed ``seed``
-    (plus ``seconds``), acting with ``abstractor_path`` instead of the run's own when given."""
+def play(checkpoint, episodes: int, seed: int, abstractor_path=None, n_envs: int = 5) -> dict:
+    """``evaluate``'s record of ``episodes`` greedy episodes of a checkpoint (a run directory, a
+    checkpoint folder or a snapshot) from env seed ``seed`` on ``n_envs`` envs (plus ``seconds``),
+    acting with ``abstractor_path`` instead of the run's own when given."""
     from leo_tutorial.evaluate import evaluate
     from leo_tutorial.train import load_agent
 
     agent, config = load_agent(checkpoint, abstractor_path)
     config.network_preset().apply_threads()
     started = time.perf_counter()
-    result = evaluate(agent, config.task, episodes, seed, n_envs=5, max_steps=config.max_steps)
+    result = evaluate(agent, config.task, episodes, seed, n_envs=n_envs, max_steps=config.max_steps)
     result["seconds"] = round(time.perf_counter() - started, 1)
     return result
 

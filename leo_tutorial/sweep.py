@@ -208,14 +208,11 @@ def has_test_eval(run_dir, test: dict | None) -> bool:
 def evaluate_on_test_seeds(run_dir, test: dict) -> dict:
     """Play ``test["episodes"]`` greedy episodes of the run's final checkpoint on the held-out
     seeds ``test["seed"] + i`` and write them to ``run_dir/test_eval.json`` (atomically)."""
-    from leo_tutorial.evaluate import evaluate
-    from leo_tutorial.train import load_agent
+    from leo_tutorial.selection import play
 
     run_dir = Path(run_dir)
-    agent, config = load_agent(run_dir)
-    config.network_preset().apply_threads()
-    result = evaluate(agent, config.task, test["episodes"], test["seed"], n_envs=config.n_envs,
-                      max_steps=config.max_steps)
+    result = play(run_dir, test["episodes"], test["seed"], n_envs=load_config(run_dir).n_envs)
+    result.pop("seconds")  # the record is the episodes' outcome, the same on every re-run
     result["update"] = updates_done(run_dir)
     atomic_write_text(run_dir / TEST_FILE, json.dumps(result, indent=2))
     return result

@@ -66,15 +66,16 @@ def _outputs(models, heightmaps, in_hands):
 
 
 def sources(models, names, detector, thresholds, quantiles):
-    """``{source name: f(heightmaps, in_hands) -> labels}``; ``thresholds[q][i]`` is member i's
-    energy threshold at quantile q."""
+    """``{source name: f(scenes) -> labels}``; ``scenes`` holds one set's ``heightmaps``,
+    ``in_hands`` and ``outs`` (every member's :func:`_outputs`, computed once per set);
+    ``thresholds[q][i]`` is member i's energy threshold at quantile q."""
     from leo_tutorial.outliers import predict_with_detector
 
     outlier = models[0].outlier_class
 
     def committee(members, q=None):
-        def label(hm, ih):
-            outs = _outputs([models[i] for i in members], hm, ih)
+        def label(scenes):
+            outs = [scenes["outs"][i] for i in members]
             votes = np.stack([o[0] for o in outs])
             labels = np.where((votes == votes[0]).all(axis=0), votes[0], outlier)
             if q is not None:
@@ -84,8 +85,8 @@ def sources(models, names, detector, thresholds, quantiles):
         return label
 
     def single(rule, q=None, member=0):
-        def label(hm, ih):
-            soft, arg, energy = _outputs(models[member:member + 1], hm, ih)[0]
+        def label(scenes):
+            soft, arg, energy = scenes["outs"][member]
             if rule == "argmax":
                 return arg
             if rule == "softmax":
@@ -97,7 +98,8 @@ def sources(models, names, detector, thresholds, quantiles):
     for member in range(1, len(models)):
         table[f"argmax ({names[member]})"] = single("argmax", member=member)
     if detector is not None:
-        table["mahalanobis"] = lambda hm, ih: predict_with_detector(models[0], detector, hm, ih, outlier_threshold=0.0)
+        table["mahalanobis"] = lambda scenes: predict_with_detector(models[0], detector, scenes["heightmaps"],
+                                                                    scenes["in_hands"], outlier_threshold=0.0)
     for q in quantiles:
         table[f"energy {q}"] = single("energy", q)
     for size in range(2, len(models) + 1):
@@ -153,10 +155,12 @@ def main() -> None:
     outlier = models[0].outlier_class
     results = {"members": paths, "member_names": names, "energy_thresholds": thresholds,
                "calibration_seed": CALIBRATION_SEED, "expert_test_seed": EXPERT_TEST_SEED, "sources": {}}
+    scenes = {name: {"heightmaps": hm, "in_hands": ih, "outs": _outputs(models, hm, ih)}
+              for name, (hm, ih, _) in sets.items()}  # every member's outputs, once per set
     for name, label in table.items():
         per_set = {}
-        for set_name, (hm, ih, truth) in sets.items():
-            per_set[set_name] = label_report(label(hm, ih), truth, outlier)
+        for set_name, (_, _, truth) in sets.items():
+            per_set[set_name] = label_report(label(scenes[set_name]), truth, outlier)
         visited = [k for k in per_set if not k.endswith("held out")]
         n = sum(per_set[k]["scenes"] for k in visited)
         pooled = {m: round(sum(per_set[k][m] * per_set[k]["scenes"] for k in visited) / n, 4)

@@ -165,17 +165,6 @@ def abstractor_paths(path) -> list[str]:
     return parts
 
 
-def _checkpoint_kind(path, default: str) -> str:
-    """"invariant" or "cnn" as the abstractor checkpoint at ``path`` records it (``default`` when it
-    records neither or cannot be read: loading it then says why)."""
-    try:
-        meta = torch.load(path, map_location="cpu", weights_only=False).get("meta", {})
-    except Exception:  # an unreadable file: make_abstract_state_source's load_abstractor names the problem
-        return default
-    invariant = meta.get("invariant") if isinstance(meta, dict) else None
-    return default if invariant is None else ("invariant" if invariant else "cnn")
-
-
 def make_abstract_state_source(kind: str, path=None, task: str | None = None, preset=None, detector_path=None):
     """The abstract-state source of an agent: ``true`` (no checkpoint needed) or a frozen
     classifier loaded from ``path`` with ``leo_tutorial.abstractor.load_abstractor``, with an
@@ -197,22 +186,29 @@ def make_abstract_state_source(kind: str, path=None, task: str | None = None, pr
         if detector_path is not None:
             raise ValueError("outlier_detector= works with one abstractor; a committee of "
                              f"{len(paths)} ({','.join(paths)}) answers 'nothing built' where its members disagree")
-        # each member is of the kind its checkpoint says: a committee may mix the invariant
+        # each member is of the kind its checkpoint records: a committee may mix the invariant
         # abstractor and its CNN twin (``kind`` is the run's, the first member's)
-        return CommitteeAbstractState([make_abstract_state_source(_checkpoint_kind(p, kind), p, task, preset)
+        return CommitteeAbstractState([_learned_source(kind, p, task, preset, kind_from_checkpoint=True)
                                        for p in paths])
-    path = paths[0]
-    from leo_tutorial.abstractor import load_abstractor  # written by the abstractor piece
-
-    preset_name = getattr(preset, "name", preset)  # load_abstractor checks the preset by name
-    model = load_abstractor(path, task=task, preset=preset_name)
-    invariant = getattr(model, "meta", {}).get("invariant")
-    if invariant is not None and bool(invariant) != (kind == "invariant"):
-        raise ValueError(f"abstractor={kind!r} but {str(path)!r} holds an "
-                         f"{'invariant' if invariant else 'cnn'} abstractor; pass the matching kind")
     detector = None
     if detector_path is not None:
         from leo_tutorial.outliers import load_detector
 
         detector = load_detector(detector_path)
+    return _learned_source(kind, paths[0], task, preset, detector)
+
+
+def _learned_source(kind: str, path, task, preset, detector=None, kind_from_checkpoint: bool = False):
+    """A :class:`LearnedAbstractState` of the checkpoint at ``path`` (loaded once). Its kind must be
+    ``kind``, or, with ``kind_from_checkpoint``, is the one the checkpoint records."""
+    from leo_tutorial.abstractor import load_abstractor  # written by the abstractor piece
+
+    preset_name = getattr(preset, "name", preset)  # load_abstractor checks the preset by name
+    model = load_abstractor(path, task=task, preset=preset_name)
+    invariant = getattr(model, "meta", {}).get("invariant")
+    if invariant is not None and kind_from_checkpoint:
+        kind = "invariant" if invariant else "cnn"
+    elif invariant is not None and bool(invariant) != (kind == "invariant"):
+        raise ValueError(f"abstractor={kind!r} but {str(path)!r} holds an "
+                         f"{'invariant' if invariant else 'cnn'} abstractor; pass the matching kind")
     return LearnedAbstractState(model, kind, path, detector)
