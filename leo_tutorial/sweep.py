@@ -191,6 +191,28 @@ def load_test_spec(path) -> dict | None:
     return spec
 
 
+def trial_updates(run_dir) -> int:
+    """Updates the trial has behind it: its newest checkpoint's step, or, in a copy of the record
+    without weights (checkpoints stay on the machine that trained: a clean clone holds only
+    ``config.json``, the logs and ``test_eval.json``), the last logged update once that is the
+    run's planned total. A copy of a trial stopped midway without its checkpoint counts 0: it has
+    nothing to resume from."""
+    run_dir = Path(run_dir)
+    done = updates_done(run_dir)
+    if done or (run_dir / "checkpoints" / "latest.json").exists() or not (run_dir / "config.json").exists():
+        return done
+    rows = read_log(run_dir) if (run_dir / "log.jsonl").exists() else []
+    last = int(rows[-1]["step"]) if rows else 0
+    return last if last >= load_config(run_dir).updates else 0
+
+
+def trial_finished(run_dir) -> bool:
+    """True when the trial reached its planned ``updates`` (on its checkpoint, or on its record
+    where the weights stayed elsewhere: ``trial_updates``)."""
+    run_dir = Path(run_dir)
+    return (run_dir / "config.json").exists() and trial_updates(run_dir) >= load_config(run_dir).updates
+
+
 def has_test_eval(run_dir, test: dict | None) -> bool:
     """True when ``test`` is None, or ``run_dir`` holds a test evaluation of its final update with
     that many episodes from that seed."""
@@ -202,7 +224,7 @@ def has_test_eval(run_dir, test: dict | None) -> bool:
     except (OSError, ValueError):
         return False
     return (saved.get("episodes") == test["episodes"] and saved.get("seed") == test["seed"]
-            and saved.get("update") == updates_done(run_dir))
+            and saved.get("update") == trial_updates(run_dir))
 
 
 def evaluate_on_test_seeds(run_dir, test: dict) -> dict:
@@ -238,7 +260,7 @@ def plan(trials: list[Trial], out: Path, test: dict | None = None) -> dict:
             raise ValueError(f"{run_dir} holds a run with other settings ({', '.join(differ)}); "
                              "use another --out for this sweep file")
         planned = load_config(run_dir).updates
-        done = is_finished(run_dir) and planned >= trial.config.updates and has_test_eval(run_dir, test)
+        done = trial_finished(run_dir) and planned >= trial.config.updates and has_test_eval(run_dir, test)
         states[trial.name] = "finished" if done else "partial"
     return states
 
@@ -252,6 +274,7 @@ def run_trial(params: dict) -> None:
     config = TrainConfig(**params["config"])
     if Path(params.get("cwd", ".")).is_dir():  # relative paths of the sweep file (abstractor_path) mean
         os.chdir(params["cwd"])                # what they mean where `leo sweep` was started; Tune moves workers
+    test = params.get("test")
     run_dir.mkdir(parents=True, exist_ok=True)
     start = updates_done(run_dir) if (run_dir / "config.json").exists() else 0
     with open(run_dir / "sweep_attempts.jsonl", "a") as f:
@@ -264,13 +287,16 @@ def run_trial(params: dict) -> None:
 
     if not (run_dir / "config.json").exists():
         train(config, report=report)
-    elif is_finished(run_dir) and load_config(run_dir).updates >= config.updates:
+    elif trial_finished(run_dir) and load_config(run_dir).updates >= config.updates:
         rows = read_log(run_dir)
         report(dict(rows[-1], updates=load_config(run_dir).updates))
+        if not is_finished(run_dir) and test is not None and not has_test_eval(run_dir, test):
+            raise ValueError(f"{run_dir} finished on another machine (its log reaches update "
+                             f"{rows[-1]['step']}) but its weights are not here and it has no test "
+                             f"evaluation; copy its checkpoints/ in, or delete the folder to train it again")
     else:
         resume(run_dir, updates=config.updates if load_config(run_dir).updates < config.updates else None,
                report=report)
-    test = params.get("test")
     if test is not None and is_finished(run_dir) and not has_test_eval(run_dir, test):
         evaluate_on_test_seeds(run_dir, test)
 
@@ -412,7 +438,7 @@ def run_sweep(spec, out, max_concurrent: int | None = None, address: str | None 
         if result.error is not None:
             print(f"{result.config['trial']['name']}: failed after {max_failures} retries: "
                   f"{str(result.error).strip().splitlines()[-1]}", file=sys.stderr)
-    finished = [t.name for t in todo if t.name not in failed and is_finished(out / t.name)
+    finished = [t.name for t in todo if t.name not in failed and trial_finished(out / t.name)
                 and has_test_eval(out / t.name, test)]
     unfinished = [t.name for t in todo if t.name not in failed and t.name not in finished]
     print(f"sweep {out}: {len(finished)} trials finished now, {len(skipped)} were already, {len(failed)} failed, "

@@ -204,3 +204,43 @@ def test_sweep_test_table_evaluates_finished_trials_on_held_out_seeds(tmp_path, 
         spec.write_text(SPEC + "\n" + bad)
         with pytest.raises(ValueError, match=message):
             sweep.load_test_spec(spec)
+
+
+def test_a_finished_trial_copied_without_its_weights_stays_finished(tmp_path):
+    """A clean clone holds a trial's record (config, logs, test_eval.json) but not its checkpoints:
+    plan() must still call it finished, or a re-run would train it again from update 0 over its
+    logs. A copy stopped midway without weights has nothing to resume from (partial, 0 updates)."""
+    import dataclasses
+    import shutil
+
+    from leo_tutorial import sweep
+
+    spec = tmp_path / "tiny.toml"
+    spec.write_text(SPEC.replace('agents = ["leo-sdqfd", "sdqfd"]', 'agents = ["sdqfd"]')
+                    + "\n[test]\nepisodes = 2\nseed = 2000000\n")
+    (trial,) = load_spec(spec)
+    test = sweep.load_test_spec(spec)
+    out = tmp_path / "sweep"
+    params = {"run_dir": str(out / trial.name), "config": dict(dataclasses.asdict(trial.config),
+                                                               out=str(out / trial.name)),
+              "cwd": str(REPO), "test": test}
+    sweep.run_trial(params)
+    assert plan([trial], out, test) == {trial.name: "finished"}
+    clone = tmp_path / "clone"
+    (clone / trial.name).mkdir(parents=True)
+    for name in ("config.json", "log.jsonl", "log.csv", "test_eval.json"):
+        shutil.copy(out / trial.name / name, clone / trial.name / name)
+    assert sweep.trial_updates(clone / trial.name) == 16
+    assert plan([trial], clone, test) == {trial.name: "finished"}
+    log = (clone / trial.name / "log.jsonl").read_bytes()
+    sweep.run_trial(dict(params, run_dir=str(clone / trial.name)))  # only reports; trains nothing
+    assert (clone / trial.name / "log.jsonl").read_bytes() == log
+    # without its test evaluation and without weights it cannot be tested here: a clear refusal
+    (clone / trial.name / "test_eval.json").unlink()
+    assert plan([trial], clone, test) == {trial.name: "partial"}
+    with pytest.raises(ValueError, match="weights are not here"):
+        sweep.run_trial(dict(params, run_dir=str(clone / trial.name)))
+    # a record stopped midway (the log's last update short of the plan) counts 0 updates
+    rows = (clone / trial.name / "log.jsonl").read_text().splitlines()
+    (clone / trial.name / "log.jsonl").write_text("\n".join(rows[:-1]) + "\n")
+    assert sweep.trial_updates(clone / trial.name) == 0
