@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from leo_tutorial.course.agent_grade import AgentJudge, AgentOption
 from leo_tutorial.course.judge import Judge
 
 WORKSPACE, CENTER = 0.3, (0.5, 0.0)
@@ -522,19 +523,44 @@ HB4_RUN = {
 FREE_FIELDS = ("seed", "out", "progress", "threads", "async_envs", "abstractor", "abstractor_path",
                "outlier_detector")
 
+# --- notebook 09 graded on the agent the student trained (leo_tutorial.course.agent_grade): the
+# run folders handed in beside the notebook (runs/hb4/seed<N>/), replayed and played by the grader
+# on held-out seeds it draws. The runs the course accepts and their points, in this one place: the
+# class option of the notebook (UPDATES = 1_000) and the full run (25,000). A held-out success of
+# at least `rate` earns `points` (the highest reached; the check cell's points are the most).
+# Measured (100 held-out episodes, results/runs/ and results/hb4/README.md): the committee agents at
+# 1,000 updates 0.85 / 0.84, the expert-only ones at 2,500-3,000 updates 0.82 / 0.83; the paper's
+# level is 0.8 (the authors' HB4 curve at its end 0.8-0.9).
+AGENT_OPTIONS = {
+    "full": AgentOption(updates=25_000, thresholds=((0.5, 1), (0.7, 2), (0.8, 3))),
+    "class": AgentOption(updates=1_000, thresholds=((0.4, 1), (0.6, 2), (0.75, 3))),
+}
 
-def course_config(seed, quick):
-    """The course's TrainConfig for ``seed`` in the grading mode, as a dict (as notebook 09's make_config)."""
+
+def course_config(seed, quick, updates=None):
+    """The course's TrainConfig for ``seed`` in the grading mode, as a dict (as notebook 09's make_config);
+    ``updates``: another run length the course accepts (an option of AGENT_OPTIONS, in full mode)."""
     import dataclasses
 
     from leo_tutorial.train import TrainConfig
 
     run = HB4_RUN[bool(quick)]
+    updates = run["updates"] if updates is None else updates
     config = TrainConfig(task=run["task"], agent=run["agent"], demos=run["demos"], seed=int(seed), preset=run["preset"],
-                         updates=run["updates"], eval_every=run["eval_every"], eval_episodes=run["eval_episodes"],
+                         updates=updates, eval_every=run["eval_every"], eval_episodes=run["eval_episodes"],
                          checkpoint_every=run["eval_every"], epsilon_start=run["epsilon"], epsilon_end=run["epsilon"],
-                         epsilon_decay_updates=max(run["updates"] // 2, 1), **run["tiny"])
+                         epsilon_decay_updates=max(updates // 2, 1), **run["tiny"])
     return dataclasses.asdict(config)
+
+
+def course_configs(seed, quick):
+    """Every run the course accepts in the grading mode: the toy run in quick mode; in full mode the
+    full run first, then the other options (the class option)."""
+    if quick:
+        return [course_config(seed, True)]
+    lengths = [HB4_RUN[False]["updates"]] + sorted({o.updates for o in AGENT_OPTIONS.values()}
+                                                   - {HB4_RUN[False]["updates"]})
+    return [course_config(seed, False, u) for u in lengths]
 
 
 def _config_diff(got, expected, what, with_seed=True):
@@ -549,22 +575,31 @@ def _config_diff(got, expected, what, with_seed=True):
     return f"{what} is not the course's run: {', '.join(wrong[:4])}{more}" if wrong else None
 
 
+def _closest_diff(got, candidates, what, with_seed=True):
+    """None when ``got`` is one of the accepted ``candidates``; else the differences from the closest
+    (the first on a tie: the course's full run)."""
+    whys = [_config_diff(got, want, what, with_seed) for want in candidates]
+    if any(why is None for why in whys):
+        return None
+    return min(whys, key=lambda why: why.count("(the course's run"))
+
+
 def configs_of_the_run(seeds, quick):
-    return [course_config(s, quick) for s in seeds]
+    return [course_configs(s, quick) for s in seeds]
 
 
 def _configs_compare(got, expected):
     if not isinstance(got, tuple) or len(got) != 2 or not isinstance(got[1], list):
         return "no configs"
     made, used = got
-    for seed_config, want in zip(made, expected):
-        why = _config_diff(seed_config, want, f"make_config({want['seed']})")
+    for seed_config, wants in zip(made, expected):
+        why = _closest_diff(seed_config, wants, f"make_config({wants[0]['seed']})")
         if why:
             return why
     if not used:
         return "configs is empty"
     for config in used:
-        why = _config_diff(config, expected[0], "a config in configs", with_seed=False)
+        why = _closest_diff(config, expected[0], "a config in configs", with_seed=False)
         if why:
             return why
     if len({c.get("seed") for c in used}) != len(used) or len({c.get("out") for c in used}) != len(used):
@@ -592,8 +627,8 @@ def _leo_run_summary(run_dir):
 
 
 def finished_runs(quick):
-    """What every run the notebook trained should show: the course's config, trained to its end."""
-    return course_config(0, quick)
+    """What every run the notebook trained should show: an accepted config, trained to its end."""
+    return course_configs(0, quick)
 
 
 def _runs_compare(got, expected):
@@ -602,10 +637,11 @@ def _runs_compare(got, expected):
     for k, run in enumerate(got):
         if not isinstance(run, dict):
             return f"run {k}: not a run folder"
-        why = _config_diff(run.get("config"), expected, f"run {k}'s config.json", with_seed=False)
+        why = _closest_diff(run.get("config"), expected, f"run {k}'s config.json", with_seed=False)
         if why:
             return why
-        steps, target = run.get("steps") or [], expected["updates"]
+        target = run["config"]["updates"]
+        steps = run.get("steps") or []
         if steps != sorted(set(steps)) or not steps or steps[-1] != target or run.get("checkpoint") != target:
             return (f"run {k} is not complete: its log reaches update {steps[-1] if steps else None}, its last "
                     f"checkpoint {run.get('checkpoint')}, of the course's {target}")
@@ -674,4 +710,12 @@ TWINS = {
     # leo_tutorial.agent.goals (leo_step and its parts), Agent.learning_step / learning_reward (which call them)
     "07_leo:check_leo_step": ("leo_step", "goal_reward", "next_goal", "learning_step", "learning_reward"),
     "08_hierarchical_baseline:check_top_level_reward": ("top_reward",),  # leo_tutorial.agent.hierarchical
+}
+
+# The exercise graded on the student's trained agent (see AGENT_OPTIONS above): the course's full
+# run in every TrainConfig field but the free ones and the run's length, which the option gives.
+AGENT_JUDGES = {
+    "09_full_hb4_training:check_trained_agent": AgentJudge(
+        config=course_config(0, quick=False), options=AGENT_OPTIONS, free=FREE_FIELDS, folder="runs/hb4",
+        episodes=20, timeout=900.0),
 }

@@ -485,7 +485,8 @@ def test_every_course_judge_accepts_its_reference_and_refuses_a_wrong_answer(tmp
                       for p in sorted((REPO / "solutions").glob("*.ipynb"))
                       for c in nbformat.read(p, as_version=4).cells
                       if c.metadata.get("nbgrader", {}).get("grade") and not c.metadata.nbgrader.get("solution")}
-    assert set(ref.JUDGES) == course_columns  # every graded cell is judged: leo grade warns about none
+    assert set(ref.JUDGES) | set(ref.AGENT_JUDGES) == course_columns  # every graded cell is judged
+    assert not set(ref.JUDGES) & set(ref.AGENT_JUDGES)
 
 
 def test_notebook_09_judges_in_full_mode_refuse_a_notebook_that_went_quick(tmp_path):

@@ -60,6 +60,33 @@ def check_run_complete(run_dirs, updates):
     return f"{len(run_dirs)} run(s) complete at {updates} updates"
 
 
+@check(points=3)
+def check_trained_agent(run_dirs, episodes=10, seed=3_000_000):
+    """Play every run's final checkpoint greedily on ``episodes`` held-out scenes (env seeds
+    ``seed + i``, neither the training, the eval nor the test seeds) and report its success.
+
+    This is your own look at what the grader grades: ``leo grade`` plays the run folders you hand
+    in beside the notebook (``runs/hb4/seed<N>/``) on seeds of its own, after replaying each
+    log's last evaluation from its checkpoint, and gives points by the success rate
+    (the instructor's thresholds; the paper's level is 0.8)."""
+    from leo_tutorial.selection import play
+    from leo_tutorial.train import latest_checkpoint, load_config
+
+    expect(isinstance(run_dirs, (list, tuple)) and len(run_dirs) > 0, "no runs given: pass run_dirs")
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes={episodes!r} must be a positive int")
+    rates = []
+    for run_dir in map(Path, run_dirs):
+        expect((run_dir / "config.json").exists(), f"{run_dir}: no config.json -- run the training cell first")
+        expect(latest_checkpoint(run_dir) is not None, f"{run_dir}: no checkpoint -- run the training cell first")
+        result = play(run_dir, episodes, seed, n_envs=min(load_config(run_dir).n_envs, episodes))
+        rates.append(result["success_rate"])
+    mean = float(np.mean(rates))
+    return (f"your agent built the house in {mean:.0%} of {episodes} held-out episodes per run "
+            f"({', '.join(f'{r:.0%}' for r in rates)}); the paper's level is 80 %. Hand in "
+            f"{', '.join(str(Path(d)) for d in run_dirs)} beside the notebook: the grader plays them on its own seeds")
+
+
 # (predicted, true, n_classes) -> (agreement, confusion with row = true, column = predicted); the
 # values come from the grader-only reference (solutions/judges.py), which judges on fresh inputs.
 AGREEMENT = [

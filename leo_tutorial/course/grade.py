@@ -73,6 +73,7 @@ import nbformat
 from nbformat import NotebookNode
 
 from leo_tutorial.course import _inspect
+from leo_tutorial.course import agent_grade
 from leo_tutorial.course import judge as judge_mod
 from leo_tutorial.course import sandbox
 from leo_tutorial.course import twins as twins_mod
@@ -85,7 +86,7 @@ __all__ = ["Exercise", "course_exercises", "find_submissions", "grade", "main_cl
 _RUNNER = Path(__file__).with_name("_runner.py")
 _TIMEOUT_ENAME = "LeoCellTimeout"  # written by _runner.py for an interrupted cell
 NOT_DONE = "not done yet (NotImplementedError)"
-_READ_SETTINGS = ("read_timeout", "read_memory_bytes")  # for the reading, not for the run
+_READ_SETTINGS = ("read_timeout", "read_memory_bytes", "agent_judges", "submissions_root")  # not for the run
 _ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
 
 
@@ -597,6 +598,7 @@ def _grade_one(student: str, stem: str, path: Path | None, exercises: list[Exerc
             report["answers_sha256"] = found["digest"]
             _run_and_score(report, student, stem, nb_path, found, exercises, settings, feedback_dir, judges, seed,
                            uid, twins[0] if twins else {})
+            _grade_agents(report, path, exercises, settings, seed, uid)
     finally:
         left = remove_tree(scratch)
         if left:  # the grade stands; the instructor is told what is left on the disk
@@ -657,6 +659,36 @@ def _run_and_score(report: dict, student: str, stem: str, nb_path: Path, found: 
         size = run.executed.stat().st_size
         if size <= 4 * MAX_NOTEBOOK_BYTES:
             target.write_bytes(run.executed.read_bytes())
+
+
+def _student_folder(path: Path, root: Path) -> Path | None:
+    """The student's own submission folder holding ``path`` (None for a flat file in ``root``)."""
+    try:
+        parts = path.relative_to(root).parts
+    except ValueError:
+        return None
+    return root / parts[0] if len(parts) > 1 else None
+
+
+def _grade_agents(report: dict, path: Path, exercises: list[Exercise], settings: dict, seed: tuple[int, ...],
+                  uid: int | None) -> None:
+    """Score the exercises graded on a trained agent (``AGENT_JUDGES``) from the run folders handed
+    in beside the notebook (:mod:`leo_tutorial.course.agent_grade`), whatever the check cell did."""
+    agent_judges = settings.get("agent_judges") or {}
+    for ex in exercises:
+        judge = agent_judges.get(ex.column)
+        if judge is None or ex.grade_id not in report.get("exercises", {}):
+            continue
+        folder = _student_folder(path, settings["submissions_root"])
+        try:
+            result = agent_grade.grade_agent(judge, path, folder, ex.points, seed[0],  # one set of scenes for the class
+                                             sandboxed=settings["sandboxed"], limits=settings["limits"], uid=uid)
+        except Exception as exc:  # noqa: BLE001 - a grader bug must not stop the batch
+            result = {"points": 0, "max_points": ex.points, "judged": True,
+                      "reason": f"grader error in the agent judge ({type(exc).__name__}: {_first_line(exc)})"}
+        result["reason"] = printable(result.get("reason", ""))[:800]
+        report.setdefault("agent_sha256", []).extend(result.pop("digests", []))
+        report["exercises"][ex.grade_id] = result
 
 
 def _safe_grade_one(*args) -> dict:
@@ -791,6 +823,11 @@ def grade(
     twins = twins_mod.load_twins(judges_file if judges_file is not None else Path(solutions_dir) / "judges.py",
                                  columns_known)
     statics = _twin_checks(solutions_dir, course, twins, judges)
+    agent_judges = agent_grade.load_agent_judges(judges_file if judges_file is not None
+                                                 else Path(solutions_dir) / "judges.py")
+    unknown = sorted(set(agent_judges) - columns_known)
+    if unknown:
+        raise ValueError(f"agent judges for exercises the solutions do not have: {unknown}")
     students, ignored = find_submissions(submissions_dir, list(course))
     if not unsafe_no_sandbox:
         ok, why = sandbox.available()
@@ -809,6 +846,8 @@ def grade(
         "quick": bool(quick),
         "read_timeout": float(read_timeout),
         "read_memory_bytes": _inspect.READ_MEMORY_BYTES,
+        "agent_judges": agent_judges,
+        "submissions_root": Path(submissions_dir),
     }
     probe_cgroup, no_cgroup = sandbox.make_cgroup(f"leo-grade-{os.getpid()}-probe", limits)
     sandbox.remove_cgroup(probe_cgroup)
@@ -849,14 +888,17 @@ def grade(
     summary: dict = {
         "solutions": str(solutions_dir),
         "submissions": str(submissions_dir),
-        "settings": {**{k: v for k, v in settings.items() if k != "limits"}, "jobs": jobs,
+        "settings": {**{k: v for k, v in settings.items() if k not in ("limits", "agent_judges", "submissions_root")},
+                     "agent_judged": sorted(agent_judges), "jobs": jobs,
                      "limits": dataclasses.asdict(limits), "seed": run_seed,
                      "sandbox_cgroup": f"none: {no_cgroup}" if no_cgroup else "memory and processes limited"},
-        "exercises": {e.column: {"points": _num(e.points), "judged": e.column in judges}
+        "exercises": {e.column: {"points": _num(e.points), "judged": e.column in judges or e.column in agent_judges}
                       for nb in course for e in course[nb]},
         "ignored": ignored,
         "identical_answers": identical_answers({key: rep.pop("answers_sha256", None)
                                                 for key, rep in sorted(reports.items())}),
+        "same_agent": identical_answers({key: ",".join(sorted(set(d))) if (d := rep.pop("agent_sha256", None))
+                                         else None for key, rep in sorted(reports.items())}),
         "students": {},
     }
     rows = []
@@ -866,6 +908,10 @@ def grade(
         for student in group["students"]:
             others = ", ".join(o for o in group["students"] if o != student)
             review.setdefault(student, []).append(f"{group['notebook']}: identical answers to {others}")
+    for group in summary["same_agent"]:
+        for student in group["students"]:
+            others = ", ".join(o for o in group["students"] if o != student)
+            review.setdefault(student, []).append(f"{group['notebook']}: the same trained agent as {others}")
     for item in ignored:
         if item.get("student") is not None:
             notes.setdefault(item["student"], []).append(printable(f"{Path(item['path']).name}: {item['why']}"))

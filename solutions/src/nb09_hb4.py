@@ -22,6 +22,15 @@ cells = [
     first, train in resumable chunks, continue in the background); read a learning curve against
     the paper's; measure where the state abstractor goes wrong, the limitation the paper names.
 
+    **Time** (measured on the course's 2-core laptops-class CPUs, table under "How long will it
+    take?"): the class option, `UPDATES = 1_000`, takes 40-66 min on a CPU without native bf16 and
+    about 16 min on one with it (3,000 updates took 49 min there); the full 25,000 updates take
+    16-28 h, or about 5 h with bf16. The cell after the parameters measures your machine.
+
+    **Graded**: the configuration (1 point), the finished run (1), the abstractor-agreement
+    exercise (2), and your trained agent (3), played by the grader on held-out scenes: hand in
+    the run folder with the notebook (the section "What is graded" says how).
+
     In quick mode (`LEO_QUICK=1`, as in CI) the same cells run a toy version in seconds.
     """),
     md("""
@@ -248,6 +257,28 @@ cells = [
     print("all runs at", UPDATES, "updates:", [str(d) for d in run_dirs])
     """),
     check("checks.nb09.check_run_complete(run_dirs, UPDATES)", grade_id="check_run_complete", points=1),
+    md("""
+    ## What is graded: your trained agent
+
+    The points of this notebook come mostly from what your agent can do, not from the notebook
+    having run. Hand in the run folders beside the notebook, as the training cell left them:
+
+    ```
+    <your folder>/09_full_hb4_training.ipynb
+    <your folder>/runs/hb4/seed0/config.json, log.jsonl, checkpoints/latest.json,
+                                checkpoints/step_<last update>/state.pt
+    ```
+
+    (`replay.npz` next to `state.pt` is the replay buffer, only needed to train on: you may leave
+    it out.) The grader first checks that each folder is the course's run (the class option of
+    1,000 updates or the full 25,000), then replays the log's last evaluation from the checkpoint
+    on the same seeds: it must come out as logged, so a log and a checkpoint that do not belong
+    together score nothing. Then it plays your agent greedily on held-out scenes it draws itself
+    and gives the points by the success rate (thresholds set by your instructor). The check
+    below does the same on seeds of its own, so you see what to expect.
+    """),
+    check("checks.nb09.check_trained_agent(run_dirs, episodes=quick.pick(full=20, quick=1))",
+          grade_id="check_trained_agent", points=3),
     md("""
     ## Your curve beside the recorded runs
 

@@ -1,0 +1,387 @@
+"""Notebook 09 graded on what the student's trained agent does (``leo grade``'s agent judge).
+
+The graded artefact of notebook 09 is the HB4 agent the student trained, not the notebook's
+having run (in quick mode the grader only runs a toy version of it). The student hands in
+the run folder the notebook wrote, beside the notebook, in their own submission folder::
+
+    <student>/09_full_hb4_training.ipynb
+    <student>/runs/hb4/seed<N>/config.json
+                               log.jsonl
+                               checkpoints/latest.json
+                               checkpoints/step_<update>/state.pt    (replay.npz may be left out)
+
+For each seed folder (at most :data:`MAX_RUNS`), the grader
+
+1. reads it in its own process, bounded: regular files only (no links), sizes capped
+   (:data:`MAX_BYTES`), JSON parsed with depth and size guarded;
+2. checks that it is the course's run: ``config.json`` equals one of the instructor's run
+   options (:class:`AgentJudge` ``options``: the class option, the full run) in every
+   ``TrainConfig`` field but the free ones; the log's updates increase and end at that
+   option's ``updates``, and so does the checkpoint ``latest.json`` names; the abstractor
+   files it names are course files, looked up by name in the grader's own
+   ``results/abstractors/``;
+3. plays it in the sandbox (bubblewrap, a cgroup, a time limit) with the grader's program
+   :mod:`leo_tutorial.course.play_run`, which reads the weights with
+   ``torch.load(weights_only=True)`` (never unpickling code): the log's last evaluation is
+   replayed on its own seeds and must come out within :data:`REPLAY_TOLERANCE` of the logged
+   success (a log written by hand or weights swapped in after training do not), and then the
+   agent plays ``episodes`` greedy episodes on held-out seeds drawn at grading time;
+4. refuses weights that are one of the course's own recorded agents (``recorded`` patterns)
+   and reports the weights' digest, so that two students with the same agent are flagged for
+   review.
+
+Points: the mean held-out success over the student's seed folders, read against the option's
+``thresholds`` (the highest one reached). Every failure is a reason in the student's row, never
+an exception out of the batch.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import secrets
+import shutil
+import stat
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from leo_tutorial.course import sandbox
+
+__all__ = ["AgentJudge", "AgentOption", "MAX_RUNS", "REPLAY_TOLERANCE", "grade_agent", "load_agent_judges",
+           "points_for", "read_run"]
+
+MAX_RUNS = 3                      # seed folders graded per student (the rest are named in the reason)
+REPLAY_TOLERANCE = 0.1            # |replayed - logged| success of the log's last evaluation
+MAX_BYTES = {"config.json": 64 << 10, "log.jsonl": 4 << 20, "latest.json": 4 << 10, "state.pt": 256 << 20}
+REPO = Path(__file__).resolve().parents[2]
+
+
+@dataclass(frozen=True)
+class AgentOption:
+    """One run the course accepts: its ``updates`` and ``thresholds`` ``((success, points), ...)``:
+    a held-out success of at least ``success`` earns ``points`` (the highest reached)."""
+
+    updates: int
+    thresholds: tuple[tuple[float, float], ...]
+
+
+@dataclass(frozen=True)
+class AgentJudge:
+    """The agent judge of one exercise (``solutions/judges.py``: ``AGENT_JUDGES = {column: AgentJudge(...)}``).
+
+    ``config``: the course run's ``TrainConfig`` fields (a dict; ``updates`` and
+    ``epsilon_decay_updates`` come from the option). ``free``: fields left to the student.
+    ``folder``: where the seed folders are, relative to the notebook's folder. ``episodes``:
+    held-out episodes per seed folder. ``timeout``: seconds for playing one seed folder.
+    ``recorded``: glob patterns (relative to the repository) of the course's own recorded
+    checkpoints, whose weights score 0. ``abstractor_kinds``: the abstractors a graded agent may
+    act with (learned ones: the perfect labels of ``abstractor="true"`` come from the simulator,
+    which the paper's setting does not have).
+    """
+
+    config: dict
+    options: dict[str, AgentOption]
+    free: tuple[str, ...] = ()
+    folder: str = "runs/hb4"
+    episodes: int = 20
+    timeout: float = 900.0
+    recorded: tuple[str, ...] = ("results/runs/*/run/checkpoints/*/state.pt", "results/runs/*/run/snapshots/*.pt")
+    abstractors: str = "results/abstractors"
+    abstractor_kinds: tuple[str, ...] = ("invariant", "cnn")
+
+    def option_config(self, option: AgentOption) -> dict:
+        return dict(self.config, updates=option.updates, epsilon_decay_updates=max(option.updates // 2, 1))
+
+
+def load_agent_judges(path) -> dict[str, AgentJudge]:
+    """``AGENT_JUDGES`` of the grader-only file ``path``, checked; {} when absent."""
+    from leo_tutorial.course.judge import JudgeError, grader_module
+
+    module = grader_module(path)
+    judges = getattr(module, "AGENT_JUDGES", {}) if module is not None else {}
+    if not isinstance(judges, dict) or not all(isinstance(k, str) and isinstance(v, AgentJudge)
+                                               for k, v in judges.items()):
+        raise JudgeError(f"{path}: define AGENT_JUDGES = {{'NN_name:grade_id': AgentJudge(...)}}")
+    return judges
+
+
+def points_for(success: float, thresholds) -> float:
+    """The points of the highest threshold ``success`` reaches (0 below them all)."""
+    return max([p for rate, p in thresholds if success >= rate], default=0)
+
+
+# --------------------------------------------------------------------------- reading (grader's process)
+class RunRefused(ValueError):
+    """The folder is not a gradable run; the message is the student's reason."""
+
+
+def _regular(path: Path, name: str, why_missing: str = "") -> bytes:
+    """The bytes of a regular file (never through a link), within :data:`MAX_BYTES`."""
+    _regular_size(path, name, why_missing)
+    return path.read_bytes()
+
+
+def _json(data: bytes, name: str):
+    try:
+        return json.loads(data.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError, RecursionError):
+        raise RunRefused(f"{name} is not readable JSON") from None
+
+
+def _field_diff(got: dict, want: dict, free) -> list[str]:
+    return [f"{k}={got.get(k)!r} (the course's: {want[k]!r})" for k in want if k not in free and got.get(k) != want[k]]
+
+
+def read_run(run_dir, judge: AgentJudge) -> dict:
+    """Check the seed folder ``run_dir`` (step 1 and 2 of the module docstring); returns
+    ``{"option", "config", "state", "logged"}`` or raises :class:`RunRefused` with the reason."""
+    run_dir = Path(run_dir)
+    if os.path.islink(run_dir) or not run_dir.is_dir():
+        raise RunRefused("not a folder")
+    config = _json(_regular(run_dir / "config.json", "config.json"), "config.json")
+    if not isinstance(config, dict):
+        raise RunRefused("config.json is not a TrainConfig")
+    matches, why = None, []
+    for name, option in judge.options.items():
+        diff = _field_diff(config, judge.option_config(option), judge.free)
+        if not diff:
+            matches = name
+            break
+        why.append(f"{name}: {', '.join(diff[:3])}")
+    if matches is None:
+        raise RunRefused("config.json is not one of the course's runs (" + "; ".join(why) + ")")
+    option = judge.options[matches]
+    if config.get("abstractor") not in judge.abstractor_kinds:
+        raise RunRefused(f"trained with abstractor={str(config.get('abstractor'))[:20]!r}: the graded agent acts "
+                         f"with a learned abstractor ({' or '.join(map(repr, judge.abstractor_kinds))})")
+    rows = []
+    for k, line in enumerate(_regular(run_dir / "log.jsonl", "log.jsonl").decode("utf-8", "replace").splitlines()):
+        if line.strip():
+            row = _json(line.encode(), f"log.jsonl line {k + 1}")
+            if not isinstance(row, dict) or isinstance(row.get("step"), bool) or not isinstance(row.get("step"), int):
+                raise RunRefused(f"log.jsonl line {k + 1} has no update number")
+            rows.append(row)
+    steps = [r["step"] for r in rows]
+    if not steps or steps != sorted(set(steps)) or steps[-1] != option.updates:
+        raise RunRefused(f"the log does not reach update {option.updates} in increasing updates "
+                         f"(it ends at {steps[-1] if steps else None}): train the run to its end")
+    last = rows[-1]
+    success = last.get("eval_success")
+    if isinstance(success, bool) or not isinstance(success, (int, float)) or not 0 <= success <= 1:
+        raise RunRefused(f"the log's last row has no evaluation (eval_success={success!r})")
+    pointer = _json(_regular(run_dir / "checkpoints" / "latest.json", "checkpoints/latest.json"), "latest.json")
+    pointer = pointer if isinstance(pointer, dict) else {}
+    name = pointer.get("name")
+    if pointer.get("step") != option.updates or name != f"step_{option.updates:08d}":
+        raise RunRefused(f"checkpoints/latest.json names {str(name)[:40]!r} at update {str(pointer.get('step'))[:20]}, "
+                         f"not the run's last update {option.updates}")
+    state = run_dir / "checkpoints" / name / "state.pt"
+    _regular_size(state, f"checkpoints/{name}/state.pt", ": hand in the checkpoint the log ends with")
+    config = dict(config, abstractor_path=_course_files(config.get("abstractor_path"), judge, ".pt"),
+                  outlier_detector=_course_files(config.get("outlier_detector"), judge, ".npz"),
+                  out="/nonexistent", progress=False, threads=1, async_envs=False)
+    episodes = config.get("eval_episodes")
+    return {"option": matches, "config": config, "state": state,
+            "logged": {"update": option.updates, "success_rate": float(success), "episodes": episodes}}
+
+
+def _regular_size(path: Path, name: str, why_missing: str = "") -> None:
+    try:
+        info = os.lstat(path)
+    except OSError:
+        raise RunRefused(f"no {name}{why_missing}") from None
+    if not stat.S_ISREG(info.st_mode):
+        raise RunRefused(f"{name} is not a regular file (links and folders are not read)")
+    limit = MAX_BYTES[path.name if path.name in MAX_BYTES else "state.pt"]
+    if info.st_size > limit:
+        raise RunRefused(f"{name} is {info.st_size} bytes, over the {limit} the grader reads")
+
+
+def _course_files(value, judge: AgentJudge, suffix: str):
+    """The grader's own copies of the course files a config names (comma-separated paths, by file name)."""
+    if value is None:
+        return None
+    if not isinstance(value, str) or len(value) > 4000:
+        raise RunRefused(f"abstractor or detector path {str(value)[:80]!r} is not a course file")
+    folder = (REPO / judge.abstractors).resolve()
+    mapped = []
+    for part in value.split(","):
+        name = Path(part.strip()).name
+        path = folder / name
+        if not name.endswith(suffix) or "/" in name or not path.is_file():
+            raise RunRefused(f"{name!r} is not one of the course's files in {judge.abstractors}/ "
+                             "(train with the course's abstractors)")
+        mapped.append(str(path))
+    return ",".join(mapped)
+
+
+# --------------------------------------------------------------------------- the course's own agents
+_RECORDED: dict[tuple, frozenset] = {}
+_RECORDED_LOCK = threading.Lock()
+
+
+def recorded_digests(judge: AgentJudge) -> frozenset:
+    """Digests of the course's recorded agents (trusted files of this repository), computed once."""
+    from leo_tutorial.course.play_run import weights_digest
+
+    with _RECORDED_LOCK:
+        if judge.recorded not in _RECORDED:
+            import torch
+
+            digests = set()
+            for pattern in judge.recorded:
+                for path in sorted(REPO.glob(pattern)):
+                    try:
+                        digests.add(weights_digest(torch.load(path, map_location="cpu", weights_only=False)["agent"]))
+                    except Exception:  # noqa: BLE001 -- an unreadable course file is no one's agent
+                        continue
+            _RECORDED[judge.recorded] = frozenset(digests)
+        return _RECORDED[judge.recorded]
+
+
+# --------------------------------------------------------------------------- playing (in the sandbox)
+def _play(found: dict, judge: AgentJudge, seed: int, sandboxed: bool, limits: sandbox.Limits,
+          uid: int | None) -> dict:
+    """Run :mod:`play_run` on the checked run in a sandbox; its JSON answer, or ``{"error": ...}``."""
+    scratch = Path(tempfile.mkdtemp(prefix="leo-agent-"))
+    try:
+        graded, work = scratch / "graded", scratch / "work"
+        graded.mkdir(mode=0o755), work.mkdir()
+        os.chmod(graded, 0o755)
+        shutil.copyfile(found["state"], graded / "state.pt", follow_symlinks=False)
+        os.chmod(graded / "state.pt", 0o644)
+        inside = "/graded" if sandboxed else str(graded)
+        job = {"config": found["config"], "state": f"{inside}/state.pt", "logged": found["logged"],
+               "tolerance": REPLAY_TOLERANCE, "episodes": judge.episodes, "seed": seed}
+        (graded / "job.json").write_text(json.dumps(job))
+        os.chmod(graded / "job.json", 0o644)
+        if uid is not None:
+            os.chown(work, uid, uid)
+        binds = sandbox.sandbox_binds() + [(str(graded), "/graded")]
+        folder = str((REPO / judge.abstractors).resolve())
+        binds.append((folder, folder))
+        config = {"sandbox": sandboxed, "work_dir": str(work), "ipc_dir": None, "uid": uid if sandboxed else None,
+                  "binds": binds if sandboxed else [], "env": sandbox.kernel_env(),
+                  "limits": dataclasses.asdict(limits), "chown_connection_file": None,
+                  "command": [sys.executable, "-m", "leo_tutorial.course.play_run", f"{inside}/job.json"]}
+        cgroups, _ = sandbox.make_cgroup(f"leo-agent-{os.getpid()}-{secrets.token_hex(6)}", limits)
+        config["cgroups"] = cgroups
+        (scratch / "sandbox.json").write_text(json.dumps(config))
+        try:
+            return _wait(scratch, judge.timeout, uid)
+        finally:
+            sandbox.remove_cgroup(cgroups)
+    finally:
+        from leo_tutorial.course.grade import remove_tree
+
+        remove_tree(scratch)
+
+
+def _wait(scratch: Path, timeout: float, uid: int | None) -> dict:
+    argv = [sys.executable, "-I", "-S", str(Path(sandbox.__file__).resolve()), str(scratch / "sandbox.json")]
+    with open(scratch / "out.txt", "wb") as out, open(scratch / "err.txt", "wb") as err:
+        proc = subprocess.Popen(argv, stdout=out, stderr=err, stdin=subprocess.DEVNULL, start_new_session=True)
+        try:
+            proc.wait(timeout=timeout)
+            over = False
+        except subprocess.TimeoutExpired:
+            over = True
+        try:
+            os.killpg(proc.pid, 9)
+        except OSError:
+            pass
+        proc.wait()
+    if uid is not None:
+        deadline = time.monotonic() + 5
+        while sandbox.kill_uid(uid) and time.monotonic() < deadline:
+            time.sleep(0.05)
+    if over:
+        return {"error": f"playing it ran over the grader's {timeout:g} s"}
+    with open(scratch / "out.txt", "rb") as fh:
+        fh.seek(max(0, os.path.getsize(scratch / "out.txt") - (64 << 10)))
+        tail = fh.read().decode("utf-8", "replace").splitlines()
+    for line in reversed(tail):
+        if line.startswith("{"):
+            try:
+                answer = json.loads(line)
+            except ValueError:
+                break
+            if isinstance(answer, dict):
+                return answer
+            break
+    err = (scratch / "err.txt").read_bytes()[-2000:].decode("utf-8", "replace").strip().splitlines()
+    return {"error": "the grader's player gave no answer" + (f" ({err[-1][:200]})" if err else "")}
+
+
+# --------------------------------------------------------------------------- one student
+def grade_agent(judge: AgentJudge, notebook: Path, student_folder: Path | None, max_points: float, seed: int,
+                *, sandboxed: bool = True, limits: sandbox.Limits | None = None, uid: int | None = None) -> dict:
+    """The exercise's result for the runs handed in beside ``notebook``: ``points``, ``reason``
+    (empty when full marks), ``runs`` (per seed folder: option, replay, held-out success or the
+    reason it was refused) and ``digests`` of the weights. ``student_folder``: the student's own
+    submission folder (None for a flat-file submission, which cannot carry a run)."""
+    limits = limits or sandbox.Limits()
+    result = {"points": 0, "max_points": max_points, "reason": "", "judged": True, "runs": {}, "digests": []}
+    where = f"{judge.folder}/seed<N>/"
+    if student_folder is None:
+        result["reason"] = (f"no trained agent: a flat-file submission cannot carry a run; hand in your folder with "
+                            f"the notebook and {where} beside it")
+        return result
+    parent = Path(notebook).parent
+    top = parent / judge.folder
+    if any(os.path.islink(p) for p in [top, *top.parents] if str(p).startswith(str(student_folder))):
+        result["reason"] = f"no trained agent: {judge.folder} is a link (hand in the folder itself)"
+        return result
+    folders = sorted(p for p in top.glob("*") if not os.path.islink(p) and p.is_dir()) if top.is_dir() else []
+    if not folders:
+        result["reason"] = f"no trained agent: hand in the run folder(s) {where} beside the notebook"
+        return result
+    graded = folders[:MAX_RUNS]
+    successes, option, rng = [], None, __import__("random").Random(seed)
+    for run_dir in graded:
+        name = run_dir.name[:80]
+        try:
+            found = read_run(run_dir, judge)
+        except RunRefused as exc:
+            result["runs"][name] = {"refused": str(exc)}
+            continue
+        held_seed = 10_000_000 + 1_000 * rng.randrange(10 ** 6)
+        answer = _play(found, judge, held_seed, sandboxed, limits, uid)
+        record = {"option": found["option"], "logged": found["logged"], **answer}
+        if "error" in answer:
+            record["refused"] = f"could not be played: {answer['error']}"
+        elif answer.get("digest") in recorded_digests(judge):
+            record["refused"] = "these are the weights of one of the course's recorded agents, not yours"
+        elif "held_out" not in answer:
+            record["refused"] = (f"the checkpoint does not replay the log: its last evaluation (update "
+                                 f"{found['logged']['update']}) logged {found['logged']['success_rate']:.2f}, the "
+                                 f"same weights on the same seeds give {answer['replay']['success_rate']:.2f}")
+        else:
+            successes.append(answer["held_out"]["success_rate"])
+            option = found["option"] if option in (None, found["option"]) else "mixed"
+            result["digests"].append(answer["digest"])
+        result["runs"][name] = record
+    refused = {n: r["refused"] for n, r in result["runs"].items() if "refused" in r}
+    extra = f"; {len(folders) - MAX_RUNS} more seed folders not graded" if len(folders) > MAX_RUNS else ""
+    if refused:
+        result["reason"] = "no trained agent: " + "; ".join(f"{n}: {why}" for n, why in refused.items()) + extra
+        return result
+    if option == "mixed":
+        result["reason"] = "the seed folders are runs of different options: hand in one option's runs"
+        return result
+    success = sum(successes) / len(successes)
+    thresholds = judge.options[option].thresholds
+    result["points"] = min(points_for(success, thresholds), max_points)
+    result["success_rate"] = round(success, 4)
+    result["option"] = option
+    if result["points"] < max_points:
+        need = min((rate for rate, p in thresholds if p > result["points"]), default=None)
+        result["reason"] = (f"your agent ({option} option) built the house in {success:.0%} of "
+                            f"{judge.episodes * len(successes)} held-out episodes"
+                            + (f"; {need:.0%} earns more" if need is not None else "") + extra)
+    return result
