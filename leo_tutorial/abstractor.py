@@ -113,6 +113,9 @@ class HeightmapEncoder(nn.Module):
         layouts = [(0, 1)] + [(w, 0) for w in self.widths]
         self.convs = nn.ModuleList([layers.conv(layouts[i], layouts[i + 1], 3) for i in range(N_STAGES)])
         self.feature_dim = self.widths[-1]
+        # None: the library's group pooling; notebook 04 trains with the student's group_pool
+        # (x (B, F * |G|, s, s), n_fields F) -> (B, F, s, s) instead (train_abstractor(pool_fn=...)); not saved
+        self.pool_fn = None
 
     def forward(self, heightmap: torch.Tensor) -> torch.Tensor:
         from leo_tutorial.networks.blocks import group_pool
@@ -120,7 +123,17 @@ class HeightmapEncoder(nn.Module):
         h = heightmap
         for conv in self.convs:
             h = F.max_pool2d(F.relu(conv(h)), 2)
-        h = group_pool(h, self.widths[-1], self.group_order)  # (B, F, s, s): invariant scalars
+        if self.pool_fn is None:
+            h = group_pool(h, self.widths[-1], self.group_order)  # (B, F, s, s): invariant scalars
+        else:
+            pooled = self.pool_fn(h, self.widths[-1])
+            pooled = getattr(pooled, "tensor", pooled)  # an escnn GeometricTensor counts as its tensor
+            want = (h.shape[0], self.widths[-1], *h.shape[2:])
+            if not isinstance(pooled, torch.Tensor) or tuple(pooled.shape) != want:
+                raise TypeError(f"the abstractor's pool_fn (your group_pool) should return a tensor of shape {want} "
+                                f"for input {tuple(h.shape)} and n_fields={self.widths[-1]}; got "
+                                f"{type(pooled).__name__}{tuple(pooled.shape) if hasattr(pooled, 'shape') else ''}")
+            h = pooled
         return h.amax(dim=(-2, -1))  # global max over space
 
 
@@ -554,7 +567,7 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
                      seed: int = 0, out=None, progress: bool = True, data=None, test_data=None,
                      widths: dict | None = None, eval_every: int | None = None, cache_dir=None,
                      near_miss: int = 0, perturbed: int = 0, training_step=None, visited=None,
-                     wrong_stacks: int = 0):
+                     wrong_stacks: int = 0, pool_fn=None):
     """Train C(s) for ``task``; returns ``(abstractor, report)``, the abstractor at its best
     validation loss, in eval mode.
 
@@ -586,7 +599,10 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
 
     Training: Adam(lr), ``steps`` batches of ``batch_size`` drawn by shuffled epochs, each one
     ``training_step(model, optimizer, heightmaps, in_hands, labels) -> float loss`` (default
-    :func:`supervised_step`, the cross-entropy step; notebook 04 passes the student's own); validation every ``eval_every`` steps (default steps // 40, at least 25); the best
+    :func:`supervised_step`, the cross-entropy step; notebook 04 passes the student's own). ``pool_fn``
+    (default None: the library's ``group_pool``): the heightmap encoder's group pooling,
+    ``(x (B, F * 8, s, s), n_fields F) -> (B, F, s, s)``, notebook 04 passes the student's own; it stays
+    on the returned model and is not saved (a loaded abstractor pools with the library's); validation every ``eval_every`` steps (default steps // 40, at least 25); the best
     weights by validation loss are kept and, with ``out``, written atomically each time they
     improve. ``report`` (JSON-able): task, preset, invariant, steps, best_step, seconds,
     train/val sizes, val (and test) accuracy, per-class accuracy and confusion, checkpoint.
@@ -603,6 +619,9 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
             raise ValueError(f"{name}={value!r}: use a positive int")
     if not lr > 0:
         raise ValueError(f"lr={lr!r}: use a positive learning rate, e.g. 1e-3")
+    if pool_fn is not None and not callable(pool_fn):
+        raise TypeError(f"pool_fn={pool_fn!r}: pass a function (x, n_fields) -> pooled tensor, or None for "
+                        "the library's group_pool")
     if training_step is None:
         training_step = supervised_step
     elif not callable(training_step):
@@ -651,6 +670,7 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
     data_s = time.perf_counter() - t0
 
     model = build_abstractor(spec.name, preset, invariant, widths, seed)
+    model.heightmap_encoder.pool_fn = pool_fn
     if data["heightmaps"].shape[-1] != model.heightmap_size or data["in_hands"].shape[-1] != model.in_hand_size:
         raise ValueError(f"data has {data['heightmaps'].shape[-1]} px heightmaps / {data['in_hands'].shape[-1]} px "
                          f"in-hand images but preset {preset!r} needs {model.heightmap_size} / {model.in_hand_size}")

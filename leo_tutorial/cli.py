@@ -125,10 +125,12 @@ def build_parser() -> argparse.ArgumentParser:
     # learning: leo train / leo train --resume DIR / leo eval CHECKPOINT / leo plot RUN_DIRS
     from leo_tutorial.probe import add_probe_parser
     from leo_tutorial.selection import add_select_parser
+    from leo_tutorial.visited import add_visited_parser
     from leo_tutorial.train import add_train_parsers
 
     add_train_parsers(sub)
     add_select_parser(sub)  # leo select RUN_DIR: a snapshot chosen on validation episodes, then tested
+    add_visited_parser(sub)  # leo visited CHECKPOINT: the states an agent visits, with their true labels
     add_probe_parser(sub)
 
     # sweeps: leo sweep SPEC --out DIR (Ray Tune); the paper's figure: leo figure DIRS --out fig.png

@@ -406,13 +406,15 @@ class _RunLock:
         self.file.close()  # releases the lock
 
 
-def train(config: TrainConfig, report=None, leo_step_fn=None) -> Path:
+def train(config: TrainConfig, report=None, leo_step_fn=None, top_reward_fn=None, top_update_fn=None) -> Path:
     """Start a fresh run in ``config.out`` (refuses a folder that already has a run:
     ``resume`` it instead). Returns the run directory. ``report``, if given, is called with
     every log row (a dict, plus ``updates``: the planned total) right after it is written.
     ``leo_step_fn``: LEO agents only, a replacement for ``agent.goals.leo_step`` (a student's,
     notebook 07) used for every env step and expert transition (``Agent.learning_step``); it is
-    not saved, so a resumed run uses the library's."""
+    not saved, so a resumed run uses the library's. ``top_reward_fn`` / ``top_update_fn``: h-DQN
+    and h-SDQfD only, the top level's reward and Q-learning step (a student's, notebook 08;
+    :class:`~leo_tutorial.agent.TabularTopLevel`'s ``reward_fn`` / ``update_fn``), not saved either."""
     config.validate()
     run_dir = Path(config.out)
     if (run_dir / "config.json").exists():
@@ -421,7 +423,7 @@ def train(config: TrainConfig, report=None, leo_step_fn=None) -> Path:
     run_dir.mkdir(parents=True, exist_ok=True)
     with _RunLock(run_dir):
         atomic_write_text(run_dir / "config.json", json.dumps(dataclasses.asdict(config), indent=2))
-        return _run(config, run_dir, None, report, leo_step_fn)
+        return _run(config, run_dir, None, report, leo_step_fn, (top_reward_fn, top_update_fn))
 
 
 def updates_done(run_dir) -> int:
@@ -484,7 +486,7 @@ def resume(run_dir, updates: int | None = None, report=None, threads: int | None
         return _run(config, run_dir, loaded, report)
 
 
-def _run(config: TrainConfig, run_dir: Path, loaded, report=None, leo_step_fn=None) -> Path:
+def _run(config: TrainConfig, run_dir: Path, loaded, report=None, leo_step_fn=None, top_fns=(None, None)) -> Path:
     from leo_tutorial import planner
     from leo_tutorial.agent import ReplayBuffer, make_agent
     from leo_tutorial.evaluate import evaluate, make_envs
@@ -498,6 +500,11 @@ def _run(config: TrainConfig, run_dir: Path, loaded, report=None, leo_step_fn=No
     agent = make_agent(config.agent, config.task, preset, config.demos, config.abstractor,
                        config.abstractor_path, config.hdqn_reward, config.equivariant,
                        outlier_detector=config.outlier_detector)
+    if any(fn is not None for fn in top_fns):
+        if agent.top is None:
+            raise ValueError(f"top_reward_fn / top_update_fn replace the top level of h-DQN / h-SDQfD; agent "
+                             f"{config.agent!r} has none (use hdqn or hsdqfd, or leave them None)")
+        agent.top.reward_fn, agent.top.update_fn = top_fns
     buffer = ReplayBuffer(preset.heightmap_size, preset.in_hand_size, config.buffer_size)
     pool = EnvPool(config.task, config.n_envs, {"heightmap_size": preset.heightmap_size,
                                                 "in_hand_size": preset.in_hand_size,

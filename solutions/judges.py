@@ -529,7 +529,8 @@ FREE_FIELDS = ("seed", "out", "progress", "threads", "async_envs", "abstractor",
 # class option of the notebook (UPDATES = 1_000) and the full run (25,000). A held-out success of
 # at least `rate` earns `points` (the highest reached; the check cell's points are the most).
 # Measured (100 held-out episodes, results/runs/ and results/hb4/README.md): the committee agents at
-# 1,000 updates 0.85 / 0.84, the expert-only ones at 2,500-3,000 updates 0.82 / 0.83; the paper's
+# 1,000 updates 0.85 / 0.83 (the task's current pair rule: eval100_step1000_pairrule.json), the expert-only ones at
+# 2,500-3,000 updates 0.83 / 0.82; the paper's
 # level is 0.8 (the authors' HB4 curve at its end 0.8-0.9).
 AGENT_OPTIONS = {
     "full": AgentOption(updates=25_000, thresholds=((0.5, 1), (0.7, 2), (0.8, 3))),
@@ -710,6 +711,22 @@ TWINS = {
     # leo_tutorial.agent.goals (leo_step and its parts), Agent.learning_step / learning_reward (which call them)
     "07_leo:check_leo_step": ("leo_step", "goal_reward", "next_goal", "learning_step", "learning_reward"),
     "08_hierarchical_baseline:check_top_level_reward": ("top_reward",),  # leo_tutorial.agent.hierarchical
+    # TabularTopLevel.learn is the library's one-step Q-learning update of the top level's table
+    "08_hierarchical_baseline:check_q_learning_step": ("learn",),
+    # the exercise says "NumPy only": the library's group actions (leo_tutorial.networks.symmetry) are its
+    # twins, and so is the notebook's given helper turn_action, which calls them
+    "03_symmetry:check_rotate_state_action": ("d4_transform_pixel", "rotate_rotation_index", "d4_transform_image"),
+    # leo_tutorial.abstractor.confusion_matrix counts (true, predicted) pairs as the exercise asks
+    "09_full_hb4_training:check_abstractor_agreement": ("confusion_matrix",),
+}
+
+# The judged exercises without a library twin, and why (tests/test_grading_course.py checks that
+# every judged exercise is in TWINS or here, and that every twin named above exists in the library).
+NO_TWIN = {
+    "03_symmetry:check_equivariance_error": "the library has no function that measures an equivariance error",
+    "09_full_hb4_training:check_config": "the notebook's own make_config; the library's TrainConfig is the "
+                                         "class it fills in, not an answer",
+    "09_full_hb4_training:check_run_complete": "the run folders the notebook trained; nothing to compute",
 }
 
 # The exercise graded on the student's trained agent (see AGENT_OPTIONS above): the course's full

@@ -117,6 +117,43 @@ def check_scale(fn):
     return "scales nicely"
 
 
+def test_lessons_say_what_their_sources_and_result_files_say_now():
+    """Every solutions/NN notebook is what its solutions/src script renders *today*: the figures the
+    prose quotes from runs come from the result files through ``authoring.recorded`` when the
+    lesson is authored, so a result file that changes (a run re-done, a log extended) makes the
+    lesson stale here instead of leaving a number in the text that no file holds. And no
+    dated changelog line ("Until 2026-12-17 ...") is left in a lesson's text."""
+    import re
+    import runpy
+
+    scripts = sorted((REPO / "solutions" / "src").glob("nb*.py"))
+    assert len(scripts) == len(list((REPO / "solutions").glob("[0-9][0-9]_*.ipynb")))
+    stale, dated = [], []
+    for script in scripts:
+        text = script.read_text(encoding="utf-8")
+        target = re.search(r'write_notebook\(new_notebook\(cells\), "(solutions/[^"]+)"\)', text).group(1)
+        cells = runpy.run_path(str(script), run_name="render")["cells"]
+        saved = nbformat.read(REPO / target, as_version=4).cells
+        if [(c.cell_type, c.source) for c in cells] != [(c.cell_type, c.source) for c in saved]:
+            stale.append(f"{target} (run: .venv/bin/python {script.relative_to(REPO)})")
+        for cell in saved:
+            if cell.cell_type == "markdown" and re.search(r"\b20\d\d-\d\d-\d\d\b", cell.source):
+                dated.append(f"{target}: {re.search(r'.{0,40}20[0-9]{2}-[0-9]{2}-[0-9]{2}.{0,20}', cell.source).group(0)}")
+    assert not stale, f"lessons out of date with their sources or result files: {stale}"
+    assert not dated, f"dated changelog lines in lessons: {dated}"
+
+
+def test_recorded_figures_name_the_file_and_key_when_missing():
+    from leo_tutorial.course.authoring import recorded
+
+    log = "results/sweeps/course_recorded/HB1_hsdqfd-20-invariant-modified_s0_e9ef8a/log.jsonl"
+    assert recorded(log, "0.step", "{}") == "0"
+    with pytest.raises(FileNotFoundError, match="no such result file"):
+        recorded("results/none.json", "x")
+    with pytest.raises(KeyError, match="'nope' is not in the file"):
+        recorded(log, "-1.nope")
+
+
 def test_check_passes(capsys):
     res = check_scale(_ref_scale)
     assert res == CheckResult("check_scale", True, 2, 2, res.message) and res

@@ -70,6 +70,8 @@ def test_reading_refuses_what_is_not_the_course_run(tmp_path):
            "linked state": lambda r: ((r / "checkpoints" / "step_00001000" / "state.pt").unlink(),
                                       os.symlink(RECORDED / "checkpoints" / "step_00001000" / "state.pt",
                                                  r / "checkpoints" / "step_00001000" / "state.pt")),
+           "linked checkpoints folder": lambda r: (shutil.rmtree(r / "checkpoints"),
+                                                   os.symlink(RECORDED / "checkpoints", r / "checkpoints")),
            "shorter run": lambda r: (r / "log.jsonl").write_text(
                "\n".join((RECORDED / "log.jsonl").read_text().splitlines()[:2]) + "\n"),
            "another option": lambda r: (r / "config.json").write_text(json.dumps(
@@ -80,7 +82,8 @@ def test_reading_refuses_what_is_not_the_course_run(tmp_path):
                dict(json.loads((r / "config.json").read_text()), abstractor_path="/home/x/mine.pt"))),
            "deep json": lambda r: (r / "config.json").write_text("[" * 30_000 + "]" * 30_000)}
     expected = {"hand-written, no checkpoint": "no checkpoints/step_00001000/state.pt",
-                "linked state": "not a regular file", "shorter run": "does not reach update 1000",
+                "linked state": "not a regular file", "linked checkpoints folder": "is a link",
+                "shorter run": "does not reach update 1000",
                 "another option": "demos=5", "perfect labels": "learned abstractor",
                 "someone's abstractor": "'mine.pt' is not one of the course's files",
                 "deep json": "config.json is not readable JSON"}

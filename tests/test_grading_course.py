@@ -489,6 +489,27 @@ def test_every_course_judge_accepts_its_reference_and_refuses_a_wrong_answer(tmp
     assert not set(ref.JUDGES) & set(ref.AGENT_JUDGES)
 
 
+def test_every_judged_exercise_names_its_library_twins_or_says_why_it_has_none():
+    """The library's own copy of an answer is listed in TWINS (the grader then scores an answer that
+    reaches it 0, whatever the route); an exercise without one says why in NO_TWIN. Every twin named
+    is a function some module of the package defines, so no entry is a typo that guards nothing."""
+    import ast
+
+    ref = _judges()
+    assert set(ref.TWINS) | set(ref.NO_TWIN) == set(ref.JUDGES)
+    assert not set(ref.TWINS) & set(ref.NO_TWIN)
+    defined = set()
+    for path in (REPO / "leo_tutorial").rglob("*.py"):
+        if "course" in path.parts or "checks" in path.parts:
+            continue
+        defined |= {n.name for n in ast.walk(ast.parse(path.read_text())) if isinstance(n, ast.FunctionDef)}
+    for column, names in ref.TWINS.items():
+        assert names and set(names) <= defined, (column, set(names) - defined)
+    # the reference of each judge is not a library function by another name either
+    for column, judge in ref.JUDGES.items():
+        assert getattr(judge.reference, "__module__", "").split(".")[0] != "leo_tutorial", column
+
+
 def test_notebook_09_judges_in_full_mode_refuse_a_notebook_that_went_quick(tmp_path):
     """Graded with ``--full``: the honest configs pass, a notebook that set LEO_QUICK=1 itself does not.
 

@@ -274,3 +274,29 @@ def test_leo_select_chooses_on_validation_seeds_and_tests_the_choice_and_the_las
         selection.select_and_test(run_dir, start=5)
     with pytest.raises(ValueError, match="val_episodes=0 must be a positive int"):
         selection.select_and_test(run_dir, val_episodes=0)
+
+
+def test_leo_visited_records_the_agents_states_with_their_true_labels(tmp_path, capsys):
+    """`leo visited` (was results/hb4/visited.py): every state of the greedy episodes, with the env's
+    true abstract state and the agent's, in an npz that `leo abstractor train --visited` reads."""
+    import numpy as np
+
+    from leo_tutorial.abstractor import visited_scenes
+    from leo_tutorial.cli import main
+    from leo_tutorial.visited import FIELDS
+
+    run_dir = train(TrainConfig(**dict(TINY, agent="leo-sdqfd", demos=1, updates=2, eval_every=2, checkpoint_every=2,
+                                       out=str(tmp_path / "run"))))
+    out = tmp_path / "v" / "visited.npz"
+    assert main(["visited", str(run_dir), "--episodes", "2", "--seed", "7", "--out", str(out)]) == 0
+    data = np.load(out)
+    assert set(data.files) == set(FIELDS)
+    n = len(data["t"])
+    assert n >= 2 and sorted(set(data["episode"].tolist())) == [0, 1] and data["heightmaps"].shape[0] == n
+    report = json.loads(out.with_suffix(".json").read_text())
+    assert report["states"] == n and report["episodes"] == 2 and report["seed"] == 7
+    assert report["agreement_agent"] == 1.0  # the true abstractor labels every state right
+    scenes = visited_scenes(out, data["heightmaps"].shape[-1], data["in_hands"].shape[-1])
+    assert len(scenes["labels"]) == n
+    assert main(["visited", str(run_dir), "--out", str(tmp_path / "x.json")]) != 0
+    assert "give a .npz file" in capsys.readouterr().err

@@ -87,11 +87,15 @@ class ASRAgent:
             (``networks.build_q_networks``; notebook 05 trains with a student's).
         td_target_fn: ``(nets, batch, gamma, patch_size) -> (B,) targets`` used by :meth:`update`
             (None: :func:`asr_td_target`; notebook 06 passes the student's own).
+        margin_loss_fn: ``(q_values (N, A), expert_index (N,), margin) -> scalar tensor``, the strict
+            margin loss :meth:`update` applies to Q_xy's map and to Q_theta on the expert samples
+            (None: :func:`~leo_tutorial.agent.losses.strict_margin_loss`; notebook 06 trains with the
+            student's own). It must keep the graph: the update back-propagates through it.
     """
 
     def __init__(self, preset: Preset | str, n_classes: int, goal_conditioned: bool, margin_weight: float = 0.0,
                  margin: float = 0.1, equivariant: bool = True, dynamic_filter=None,
-                 td_target_fn=None):
+                 td_target_fn=None, margin_loss_fn=None):
         self.preset = get_preset(preset) if isinstance(preset, str) else preset
         if margin_weight < 0 or margin < 0:
             raise ValueError(f"margin_weight={margin_weight!r} and margin={margin!r} must be >= 0")
@@ -102,6 +106,10 @@ class ASRAgent:
             raise TypeError(f"td_target_fn={td_target_fn!r}: pass a function (nets, batch, gamma, patch_size) -> "
                             "(B,) targets, or None for asr_td_target")
         self.td_target_fn = asr_td_target if td_target_fn is None else td_target_fn
+        if margin_loss_fn is not None and not callable(margin_loss_fn):
+            raise TypeError(f"margin_loss_fn={margin_loss_fn!r}: pass a function (q_values, expert_index, margin) "
+                            "-> scalar tensor, or None for strict_margin_loss")
+        self.margin_loss_fn = strict_margin_loss if margin_loss_fn is None else margin_loss_fn
         self.device = self.preset.torch_device()
         self.q_xy, self.q_theta = build_q_networks(self.preset, self.n_classes, goal_conditioned, equivariant,
                                                   dynamic_filter)
@@ -191,8 +199,8 @@ class ASRAgent:
         td_loss = F.smooth_l1_loss(xy_value, target) + F.smooth_l1_loss(theta_value, target)
         margin_loss = torch.zeros((), device=self.device)
         if self.margin_weight > 0 and bool(is_expert.any()):
-            margin_loss = (strict_margin_loss(xy_map[is_expert], taken_flat[is_expert], self.margin)
-                           + strict_margin_loss(theta_values[is_expert], action[is_expert, 2], self.margin))
+            margin_loss = (self._margin(xy_map[is_expert], taken_flat[is_expert], "Q_xy's map")
+                           + self._margin(theta_values[is_expert], action[is_expert, 2], "Q_theta"))
             if self.preset.margin_average == "batch":  # the authors': online samples count as 0
                 margin_loss = margin_loss * (float(is_expert.sum()) / len(reward))
         loss = td_loss + self.margin_weight * margin_loss
@@ -205,6 +213,21 @@ class ASRAgent:
         self.optimizer.step()
         return {"loss": float(loss.detach()), "td_loss": float(td_loss.detach()),
                 "margin_loss": float(margin_loss.detach())}
+
+    def _margin(self, q_values: torch.Tensor, expert_index: torch.Tensor, what: str) -> torch.Tensor:
+        """``margin_loss_fn`` on one head's expert rows, checked: a scalar float tensor in the graph."""
+        out = self.margin_loss_fn(q_values, expert_index, self.margin)
+        if not isinstance(out, torch.Tensor) or out.numel() != 1 or not out.dtype.is_floating_point:
+            raise TypeError(f"margin_loss_fn must return a scalar float torch tensor (the mean over the batch); on "
+                            f"{what} ({tuple(q_values.shape)}) it returned "
+                            f"{type(out).__name__}{tuple(out.shape) if isinstance(out, torch.Tensor) else ''}")
+        if not out.requires_grad:
+            raise ValueError(f"margin_loss_fn's result on {what} is detached from q_values (no gradient would "
+                             "reach the networks): compute it with torch operations, without .item(), .detach() "
+                             "or numpy")
+        if not bool(torch.isfinite(out.detach()).all()):
+            raise ValueError(f"margin_loss_fn returned {float(out.detach().reshape(())):.4g} on {what}: not finite")
+        return out.reshape(())
 
     def sync_target(self) -> None:
         """Hard target update (every ``target_update`` updates): copy online -> target."""

@@ -41,13 +41,23 @@ class TabularTopLevel:
         n_classes: abstract states (= goals) of the task.
         reward_scheme: "original" or "modified" (see :func:`top_reward`).
         lr: Q-learning step size; gamma: the top level's discount.
+        reward_fn: ``(env_reward, achieved, scheme) -> float``, the top's reward (None:
+            :func:`top_reward`; notebook 08 passes the student's ``top_level_reward``).
+        update_fn: ``(q, state, goal, reward, next_state, episode_over, lr, gamma) -> new q``,
+            one Q-learning step on the table (None: the library's, in :meth:`learn`; notebook
+            08 passes the student's ``q_learning_step``). Neither is saved with the table.
     """
 
-    def __init__(self, n_classes: int, reward_scheme: str = "modified", lr: float = 0.1, gamma: float = 0.95):
+    def __init__(self, n_classes: int, reward_scheme: str = "modified", lr: float = 0.1, gamma: float = 0.95,
+                 reward_fn=None, update_fn=None):
         if reward_scheme not in HDQN_REWARDS:
             raise ValueError(f"hdqn_reward={reward_scheme!r}: choose one of {list(HDQN_REWARDS)}")
+        for name, fn in (("reward_fn", reward_fn), ("update_fn", update_fn)):
+            if fn is not None and not callable(fn):
+                raise TypeError(f"{name}={fn!r}: pass a function, or None for the library's")
         self.n_classes, self.reward_scheme = int(n_classes), reward_scheme
         self.lr, self.gamma = float(lr), float(gamma)
+        self.reward_fn, self.update_fn = reward_fn, update_fn
         self.q = np.zeros((self.n_classes, self.n_classes))
 
     def choose(self, abstract_states, epsilon: float, rng: np.random.Generator | None) -> np.ndarray:
@@ -62,11 +72,26 @@ class TabularTopLevel:
 
     def learn(self, state: int, goal: int, env_reward: float, achieved: bool, next_state: int,
               episode_over: bool) -> float:
-        """One Q-learning step on a top-level transition; returns the TD error."""
-        reward = top_reward(env_reward, achieved, self.reward_scheme)
-        target = reward + (0.0 if episode_over else self.gamma * self.q[int(next_state)].max())
-        error = target - self.q[int(state), int(goal)]
-        self.q[int(state), int(goal)] += self.lr * error
+        """One Q-learning step on a top-level transition; returns the TD error (before the step)."""
+        state, goal, next_state = int(state), int(goal), int(next_state)
+        reward = (self.reward_fn or top_reward)(float(env_reward), bool(achieved), self.reward_scheme)
+        if isinstance(reward, bool) or not isinstance(reward, (int, float, np.floating, np.integer)) \
+                or not np.isfinite(reward):
+            raise TypeError(f"the top level's reward_fn returned {reward!r} for env_reward={env_reward}, "
+                            f"achieved={achieved}, scheme={self.reward_scheme!r}: it should return a float")
+        target = reward + (0.0 if episode_over else self.gamma * self.q[next_state].max())
+        error = target - self.q[state, goal]
+        if self.update_fn is None:
+            self.q[state, goal] += self.lr * error
+            return float(error)
+        before = self.q.copy()
+        new = self.update_fn(before.copy(), state, goal, float(reward), next_state, bool(episode_over),
+                             self.lr, self.gamma)
+        new = np.asarray(new, dtype=np.float64) if isinstance(new, (np.ndarray, list)) else None
+        if new is None or new.shape != before.shape or not np.all(np.isfinite(new)):
+            raise TypeError(f"the top level's update_fn should return the updated table, a finite array of "
+                            f"shape {before.shape}; got {type(new).__name__ if new is None else new.shape}")
+        self.q = new
         return float(error)
 
     def state_dict(self) -> dict:

@@ -191,6 +191,8 @@ def read_run(run_dir, judge: AgentJudge) -> dict:
 
 
 def _regular_size(path: Path, name: str, why_missing: str = "") -> None:
+    if any(os.path.islink(folder) for folder in list(path.parents)[:name.count("/")]):
+        raise RunRefused(f"{name}: a folder on its way is a link (hand in the folders themselves)")
     try:
         info = os.lstat(path)
     except OSError:
@@ -337,7 +339,15 @@ def grade_agent(judge: AgentJudge, notebook: Path, student_folder: Path | None, 
     if any(os.path.islink(p) for p in [top, *top.parents] if str(p).startswith(str(student_folder))):
         result["reason"] = f"no trained agent: {judge.folder} is a link (hand in the folder itself)"
         return result
-    folders = sorted(p for p in top.glob("*") if not os.path.islink(p) and p.is_dir()) if top.is_dir() else []
+    folders = []
+    if top.is_dir():
+        with os.scandir(top) as entries:
+            for k, entry in enumerate(entries):
+                if k >= 100:  # a folder of thousands of entries is not a set of seed runs
+                    break
+                if entry.is_dir(follow_symlinks=False):
+                    folders.append(top / entry.name)
+    folders.sort()
     if not folders:
         result["reason"] = f"no trained agent: hand in the run folder(s) {where} beside the notebook"
         return result

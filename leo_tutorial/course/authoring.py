@@ -22,7 +22,10 @@ student versions from it. Example::
     write_notebook(nb, "solutions/01_pixels.ipynb")
 
 Sources are dedented and stripped, so triple-quoted blocks can be indented with the
-script. Cell ids are derived from the grade_id (or the cell's position), so regenerating a
+script. A figure that comes from a run is written into the prose with :func:`recorded` (read
+from the run's result file when the lesson is authored), never typed by hand:
+``tests/test_course.py`` renders every ``solutions/src/`` script again and fails when a lesson
+no longer says what its result files hold. Cell ids are derived from the grade_id (or the cell's position), so regenerating a
 notebook from the same script gives the same file.
 """
 from __future__ import annotations
@@ -36,7 +39,7 @@ from nbformat import NotebookNode
 from nbformat.v4 import new_code_cell, new_markdown_cell
 from nbformat.v4 import new_notebook as _nbformat_new_notebook
 
-__all__ = ["check", "code", "md", "new_notebook", "solution", "write_notebook"]
+__all__ = ["check", "code", "md", "new_notebook", "recorded", "solution", "write_notebook"]
 
 _SCHEMA_VERSION = 3
 _ID_OK = re.compile(r"[A-Za-z0-9_-]{1,64}")
@@ -53,6 +56,33 @@ def _grade_id(grade_id: str) -> str:
             "column in grades.csv and the cell id)"
         )
     return grade_id
+
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def recorded(path: str, key: str, fmt: str = "{:.2f}") -> str:
+    """A recorded figure for a lesson's prose, formatted with ``fmt``.
+
+    ``path``: a result file, relative to the repository: JSON (``test_eval.json``,
+    ``eval100_*.json``, a study's record) or a run's ``log.jsonl`` (a list of rows). ``key``: a
+    dotted path into it, with integers indexing lists (``"success_rate"``,
+    ``"selected.success_rate"``, ``"-1.wall_time"`` for the log's last row). Raises a
+    FileNotFoundError or KeyError that names the file and the key."""
+    import json
+
+    file = REPO / path
+    if not file.is_file():
+        raise FileNotFoundError(f"recorded({path!r}, {key!r}): no such result file in the repository")
+    text = file.read_text(encoding="utf-8")
+    value = [json.loads(line) for line in text.splitlines() if line.strip()] if file.suffix == ".jsonl" \
+        else json.loads(text)
+    for part in key.split("."):
+        try:
+            value = value[int(part)] if isinstance(value, list) else value[part]
+        except (KeyError, IndexError, ValueError, TypeError):
+            raise KeyError(f"recorded({path!r}, {key!r}): {part!r} is not in the file") from None
+    return fmt.format(value)
 
 
 def md(text: str) -> NotebookNode:

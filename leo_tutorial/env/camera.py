@@ -48,6 +48,52 @@ class HeightmapCamera:
         self._proj = pb.computeProjectionMatrixFOV(fov, 1.0, self._near, self._far)
 
     # ------------------------------------------------------------------ conversions
+    def conversions(self, pixel_to_world=None, world_to_pixel=None):
+        """Within ``with camera.conversions(p2w, w2p):`` the camera converts with these functions
+        (notebook 01's: ``p2w(row, col, size, workspace_size, center) -> (x, y)`` in metres,
+        ``w2p(x, y, size, workspace_size, center) -> (row, col)`` pixels), so that every action
+        the environment executes goes through them; the camera's own are back afterwards. The
+        results are checked as they are used: a conversion returning something else than two
+        numbers raises a TypeError that names it."""
+        import contextlib
+
+        camera = self
+        own = {"pixel_to_world": type(self).pixel_to_world, "world_to_pixel": type(self).world_to_pixel}
+        given = {"pixel_to_world": pixel_to_world, "world_to_pixel": world_to_pixel}
+        for name, fn in given.items():
+            if fn is not None and not callable(fn):
+                raise TypeError(f"{name}={fn!r}: pass a function, or None for the camera's own")
+
+        def adapter(name, fn):
+            def one(a, b):
+                out = fn(a, b, size=camera.size, workspace_size=camera.workspace_size, center=camera.center)
+                if not isinstance(out, (tuple, list)) or len(out) != 2:
+                    raise TypeError(f"your {name} returned {out!r} for ({a!r}, {b!r}): return two numbers")
+                if name == "world_to_pixel":  # clipped to the map, as the camera's own
+                    return (min(max(int(out[0]), 0), camera.size - 1), min(max(int(out[1]), 0), camera.size - 1))
+                return float(out[0]), float(out[1])
+
+            def convert(a, b):
+                if np.ndim(a) or np.ndim(b):  # the env asks for whole grids of pixels at once
+                    a, b = np.broadcast_arrays(np.asarray(a), np.asarray(b))
+                    pairs = [one(x.item(), y.item()) for x, y in zip(a.ravel(), b.ravel())]
+                    return tuple(np.array([p[k] for p in pairs]).reshape(a.shape) for k in (0, 1))
+                return one(a, b)
+            return convert
+
+        @contextlib.contextmanager
+        def using():
+            for name, fn in given.items():
+                if fn is not None:
+                    setattr(camera, name, adapter(name, fn))
+            try:
+                yield camera
+            finally:
+                for name in own:
+                    camera.__dict__.pop(name, None)
+
+        return using()
+
     def pixel_to_world(self, row, col) -> tuple[float, float]:
         """World (x, y) in metres of the centre of pixel (row, col)."""
         half = self.workspace_size / 2.0

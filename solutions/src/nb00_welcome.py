@@ -1,8 +1,11 @@
 """Source of solutions/00_welcome.ipynb (run: python solutions/src/nb00_welcome.py)."""
-from leo_tutorial.course.authoring import code, md, new_notebook, write_notebook
+from leo_tutorial.course.authoring import recorded, code, md, new_notebook, write_notebook
+
+H_ORIGINAL = "results/sweeps/course_recorded/HB1_hsdqfd-20-invariant-original_s0_9a00da/log.jsonl"
+H_MODIFIED = "results/sweeps/course_recorded/HB1_hsdqfd-20-invariant-modified_s0_e9ef8a/log.jsonl"
 
 cells = [
-    md("""
+    md(f"""
     # 00 · Welcome: learning to build from expert *observations*
 
     A robot sees a table from above and must build a small house of blocks. It gets a reward
@@ -54,8 +57,8 @@ cells = [
     | 04 state abstractor | 60 min | 30–34 s | 141–265 s |
     | 05 ASR Q-networks | 60 min | 24–34 s | 606 s (300 training updates) |
     | 06 DQN and SDQfD | 60 min | 22–28 s | 109 s |
-    | 07 LEO | 45 min + its training run | 40–58 s | 432 s (two 300-update trainings) |
-    | 08 hierarchical baseline | 45 min | 43–60 s | about 17 min: its two 600-update trainings took 503 s and 515 s |
+    | 07 LEO | 45 min + its training run | 40–58 s | 432–613 s (two 300-update trainings; two runs, its header) |
+    | 08 hierarchical baseline | 45 min | 43–60 s | about 17 min: its two 600-update trainings took {recorded(H_ORIGINAL, "-1.wall_time", "{:.0f}")} s and {recorded(H_MODIFIED, "-1.wall_time", "{:.0f}")} s of run time, plus setup |
     | 09 full HB4 training | (the run) | 52–71 s | 16–28 h for 25,000 updates on this CPU, 40–66 min for its 1,000-update class option (its header) |
 
     The reading times of 04–07 are those their headers state.

@@ -138,11 +138,28 @@ cells = [
           assert tuple(world_to_pixel(0.3501, -0.1499)) == (0, 0)
           """),
     md("""
-    Your functions agree with the camera's own (`raw.camera.pixel_to_world`), which the library
-    uses everywhere.
+    ## Your conversions drive the gripper
+
+    The environment turns every action's pixel into metres with its camera, and places on the
+    highest point around the world position it finds. Hand the camera your two functions and
+    let the expert of notebook 02 build the HB1 house, action by action, through them: the
+    house stands only if your conversions send the gripper where the pixels say. (Measured on
+    this episode: with x and y swapped in `pixel_to_world` the second action already goes wrong;
+    with rows and columns swapped in `world_to_pixel` the last place lands beside the house; a
+    gripper 6 pixels (14 mm) off misses, while 4 pixels off still builds it: the blocks are 3 cm
+    wide. So this is a test of your conversions' shape, and the checks above are the test of
+    their exact values.)
     """),
     code("""
-    print(raw.camera.pixel_to_world(10, 20), pixel_to_world(10, 20))
+    from leo_tutorial import planner
+
+    print("the camera's own:", raw.camera.pixel_to_world(10, 20), "| yours:", pixel_to_world(10, 20))
+    demo = planner.generate("HB1", 1, seed=3, progress=False)[0]          # an expert episode, as pixel actions
+    with raw.camera.conversions(pixel_to_world, world_to_pixel):            # the env now converts with yours
+        replayed = planner.replay(raw, demo)
+    print(f"expert's {len(demo.actions)} actions executed through your conversions: "
+          f"{'the house stands' if replayed['success'] else 'the house was NOT built'}; "
+          f"abstract states as the expert's at {sum(replayed['agree'])} of {len(replayed['agree'])} steps")
     env.close()
     """),
     md("""

@@ -186,8 +186,10 @@ cells = [
     """),
     md("""
     The same outcome every time: the grasp holds, the cube lands on the cube (abstract state
-    6 → 4), the next state is the turned next state, and the in-hand image H is the same — it
-    really does not turn with the table.
+    6 → 4), the next state is the turned next state (up to the edge pixels the cell counts), and
+    the in-hand image H does not turn with the table: it agrees with the unturned one on most of
+    its block pixels, but not all (the cell prints how many: the grasp can land a pixel off in a
+    turned scene, so the object sits a little differently in the hand).
 
     ## Why the optimal Q-function is invariant
 
@@ -229,7 +231,8 @@ cells = [
     Return `(turned_heightmap, (row', col', rot'))` with the turned heightmap as an (H, W) or
     (W, H) array and three Python ints such that `turned_heightmap[row', col'] ==
     heightmap[row, col]`, and `rot'` the rotation index turned by the same angle. Use NumPy
-    only (no library helpers): work out where a pixel goes under one quarter turn first.
+    only (no library helpers, and not `turn_action` above, which calls them: the grader scores an
+    answer that reaches them 0): work out where a pixel goes under one quarter turn first.
     """),
     solution("""
     def rotate_state_action(heightmap, action, quarter_turns, n_rotations=16):

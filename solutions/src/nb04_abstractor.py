@@ -27,8 +27,9 @@ cells = [
     layers; softmax over the 2N − 1 classes.
 
     **You will:** see why C(s) must be invariant and how group pooling turns D4-equivariant
-    features into invariant ones (exercise 1); write the abstractor's training step, the one
-    `train_abstractor` then runs with *your* function (exercise 2); train the invariant
+    features into invariant ones and write that pooling (exercise 1); write the abstractor's
+    training step (exercise 2); `train_abstractor` then trains with *both* of your functions
+    (your pooling inside the heightmap encoder, your step for every batch); train the invariant
     abstractor and its CNN twin on the same small data, read their confusion matrices, and test
     both on turned scenes and on scenes that are no class.
 
@@ -225,14 +226,15 @@ cells = [
     `abstractor.train_abstractor` holds back 10 % of the expert *episodes* for validation (no
     scene of a validation episode is trained on), draws batches of 32, calls the training step
     on each (here: yours, with Adam at lr 1e-3) and keeps the weights of the best validation
-    loss. The paper trains 12,000 steps on 500 samples per class for HB2; here 600 steps on 100
+    loss. `pool_fn=group_pool` puts your exercise-1 pooling into the heightmap encoder of both
+    abstractors, so the accuracies below are those of a network that pools with your code (a
+    pooling that mixes the fields, or keeps the wrong channels, shows as a worse or a
+    non-invariant abstractor). The paper trains 12,000 steps on 500 samples per class for HB2; here 600 steps on 100
     episodes show the difference (30 steps in quick mode, which only shows that it runs).
 
-    Measured time of this cell, one torch thread: in full mode 64 s for the invariant abstractor's
-    600 steps and 54 s for the CNN twin's, with one training run on the other core (the book's
-    copy); an earlier session at a load of about 10 measured 220 s for the invariant one and gave
-    up on the twin after 21 minutes. In quick mode 21 s and 119 s in two runs on that loaded
-    machine.
+    The cell prints its own time per abstractor; on the course's 2-core machines, one torch
+    thread, each of the two takes one to a few minutes in full mode (the book's copy of this
+    lesson prints the times of its last run), and far longer on a loaded machine.
     """),
     code("""
     steps = quick.pick(full=600, quick=30)
@@ -241,7 +243,7 @@ cells = [
         t = time.perf_counter()
         model, report = abstractor.train_abstractor(TASK, invariant=invariant, data=data, test_data=held_out,
                                                     steps=steps, seed=0, progress=False,
-                                                    training_step=supervised_step)
+                                                    training_step=supervised_step, pool_fn=group_pool)
         results[name] = (model, report)
         print(f"{name:9s}: val {report['val']['accuracy']:.3f}, held-out {report['test']['accuracy']:.3f} "
               f"(best step {report['best_step']}, {time.perf_counter() - t:.0f} s)")
@@ -259,13 +261,13 @@ cells = [
     fig.tight_layout()
     """),
     md("""
-    In full mode (600 steps, the book's copy of this lesson) the invariant abstractor reached
-    validation and held-out accuracy 1.000 (best step 575), and its CNN twin 1.000 and 0.980
-    (best step 175): both fit the 100 episodes, and the twin is already a little worse on scenes
-    it has not seen. Turned by D4 (below), the invariant one stays at 1.000 for all 8 elements and
-    the twin ranges over 0.963-0.987. The comparison at a quarter of the paper's data at the end of
-    this notebook is the recorded one. In quick mode 30 steps are too few for either to learn;
-    the numbers above then only show that the pipeline runs.
+    What to look for in full mode (600 steps; the book's copy of this lesson shows the numbers of
+    its last run, printed by the cells above and below, not typed here): both abstractors fit the
+    100 episodes on validation, the CNN twin is a little worse on held-out scenes it has not
+    seen, and turned by D4 (below) the invariant one keeps its accuracy for all 8 elements while
+    the twin's moves from element to element. The comparison at a quarter of the paper's data at
+    the end of this notebook is the recorded one. In quick mode 30 steps are too few for either
+    to learn; the numbers then only show that the pipeline runs.
     """),
     md("Rows are the true abstract states, columns the predictions (numbers: counts, colour: row fraction):"),
     code("""

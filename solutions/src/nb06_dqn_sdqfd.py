@@ -131,8 +131,9 @@ cells = [
     ## 3 · SDQfD's strict margin loss
 
     Demonstrations in the buffer are not enough by themselves. The TD loss only says how good
-    the expert's action is; it says nothing about the 262 144 actions the expert did *not*
-    take. The agent's argmax could still be one of those. **DQfD** adds a *large-margin* loss
+    the expert's action is; it says nothing about the other actions the expert did *not*
+    take: 64 × 64 pixels × 16 angles = 65,536 per state at this notebook's `cpu` preset (the
+    paper's 128 × 128 pixels × 32 angles: 524,288). The agent's argmax could still be one of those. **DQfD** adds a *large-margin* loss
     on expert samples:
 
     $$\\mathcal{L}_M = \\max_a\\,[Q(s, a) + l(a, a_E)] - Q(s, a_E), \\qquad
@@ -282,7 +283,8 @@ cells = [
     ## 4 · Training with your target
 
     `ASRAgent.update(batch)` (the learner inside `make_agent`) does all of the above on a
-    batch from the buffer, with the TD target from its `td_target_fn`, now yours:
+    batch from the buffer, with the TD target from its `td_target_fn` and the margin terms from its
+    `margin_loss_fn`, both now yours (exercises 1 and 2):
 
     ```
     loss = smoothL1(Q_xy, y) + smoothL1(Q_θ, y) + 0.1 · (strict_margin(Q_xy map) + strict_margin(Q_θ))
@@ -297,7 +299,8 @@ cells = [
     40 updates of full mode (1.9 s per update), 5 s for the 3 of quick mode.
     """),
     code("""
-    agent.learner.td_target_fn = asr_td_target      # every update now computes y with your function
+    agent.learner.td_target_fn = asr_td_target            # every update now computes y with your function
+    agent.learner.margin_loss_fn = strict_margin_loss     # ... and its two margin terms with yours
     n_updates = quick.pick(full=40, quick=3)
     sample_rng = np.random.default_rng(2)
     history, started = [], time.perf_counter()
@@ -313,7 +316,7 @@ cells = [
 
     fig, ax = plt.subplots(figsize=(6, 3))
     ax.plot([h["td_loss"] for h in history], label="TD loss (your target)")
-    ax.plot([h["margin_loss"] for h in history], label="margin loss (before x 0.1)")
+    ax.plot([h["margin_loss"] for h in history], label="your margin loss (before x 0.1)")
     for k in range(10, n_updates + 1, 10):
         ax.axvline(k - 1, color="0.8", lw=0.8)
     ax.set(xlabel="update", yscale="log", title="grey: hard target updates")
@@ -327,7 +330,7 @@ cells = [
     printed every 10 updates stayed between 0.17 and 0.22 and the TD loss rose from 0.002 to 0.09 as the hard updates
     handed the growing values on. Learning shows over thousands of updates, with experience
     the agent collects itself: that loop, around this same update, is `leo_tutorial.train`
-    (notebook 07). What this cell shows is your target at work inside the real update.
+    (notebook 07). What this cell shows is your target and your margin loss at work inside the real update.
     """),
     md("""
     > **Paper vs this course.** Adam at lr 1e-4 is the paper's and the `cpu` preset's; the

@@ -23,12 +23,12 @@ cells = [
     quiet course machine `leo demo`, a LEO-SDQfD-5 run of 300 updates on HB1 at `cpu-film`
     (2 torch threads, 20 evaluation episodes every 100 updates), took 107 s after set-up
     (README, `results/demo/`); the training cell below runs it with one thread, then SDQfD-5 on
-    the same budget, and prints each run's wall time. An earlier session measured 4.4 s per
-    update with the preset's 2 threads on a machine busy with other runs: oversubscribed
+    the same budget, and prints each run's wall time. On a machine busy with other runs, 4.4 s per
+    update were measured with the preset's 2 threads: oversubscribed
     threads crawl, hence `threads=1` here. Measured on the course's 2-core machine with one
     torch thread, another user's CPU-bound job on the other core: in full mode the training cell
     took 258 s for LEO-SDQfD-5 and 335 s for SDQfD-5, and the whole notebook 613 s, top to
-    bottom in a fresh kernel; in quick mode (`LEO_QUICK=1`) the whole notebook took 23-30 s.
+    bottom in a fresh kernel (432 s in another run: the range in notebook 00's table); in quick mode (`LEO_QUICK=1`) the whole notebook took 23-30 s.
     The trained agent's two cells at the end take about 3-6 s and 1 s (loading the shipped
     checkpoint, one greedy episode, one Q-map), the same in both modes.
     """),

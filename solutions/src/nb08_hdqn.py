@@ -1,8 +1,11 @@
 """Source of solutions/08_hierarchical_baseline.ipynb (run: python solutions/src/nb08_hdqn.py)."""
-from leo_tutorial.course.authoring import check, code, md, new_notebook, solution, write_notebook
+from leo_tutorial.course.authoring import check, code, md, new_notebook, recorded, solution, write_notebook
+
+ORIGINAL = "results/sweeps/course_recorded/HB1_hsdqfd-20-invariant-original_s0_9a00da/log.jsonl"
+MODIFIED = "results/sweeps/course_recorded/HB1_hsdqfd-20-invariant-modified_s0_e9ef8a/log.jsonl"
 
 cells = [
-    md("""
+    md(f"""
     # 08 · The hierarchical baseline: h-DQN and h-SDQfD
 
     LEO has two levels, but only one of them learns: the **top** level is fixed — the goal is
@@ -23,7 +26,7 @@ cells = [
 
     | scheme | top-level reward for one step |
     |---|---|
-    | **Original** | the environment reward r ∈ {0, 1} only (1 when the structure is finished) |
+    | **Original** | the environment reward r ∈ {{0, 1}} only (1 when the structure is finished) |
     | **Modified** | r + 0 when the bottom reached ḡ, r − 1 when it missed |
 
     In the paper (Fig. 6) the Original fails in every task and the Modified learns. This
@@ -38,13 +41,13 @@ cells = [
     **Time:** about 45 minutes of reading and the two exercises. Running every cell in quick
     mode (`LEO_QUICK=1`) took 43–60 s on a 2-core Intel Xeon at 2.0 GHz, no bf16, one torch thread,
     with a second job on the other core (three runs: `bash scripts/execute_solutions.sh
-    solutions/08_hierarchical_baseline.ipynb`, `python benchmarks/course_quick.py`); an earlier
-    session measured 406 s and 656 s at a load of about 12, so a crowded machine costs far more
-    than the notebook. In full mode the
-    training cell alone runs two 600-update HB1 trainings (plus an evaluation of 20 episodes every
-    100 updates): 503 s and 515 s, about 17 minutes for both, recorded on the same machine with
-    one torch thread while another training run used the other core
-    (`results/sweeps/course_recorded/`, see *A real h-SDQfD run*).
+    solutions/08_hierarchical_baseline.ipynb`, `python benchmarks/course_quick.py`); at a load of
+    about 12 the same took 406 s and 656 s, so a crowded machine costs far more than the notebook.
+    In full mode the training cell alone runs two 600-update HB1 trainings (plus an evaluation of
+    20 episodes every 100 updates): {recorded(ORIGINAL, "-1.wall_time", "{:.0f}")} s and
+    {recorded(MODIFIED, "-1.wall_time", "{:.0f}")} s of run time (the logs' `wall_time`; setup
+    comes on top), recorded on the same machine with one torch thread while another training run
+    used the other core (`results/sweeps/course_recorded/`, see *A real h-SDQfD run*).
     """),
     code("""
     import tempfile
@@ -139,13 +142,15 @@ cells = [
     missed and the scene stays in s̄. The episode starts in s̄ = n − 1 (HB1: 6; nothing built),
     ends with environment reward 1 on reaching s̄ = 0 (the finished structure) or after
     `max_steps` = 10 steps with reward 0. The top's ε decays from 0.5 to 0 over the first half
-    of the episodes, as in training. Both schemes use the library's `TabularTopLevel`.
+    of the episodes, as in training. Both schemes use the library's `TabularTopLevel`, learning
+    with **your** two functions: its `reward_fn` is your `top_level_reward` and its `update_fn` your
+    `q_learning_step`, so what the tables below show is what your code learned.
     """),
     code("""
     def simulate(scheme, episodes=2000, n=7, p_reach=0.6, max_steps=10, seed=0):
         \"\"\"Train a TabularTopLevel on simulated bottom outcomes; returns (top, statistics).\"\"\"
         rng = np.random.default_rng(seed)
-        top = TabularTopLevel(n, scheme)
+        top = TabularTopLevel(n, scheme, reward_fn=top_level_reward, update_fn=q_learning_step)   # yours
         positive, steps, finished = 0, 0, []
         for e in range(episodes):
             epsilon = 0.5 * max(1 - e / (episodes / 2), 0.0)
@@ -225,12 +230,13 @@ cells = [
             mine = q_learning_step(mine, s, g, top_level_reward(r, achieved, scheme), s_next, over)
         print(f"{scheme}: same table as TabularTopLevel after 500 steps: {np.allclose(mine, top.q)}")
     """),
-    md("""
+    md(f"""
     ## A real h-SDQfD run
 
     `train` runs the whole hierarchy: the first `pretrain_updates` updates pick goals uniformly
     at random (the top does not learn yet), then the top's ε decays from 0.5 and both levels
-    learn. The log has one row per evaluation (greedy top and bottom, separate seeds):
+    learn, the top level with your `top_level_reward` and `q_learning_step`
+    (`train(config, top_reward_fn=..., top_update_fn=...)`). The log has one row per evaluation (greedy top and bottom, separate seeds):
     `eval_success`, the per-goal success `goal_success_<g>` of the bottom, the loss.
 
     In quick mode (CI) this is a toy — 32 × 32 heightmaps, 4-step episodes, 4 updates — just
@@ -238,8 +244,8 @@ cells = [
     mode it trains HB1 at the `cpu` preset for 600 updates (200 pre-training) with 20 expert
     episodes instead of the paper's 100. Its two runs are recorded, with exactly these settings
     and seed 0 (`results/sweeps/course_recorded.toml`, run with `leo sweep`; the curves are
-    drawn after the next cells): **Original 0.05, Modified 1.00** at update 600 (20 greedy
-    episodes). Both stay at 0.00 through update 400. The Modified run jumps to 0.95 at update 500,
+    drawn after the next cells): **Original {recorded(ORIGINAL, "-1.eval_success")}, Modified {recorded(MODIFIED, "-1.eval_success")}** at update 600 (20 greedy
+    episodes). Both stay at 0.00 through update 400. The Modified run jumps to {recorded(MODIFIED, "5.eval_success")} at update {recorded(MODIFIED, "5.step", "{:,}")},
     once its top level, rewarded for goals the bottom reaches, has learned to ask for the next
     expert goal. The Original top level sees a reward only when the whole structure stands, and
     by update 600 it still has not learned to ask for the right goals. One seed and 600 updates
@@ -258,7 +264,8 @@ cells = [
     for scheme in ("original", "modified"):
         config = TrainConfig(task="HB1", agent="hsdqfd", hdqn_reward=scheme, preset="cpu", seed=0,
                              progress=not quick.is_quick(), out=f"{out}/{scheme}", **settings)
-        run_dirs[scheme] = train(config)
+        # the top level of both runs learns with your functions (not saved: a resumed run uses the library's)
+        run_dirs[scheme] = train(config, top_reward_fn=top_level_reward, top_update_fn=q_learning_step)
     for scheme, run_dir in run_dirs.items():
         print(f"--- {scheme}: {run_dir}")
         for row in read_log(run_dir):

@@ -1,5 +1,17 @@
 """Source of solutions/09_full_hb4_training.ipynb (run: python solutions/src/nb09_hb4.py)."""
-from leo_tutorial.course.authoring import check, code, md, new_notebook, solution, write_notebook
+from leo_tutorial.course.authoring import check, code, md, new_notebook, recorded, solution, write_notebook
+
+RUNS = "results/runs/hb4-leo-sdqfd-25-"
+# 100 held-out episodes (seeds 2,000,000 + i) of the recorded agents, under the task's current rule
+COMMITTEE_S0, COMMITTEE_S1 = (f"{RUNS}committee-s{s}-filmwide/eval100_step1000_pairrule.json" for s in (0, 1))
+ONPOLICY2_S0, ONPOLICY2_S1 = (f"{RUNS}committee-s{s}-filmwide/eval100_step1000_onpolicy2.json" for s in (0, 1))
+EXPERT_S0, EXPERT_S1 = (f"{RUNS}expertonly-s{s}-filmwide/run/test_eval.json" for s in (0, 1))
+COMMITTEE_LOG_S0, COMMITTEE_LOG_S1 = (f"{RUNS}committee-s{s}-filmwide/run/log.jsonl" for s in (0, 1))
+
+
+def rate(path):
+    return recorded(path, "success_rate")
+
 
 cells = [
     md("""
@@ -48,7 +60,7 @@ cells = [
     PRESET = "cpu-film-wide"        # network preset (notebook 05; chosen by the HB4 probe, results/probe/)
     UPDATES = 25_000                # training steps (gradient updates), as the paper counts them
     #         class option: UPDATES = 1_000 (both recorded committee runs passed 0.80 on 100 held-out
-    #         episodes there: 0.85 / 0.84; 40-66 min on a 2-core AVX2 CPU, see "How long will it take?")
+    #         episodes there; 40-66 min on a 2-core AVX2 CPU: the table under "How long will it take?")
     EVAL_EVERY = 500                # updates between evaluations = one chunk
     EVAL_EPISODES = 20              # greedy episodes per evaluation
     ABSTRACTOR = "invariant"        # "invariant" (notebook 04's), "cnn", or "true" (perfect labels)
@@ -154,18 +166,18 @@ cells = [
     print(f"estimate for {len(SEEDS)} x {UPDATES} updates with {n_evals} evaluations: "
           f"{len(SEEDS) * estimate / 3600:.1f} h ({len(SEEDS) * estimate:.0f} s)")
     """),
-    md("""
+    md(f"""
     Measured on the course's 2-core CPUs with these settings (`cpu-film-wide`, a committee, one
     torch thread, the environments in a second process, the other core busy with a second run;
     the first two rows used the simulator-labelled committee, the last two the expert-only one):
 
     | recorded run | CPU | updates | run time (log's `wall_time`) | 100 held-out episodes |
     |---|---|---|---|---|
-    | `hb4-leo-sdqfd-25-committee-s0-filmwide` | AMD EPYC, AVX2 only (fp32) | 1,000 | 3,974 s (1 h 6 min) | 0.85 |
-    | `hb4-leo-sdqfd-25-committee-s1-filmwide` | AMD EPYC, AVX2 only (fp32) | 1,000 | 2,321 s (39 min) | 0.84 |
+    | `hb4-leo-sdqfd-25-committee-s0-filmwide` | AMD EPYC, AVX2 only (fp32) | 1,000 | 3,974 s (1 h 6 min) | {rate(COMMITTEE_S0)} |
+    | `hb4-leo-sdqfd-25-committee-s1-filmwide` | AMD EPYC, AVX2 only (fp32) | 1,000 | 2,321 s (39 min) | {rate(COMMITTEE_S1)} |
     | `hb4-leo-sdqfd-25-true-s0-filmwide` (perfect labels) | a CPU with bf16 | 10,000 | 7,384 s (2 h 3 min) | 0.89 |
-    | `hb4-leo-sdqfd-25-expertonly-s0-filmwide` (expert-only committee) | AMD EPYC with bf16 | 3,000 | 2,940 s (49 min) | 0.83 |
-    | `hb4-leo-sdqfd-25-expertonly-s1-filmwide` (expert-only committee) | AMD EPYC with bf16 | 2,500 (chosen) | 2,547 s (42 min) | 0.82 |
+    | `hb4-leo-sdqfd-25-expertonly-s0-filmwide` (expert-only committee) | AMD EPYC with bf16 | 3,000 | 2,940 s (49 min) | {rate(EXPERT_S0)} |
+    | `hb4-leo-sdqfd-25-expertonly-s1-filmwide` (expert-only committee) | AMD EPYC with bf16 | 2,500 (chosen) | 2,547 s (42 min) | {rate(EXPERT_S1)} |
 
     So on a CPU without native bf16 an update costs 2.3-4 s here: the default 25,000 updates
     would take 16-28 h, and the class option of 1,000 updates 40-66 min. On a CPU with bf16 an
@@ -336,7 +348,7 @@ cells = [
         ax.legend(fontsize=6)
     fig.tight_layout()
     """),
-    md("""
+    md(f"""
     What to look for (the paper's Fig. 5): on HB4 LEO-SDQfD-25 climbs well before SDQfD-100,
     which on the same budget stays near zero for a long time — one expert episode gives LEO ten
     reachable goals, while SDQfD waits for the sparse reward of a finished structure. The
@@ -351,7 +363,7 @@ cells = [
     rewarded on wrong labels (the outlier detector, `results/outliers/README.md`, flags most of
     those scenes). With both fixed, the recorded runs at these settings read, on 100 held-out episodes (seeds
     2,000,000 + i, `leo eval CHECKPOINT --episodes 100`): perfect abstract states 0.89 at update
-    10,000; the learned committee 0.85 and 0.84 (two seeds) at update 1,000; SDQfD-25 and
+    10,000; the learned committee {rate(COMMITTEE_S0)} and {rate(COMMITTEE_S1)} (two seeds) at update 1,000; SDQfD-25 and
     SDQfD-100 on the same networks 0.07 and 0.09 at update 3,000, three times that budget. The
     log's `abstractor_agreement` column says how often the abstractor was right on the states the
     greedy agent visited (0.89 / 0.92 on the 100 test episodes of the two committee agents).
@@ -438,7 +450,7 @@ cells = [
     else:
         print("no recorded HB4 diagnosis here (results/ is not next to the package): nothing to compare")
     """),
-    md("""
+    md(f"""
     On expert states the abstractor is right almost always (99.8 %); on the states the agent
     visits, about a third of the time, and the misses sit in the rows of the base goals (true
     states 8 to 10), whose scenes a learning agent gets wrong in ways no expert did. The paper
@@ -459,11 +471,11 @@ cells = [
     by construction, so no task check labels it: the committee learns from expert observations
     only, the paper's setting. The paper's abstractor reads 96 % of those scenes as progress;
     the wrong-stack one reads 97.5 % of held-out ones as "nothing built". Both recorded runs with
-    it (`results/runs/hb4-leo-sdqfd-25-expertonly-s{0,1}-filmwide/`, 3,000 updates, a snapshot
-    chosen on 50 validation episodes with `leo select`) succeed on **0.83 and 0.82** of 100
+    it (`results/runs/hb4-leo-sdqfd-25-expertonly-s{{0,1}}-filmwide/`, 3,000 updates, a snapshot
+    chosen on 50 validation episodes with `leo select`) succeed on **{rate(EXPERT_S0)} and {rate(EXPERT_S1)}** of 100
     held-out episodes. `COMMITTEE = "simulator-labelled"` is the earlier committee (plus near
     misses, plus near misses and random picks and places, labelled by the simulator's task
-    checks, which a real robot does not have): 0.85 and 0.84 at update 1,000. Both are course
+    checks, which a real robot does not have): {rate(COMMITTEE_S0)} and {rate(COMMITTEE_S1)} at update 1,000. Both are course
     extensions, not the paper's method; `results/hb4/README.md` compares them, and the paper's
     recipe, on the same states.
 
@@ -474,11 +486,10 @@ cells = [
     the task itself: a reset spaces cubes at least 0.072 m apart, and the task counts two bare
     cubes as a base pair up to 0.070 m, so many scenes start with a pair half a pixel to a pixel
     past the tolerance (a pixel is 4.7 mm at 64 px). On them the abstractor sometimes reads "base
-    built", and the agent builds the house on that pair. Until 2026-12-17 the task never called
-    such a house built; now, as in BulletArm's own labels, a pair that carries the brick counts
-    at any distance, and only the bare pair is bounded. With that rule and an abstractor also
+    built", and the agent builds the house on that pair. As in BulletArm's own labels, the task
+    counts a pair that carries the brick at any distance, and bounds only the bare pair. With that rule and an abstractor also
     trained on states that trained agents visited (two rounds, a course extension:
-    `HB4_cpu_invariant_onpolicy2.pt`), the two recorded committee agents score 0.88 / 0.85 on 100
+    `HB4_cpu_invariant_onpolicy2.pt`), the two recorded committee agents score {rate(ONPOLICY2_S0)} / {rate(ONPOLICY2_S1)} on 100
     held-out episodes, with agreement 0.978 / 0.938 at update 1,000 (a third round of labels did
     worse: 0.957 / 0.927). Seed 1's remaining errors were not at the pair boundary: they were its
     failing episodes, a wrong object in hand read as the brick, a brick not resting on both cubes
