@@ -293,7 +293,7 @@ def paper_section(results: Path, page: Path) -> str:
     parts = ["## The paper's figure\n",
              "Our runs (solid: mean over seeds, one standard error shaded) beside the authors' published "
              "logs (dashed, faint beyond our last update; `results/authors/`, reduced from `hmhuy2000/LEO-data` "
-             "by `results/authors/reduce_authors_logs.py`). Made by `leo figure` (the command is in the "
+             "by `studies/authors/reduce_authors_logs.py`). Made by `leo figure` (the command is in the "
              "README's *Measured here*); the table's rows are in `results/paper_figure.json`, the measured "
              "reasons for a difference in `results/paper_figure_notes.json`. The x axis counts training "
              "steps (gradient updates), as the paper and the authors' logs do.\n"]

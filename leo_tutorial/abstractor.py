@@ -586,7 +586,7 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
     ``perturbed`` (default 0): likewise, the scenes :func:`leo_tutorial.outliers.perturbed_scenes`
     makes from that many more expert episodes (random picks and places, the wild states of an
     exploring agent), labelled by the task's checks; also not in the paper.
-    ``visited`` (default None): paths of ``results/hb4/visited.py`` files (npz of the states a
+    ``visited`` (default None): paths of ``leo visited`` files (npz of the states a
     trained agent's greedy episodes visited, each with the env's true abstract state) added to
     the training data, split by episode with the rest: the abstractor learns the scenes its
     own agent runs into (a DAgger-style round for C(s)). Also not in the paper; the labels come
@@ -737,12 +737,12 @@ def visited_scenes(path, heightmap_size: int, in_hand_size: int) -> dict:
     naming the file when a key is missing or the image sizes are not the preset's."""
     path = Path(path)
     if not path.exists():
-        raise FileNotFoundError(f"visited={str(path)!r}: no such file; make it with results/hb4/visited.py")
+        raise FileNotFoundError(f"visited={str(path)!r}: no such file; make it with `leo visited`")
     with np.load(path) as f:
         missing = {"heightmaps", "in_hands", "true_states", "episode"} - set(f.files)
         if missing:
             raise ValueError(f"visited={str(path)!r} lacks {sorted(missing)}: pass an npz written by "
-                             "results/hb4/visited.py")
+                             "`leo visited`")
         out = {"heightmaps": f["heightmaps"], "in_hands": f["in_hands"], "labels": f["true_states"],
                "episode": f["episode"]}
     if out["heightmaps"].shape[-1] != heightmap_size or out["in_hands"].shape[-1] != in_hand_size:
@@ -840,7 +840,7 @@ def add_abstractor_parser(sub) -> None:
                    help="also train on perturbed scenes (random picks and places) from this many more expert "
                         "episodes, labelled by the task's checks (not in the paper); default 0")
     a.add_argument("--visited", default=None, metavar="A.npz,B.npz",
-                   help="also train on the states trained agents visited (results/hb4/visited.py files, "
+                   help="also train on the states trained agents visited (`leo visited` files, "
                         "labelled by the env's true abstract state; not in the paper); comma-separated")
     a.add_argument("--wrong-stacks", type=int, default=0, metavar="EPISODES",
                    help="also train on scenes stacked in relations the expert never builds, made from this many "

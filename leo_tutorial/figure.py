@@ -8,7 +8,7 @@
   2 x 3 grid whose sixth axis holds the legend of the line styles. In a panel: every curve of
   ours on that task, solid, mean over seeds with one standard error shaded
   (``plots.learning_curves``); the authors' mean curve matched to each
-  (``results/authors/authors_curves.csv``, made by ``results/authors/reduce_authors_logs.py``),
+  (``results/authors/authors_curves.csv``, made by ``studies/authors/reduce_authors_logs.py``),
   dashed in the same colour, drawn normally up to our last update in the panel and faint for its
   full length, so that the eye compares at the same update and still sees where the authors
   went. The authors' curves of the paper's cells we have not run are drawn faint; a panel with
@@ -79,7 +79,7 @@ def load_authors(path=None) -> dict:
     """``{(task, label): (x (n,), mean (n,), sem (n,))}`` from the authors' reduced CSV."""
     path = Path(path) if path is not None else DEFAULT_AUTHORS
     if not path.is_file():
-        raise FileNotFoundError(f"{path} not found: make it with results/authors/reduce_authors_logs.py")
+        raise FileNotFoundError(f"{path} not found: make it with studies/authors/reduce_authors_logs.py")
     table: dict = {}
     with open(path, newline="") as f:
         for row in csv.DictReader(f):

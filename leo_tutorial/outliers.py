@@ -444,7 +444,7 @@ def load_detector(path) -> MahalanobisDetector:
 
     path = Path(path)
     if not path.exists():
-        raise FileNotFoundError(f"no outlier detector at {str(path)!r}; fit one with results/outliers/measure.py")
+        raise FileNotFoundError(f"no outlier detector at {str(path)!r}; fit one with studies/outliers/measure.py")
     with np.load(path) as f:
         state = {k: f[k] for k in f.files}
     detector = MahalanobisDetector.from_state_dict({

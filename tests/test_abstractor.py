@@ -259,7 +259,7 @@ def test_near_miss_scenes_are_seeded_labelled_and_train(tmp_path):
 
 def test_visited_states_join_the_training_data(hb2_data, tmp_path):
     """``train_abstractor(visited=[npz])`` (a course extension): the states a trained agent visited,
-    labelled by the env's true abstract state (results/hb4/visited.py's files), join the data
+    labelled by the env's true abstract state (`leo visited`'s files), join the data
     and are counted in the report and the checkpoint; a wrong file is named in the error."""
     k = 30
     visited = tmp_path / "visited.npz"

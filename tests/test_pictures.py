@@ -143,7 +143,7 @@ def test_shipped_agent_errors_name_the_missing_file(tmp_path, monkeypatch):
 
 
 def test_committed_hb4_checkpoint_loads_from_any_directory(tmp_path, monkeypatch):
-    """The HB4 strip's agent (results/pictures/make_strips.py): a committed compressed checkpoint
+    """The HB4 strip's agent (studies/pictures/make_strips.py): a committed compressed checkpoint
     whose config names a committee of three abstractors by repo-relative paths."""
     from leo_tutorial.pictures import load_repo_agent
 

@@ -301,7 +301,7 @@ cells = [
     per seed, since they stopped at different steps; your seeds are averaged on the steps they
     share (shaded: one standard error). Dashed: the paper authors' own mean curves over 4 seeds,
     from their public training logs (`hmhuy2000/LEO-data`, reduced to
-    `results/authors/authors_curves.csv` by `results/authors/reduce_authors_logs.py`), with one
+    `results/authors/authors_curves.csv` by `studies/authors/reduce_authors_logs.py`), with one
     standard error shaded. Their x axis counts gradient updates too (5 environment steps each).
     """),
     code("""
@@ -370,7 +370,7 @@ cells = [
     Look at the goal-success columns
     of the log (`goal_success_<g>`) too: which step of the house fails. To record
     your run next to the others for the course, copy its folder (without `checkpoints/`) into
-    `results/runs/<task>-<agent>-<demos>-s<seed>/run/`; `results/runs/launch.sh` starts such
+    `results/runs/<task>-<agent>-<demos>-s<seed>/run/`; `studies/runs/launch.sh` starts such
     recorded runs in the background from a terminal.
     """),
     md("""
@@ -481,7 +481,7 @@ cells = [
 
     Where is the abstractor still wrong? On the states the two committee agents visit (100
     episodes each, goals from the on-policy abstractor named below) it is right on 0.99 of the
-    states of episodes that end built, and on 0.55-0.64 of those of episodes that fail (`results/hb4/ambiguous_pairs.py`): a failing episode repeats its mistake until the
+    states of episodes that end built, and on 0.55-0.64 of those of episodes that fail (`studies/hb4/ambiguous_pairs.py`): a failing episode repeats its mistake until the
     20-step limit, so agreement is mostly a measure of how often the agent fails. Part of it is
     the task itself: a reset spaces cubes at least 0.072 m apart, and the task counts two bare
     cubes as a base pair up to 0.070 m, so many scenes start with a pair half a pixel to a pixel

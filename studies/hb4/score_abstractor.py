@@ -1,7 +1,7 @@
 """Score abstractors on saved visited states (``visited.py``'s npz): argmax agreement with the
 env's true abstract state, with and without an outlier detector, and the confusion matrix.
 
-    .venv/bin/python results/hb4/score_abstractor.py results/hb4/visited_*.npz \
+    .venv/bin/python studies/hb4/score_abstractor.py results/hb4/visited_*.npz \
         --abstractor results/abstractors/HB4_cpu_invariant.pt results/abstractors/HB4_cpu_invariant_nearmiss.pt
 """
 import argparse

@@ -1,7 +1,7 @@
 """Reduce the LEO authors' public training logs (github.com/hmhuy2000/LEO-data) to a small CSV.
 
-    python results/authors/reduce_authors_logs.py /work/.mirror/hmhuy2000+LEO-data/repo
-    python results/authors/reduce_authors_logs.py path/to/a/checkout --out results/authors
+    python studies/authors/reduce_authors_logs.py /work/.mirror/hmhuy2000+LEO-data/repo
+    python studies/authors/reduce_authors_logs.py path/to/a/checkout --out results/authors
 
 SOURCE is either a bare git mirror (read with ``git show HEAD:path``) or an ordinary checkout
 (read from the file system). It writes, next to this script unless ``--out`` says otherwise:
@@ -177,7 +177,7 @@ def write_csv(path: Path, rows: list[dict], columns: list[str]) -> None:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("source", help="bare git mirror or checkout of " + REPO_URL)
-    parser.add_argument("--out", default=str(Path(__file__).resolve().parent))
+    parser.add_argument("--out", default=str(Path(__file__).resolve().parents[2] / "results" / "authors"))
     parser.add_argument("--every", type=int, default=500, help="keep training steps that are multiples of this")
     args = parser.parse_args(argv)
     source = Source(args.source)

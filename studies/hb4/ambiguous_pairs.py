@@ -14,7 +14,7 @@ For each episode of a ``visited.py`` npz (episode e uses env seed SEED + e), thi
 closest cube pair of the reset scene, and splits the agreement between episodes whose closest
 pair lies in the band and the others.
 
-    .venv/bin/python results/hb4/ambiguous_pairs.py --seed 5000000 results/hb4/visited_onpolicy_s*_1000_seed5M.npz \
+    .venv/bin/python studies/hb4/ambiguous_pairs.py --seed 5000000 results/hb4/visited_onpolicy_s*_1000_seed5M.npz \
         --out results/hb4/ambiguous_pairs.json
 """
 from __future__ import annotations

@@ -3,7 +3,7 @@ on: expert states plus near-miss scenes. Then near misses count as known, and a 
 both (a cube stacked on a brick lying on the ground) is flagged. It is scored on the saved
 visited states.
 
-    .venv/bin/python results/hb4/fit_detector.py --abstractor results/abstractors/HB4_cpu_invariant_nearmiss.pt \
+    .venv/bin/python studies/hb4/fit_detector.py --abstractor results/abstractors/HB4_cpu_invariant_nearmiss.pt \
         --out results/abstractors/HB4_cpu_invariant_nearmiss_ood.npz --report results/hb4/detector_nearmiss.json
 
 Fit: expert states of 300 episodes (the abstractor's own training set, seed 0) and near misses

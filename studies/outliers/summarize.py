@@ -1,11 +1,11 @@
 """Print the table of results/outliers/README.md from the measure.py JSON files.
 
-    .venv/bin/python results/outliers/summarize.py
+    .venv/bin/python studies/outliers/summarize.py
 """
 import json
 from pathlib import Path
 
-HERE = Path(__file__).parent
+HERE = Path(__file__).resolve().parents[2] / "results" / "outliers"  # the data this summarises
 RULES = (("argmax", "argmax"), ("softmax_threshold_0.5", "softmax < 0.5"), ("mahalanobis", "Mahalanobis, q = 0.99"))
 print("| task | test set | rule | scenes | agreement | flagged | agreement of unflagged | false progress |")
 print("|---|---|---|---|---|---|---|---|")

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Launch one recorded training run in the background:
-#   bash results/runs/launch.sh [--wait] NAME [leo train args...]
+#   bash studies/runs/launch.sh [--wait] NAME [leo train args...]
 # writes $LEO_RUNS_DIR/NAME/{command.txt,started.txt,stdout.txt,stderr.txt,finished.txt} and the
 # run itself in $LEO_RUNS_DIR/NAME/run (log.csv, log.jsonl, config.json; checkpoints are not
 # committed). LEO_RUNS_DIR defaults to results/runs; --wait runs in the foreground instead.

@@ -6,7 +6,7 @@ closest pair of cubes on the ground (the distance the task's side-by-side bound,
 looks at). Prints success, agreement, the commonest (true, read) errors with their pair
 distances, and how many errors fall in episodes that ran to the step limit.
 
-    .venv/bin/python results/hb4/pair_distance.py CHECKPOINT [--abstractor-path A.pt] \
+    .venv/bin/python studies/hb4/pair_distance.py CHECKPOINT [--abstractor-path A.pt] \
         [--episodes 100] [--seed 2000000] --out results/hb4/pair_distance_NAME.json
 
 The distance comes from the simulator (``scene.object_states()``), through a wrapper around the

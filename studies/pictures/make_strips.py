@@ -1,7 +1,7 @@
 """The greedy trained agent building HB1 and HB4, one episode each, as PNG strips beside this file.
 
-    nice -n 10 .venv/bin/python results/pictures/make_strips.py          # both
-    nice -n 10 .venv/bin/python results/pictures/make_strips.py HB1      # one
+    nice -n 10 .venv/bin/python studies/pictures/make_strips.py          # both
+    nice -n 10 .venv/bin/python studies/pictures/make_strips.py HB1      # one
 
 Each strip is episode 0 of ``leo eval``'s test seeds (scene seed 2,000,000): the agent's greedy
 actions, one panel per action (the heightmap before it, the action's pixel, the true abstract
@@ -20,7 +20,7 @@ import torch  # noqa: E402
 
 from leo_tutorial import pictures  # noqa: E402
 
-HERE = Path(__file__).resolve().parent
+HERE = Path(__file__).resolve().parents[2] / "results" / "pictures"  # where the strips go
 SEED = 2_000_000  # leo eval's first test scene
 STRIPS = {
     "HB1": ("HB1_leo-sdqfd-5_greedy_strip.png", "shipped", "HB1_leo-sdqfd-5_cpu-film_step500"),

@@ -1,4 +1,4 @@
-"""Where does the finished HB4 run fail? (run: .venv/bin/python results/runs/hb4-leo-sdqfd-25-inv-s0/diagnosis/diagnose.py)
+"""Where does the finished HB4 run fail? (run: .venv/bin/python studies/diagnosis/diagnose_hb4_inv_s0.py)
 
 1. The same 100 held-out episodes as final_eval_100.txt (seeds 2,000,000 + i), but the agent
    picks its goals from the env's true abstract state instead of its learned abstractor: if
@@ -18,7 +18,7 @@ from leo_tutorial.agent.goals import TrueAbstractState
 from leo_tutorial.evaluate import evaluate, make_envs
 from leo_tutorial.train import load_agent
 
-HERE = Path(__file__).resolve().parent
+HERE = Path(__file__).resolve().parents[2] / "results" / "runs" / "hb4-leo-sdqfd-25-inv-s0" / "diagnosis"  # its record
 RUN = HERE.parent / "run"
 torch.set_num_threads(1)
 agent, config = load_agent(RUN)

@@ -1,7 +1,7 @@
 """HB4 abstractor off the expert's path: agreement on perturbed scenes, with and without the
 Mahalanobis outlier detector (leo_tutorial.outliers).
 
-    .venv/bin/python results/outliers/measure.py --task HB4 --out results/outliers/HB4.json \
+    .venv/bin/python studies/outliers/measure.py --task HB4 --out results/outliers/HB4.json \
         --detector-out results/abstractors/HB4_cpu_invariant_ood.npz
 
 Fit: penultimate features of 150 expert episodes (seed 1000); calibrate: 100 other expert
