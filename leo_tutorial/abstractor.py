@@ -155,7 +155,7 @@ class InHandEncoder(nn.Module):
         return h.amax(dim=(-2, -1))
 
 
-def _as_tensor(name: str, x, size: int) -> torch.Tensor:
+def as_image_tensor(name: str, x, size: int) -> torch.Tensor:
     """(B, 1, size, size) float32 tensor from a tensor or ndarray; errors name the fix."""
     if isinstance(x, np.ndarray):
         x = torch.from_numpy(np.ascontiguousarray(x))
@@ -169,6 +169,8 @@ def _as_tensor(name: str, x, size: int) -> torch.Tensor:
     if not (x.is_floating_point()):
         raise TypeError(f"{name} must hold heights in metres (floating point); got {x.dtype}")
     return x.float()
+
+
 
 
 class StateAbstractor(nn.Module):
@@ -222,8 +224,8 @@ class StateAbstractor(nn.Module):
         return self.n_classes - 1
 
     def forward(self, heightmap: torch.Tensor, in_hand: torch.Tensor) -> torch.Tensor:
-        heightmap = _as_tensor("heightmap", heightmap, self.heightmap_size)
-        in_hand = _as_tensor("in_hand", in_hand, self.in_hand_size)
+        heightmap = as_image_tensor("heightmap", heightmap, self.heightmap_size)
+        in_hand = as_image_tensor("in_hand", in_hand, self.in_hand_size)
         if heightmap.shape[0] != in_hand.shape[0]:
             raise ValueError(f"heightmap batch {heightmap.shape[0]} != in_hand batch {in_hand.shape[0]}")
         features = torch.cat([self.heightmap_encoder(heightmap / HEIGHT_UNIT),
@@ -234,8 +236,8 @@ class StateAbstractor(nn.Module):
         """Softmax probabilities (B, n_classes) float32, eval mode, no gradients.
 
         heightmaps (B, 1, S, S), in_hands (B, 1, h, h): tensors or arrays, metres."""
-        heightmaps = _as_tensor("heightmaps", heightmaps, self.heightmap_size)
-        in_hands = _as_tensor("in_hands", in_hands, self.in_hand_size)
+        heightmaps = as_image_tensor("heightmaps", heightmaps, self.heightmap_size)
+        in_hands = as_image_tensor("in_hands", in_hands, self.in_hand_size)
         if heightmaps.shape[0] != in_hands.shape[0]:
             raise ValueError(f"heightmaps batch {heightmaps.shape[0]} != in_hands batch {in_hands.shape[0]}")
         was_training = self.training
@@ -578,12 +580,12 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
     episodes with seed + :data:`HELD_OUT_SEED_OFFSET`) is a held-out test set scored at the end.
 
     ``near_miss`` (default 0: the paper's expert states only): add the near-miss scenes of
-    ``near_miss`` more expert episodes (:func:`leo_tutorial.outliers.near_miss_scenes`, seed
+    ``near_miss`` more expert episodes (:func:`leo_tutorial.scenes.near_miss_scenes`, seed
     + 2 x HELD_OUT_SEED_OFFSET, labelled by the task's success checks), split by episode with
     the rest; with a held-out ``test_data`` of n episodes, n near-miss episodes of another seed
     are scored too (``report["test_near_miss"]``). **Not in the paper**: its classifier sees
     expert states only; these scenes teach the task's tolerance (``results/hb4/README.md``).
-    ``perturbed`` (default 0): likewise, the scenes :func:`leo_tutorial.outliers.perturbed_scenes`
+    ``perturbed`` (default 0): likewise, the scenes :func:`leo_tutorial.scenes.perturbed_scenes`
     makes from that many more expert episodes (random picks and places, the wild states of an
     exploring agent), labelled by the task's checks; also not in the paper.
     ``visited`` (default None): paths of ``leo visited`` files (npz of the states a
@@ -591,7 +593,7 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
     the training data, split by episode with the rest: the abstractor learns the scenes its
     own agent runs into (a DAgger-style round for C(s)). Also not in the paper; the labels come
     from the simulator's task checks, which a real robot would not have.
-    ``wrong_stacks`` (default 0): add the scenes :func:`leo_tutorial.outliers.wrong_stack_scenes`
+    ``wrong_stacks`` (default 0): add the scenes :func:`leo_tutorial.scenes.wrong_stack_scenes`
     makes from that many more expert episodes (seed + 5 x HELD_OUT_SEED_OFFSET): objects stacked
     in relations the expert never builds, labelled "nothing built" from the expert's own first
     scene, by construction. Not in the paper either, but it needs no task check: the abstractor
@@ -639,19 +641,19 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
     sizes = dict(heightmap_size=p.heightmap_size, in_hand_size=p.in_hand_size, n_rotations=p.n_rotations,
                  progress=progress)
     if perturbed:
-        from leo_tutorial.outliers import perturbed_scenes
+        from leo_tutorial.scenes import perturbed_scenes
 
         wild = perturbed_scenes(spec.name, perturbed, seed + 4 * HELD_OUT_SEED_OFFSET, **sizes)
         wild["labels"] = wild.pop("true_states")
         data = _with_scenes(data, load_dataset(wild, spec.n_classes))
     if wrong_stacks:
-        from leo_tutorial.outliers import wrong_stack_scenes
+        from leo_tutorial.scenes import wrong_stack_scenes
 
         made = wrong_stack_scenes(spec.name, wrong_stacks, seed + 5 * HELD_OUT_SEED_OFFSET, **sizes)
         data = _with_scenes(data, load_dataset({k: made[k] for k in ("heightmaps", "in_hands", "holding", "labels",
                                                                      "episode")}, spec.n_classes))
     if near_miss:
-        from leo_tutorial.outliers import near_miss_scenes
+        from leo_tutorial.scenes import near_miss_scenes
 
         data = _with_scenes(data, load_dataset(
             near_miss_scenes(spec.name, near_miss, seed + 2 * HELD_OUT_SEED_OFFSET, **sizes), spec.n_classes))
@@ -835,7 +837,7 @@ def add_abstractor_parser(sub) -> None:
                    help="held-out test episodes (seed + 10000) scored at the end; 0 to skip")
     a.add_argument("--near-miss", type=int, default=0, metavar="EPISODES",
                    help="also train on near-miss scenes branched from this many more expert episodes, labelled "
-                        "by the task's checks (not in the paper; leo_tutorial.outliers.near_miss_scenes); default 0")
+                        "by the task's checks (not in the paper; leo_tutorial.scenes.near_miss_scenes); default 0")
     a.add_argument("--perturbed", type=int, default=0, metavar="EPISODES",
                    help="also train on perturbed scenes (random picks and places) from this many more expert "
                         "episodes, labelled by the task's checks (not in the paper); default 0")
@@ -845,7 +847,7 @@ def add_abstractor_parser(sub) -> None:
     a.add_argument("--wrong-stacks", type=int, default=0, metavar="EPISODES",
                    help="also train on scenes stacked in relations the expert never builds, made from this many "
                         "more expert episodes and labelled 'nothing built' by construction, no task check (not in "
-                        "the paper; leo_tutorial.outliers.wrong_stack_scenes); default 0")
+                        "the paper; leo_tutorial.scenes.wrong_stack_scenes); default 0")
     a.add_argument("--out", default=None, help="checkpoint (default results/abstractors/<TASK>_<preset>_<kind>.pt)")
     a.add_argument("--report", default=None, help="also write the JSON report (with history) here")
     a.add_argument("--threads", type=int, default=0,

@@ -12,7 +12,7 @@ authors' code does (``envs.stepAsync(...)``, train, ``envs.stepWait()``):
 
 The batch of that update is drawn *before* this step's transitions are stored, so the update
 at step t learns from transitions up to step t - 1 (the authors' order too). Everything stays
-deterministic: the worker runs the same :class:`~leo_tutorial.train.EnvSlot` code on the same
+deterministic: the worker runs the same :class:`EnvSlot` code on the same
 seeds, so a given seed gives the same run in the worker or in this process -- but not the same
 run as ``in_worker=False``, whose update at step t also sees step t's transitions.
 
@@ -26,9 +26,47 @@ import multiprocessing as mp
 import numpy as np
 
 
+def episode_seed(seed: int, env_index: int, episode_index: int) -> int:
+    """Env seed of training episode ``episode_index`` on env ``env_index`` (deterministic)."""
+    return int(np.random.SeedSequence([seed, env_index, episode_index]).generate_state(1)[0])
+
+
+class EnvSlot:
+    """One training env plus what it takes to rebuild its running episode: the episode's
+    seed and the actions taken since the reset (replayed on resume)."""
+
+    def __init__(self, env, seed: int, index: int):
+        self.env, self.seed, self.index = env, seed, index
+        self.episode = -1  # index of the running episode
+        self.actions: list = []
+        self.env_return = 0.0  # env reward collected in the running episode
+
+    def reset(self):
+        self.episode += 1
+        self.actions, self.env_return = [], 0.0
+        return self.env.reset(seed=episode_seed(self.seed, self.index, self.episode))
+
+    def step(self, action):
+        self.actions.append([int(a) for a in action])
+        result = self.env.step(np.asarray(action, dtype=np.int64))
+        self.env_return += float(result[1])
+        return result
+
+    def state(self) -> dict:
+        return {"episode": self.episode, "actions": list(self.actions), "env_return": self.env_return}
+
+    def restore(self, state: dict):
+        """Reset to the saved episode's seed and replay its actions; returns (obs, info)."""
+        self.episode = state["episode"]
+        obs, info = self.env.reset(seed=episode_seed(self.seed, self.index, self.episode))
+        for action in state["actions"]:
+            obs, _, _, _, info = self.env.step(np.asarray(action, dtype=np.int64))
+        self.actions, self.env_return = list(state["actions"]), float(state["env_return"])
+        return obs, info
+
+
 def _make_slots(task: str, n_envs: int, env_kwargs: dict, seed: int):
     from leo_tutorial.env import make_env
-    from leo_tutorial.train import EnvSlot
 
     return [EnvSlot(make_env(task, **env_kwargs), seed, k) for k in range(n_envs)]
 

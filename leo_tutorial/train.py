@@ -170,43 +170,8 @@ class TrainConfig:
 DEMO_SEED_OFFSET = 777  # expert episodes use planner seed = seed + this (never an env seed)
 
 
-def episode_seed(seed: int, env_index: int, episode_index: int) -> int:
-    """Env seed of training episode ``episode_index`` on env ``env_index`` (deterministic)."""
-    return int(np.random.SeedSequence([seed, env_index, episode_index]).generate_state(1)[0])
-
-
-class EnvSlot:
-    """One training env plus what it takes to rebuild its running episode: the episode's
-    seed and the actions taken since the reset (replayed on resume)."""
-
-    def __init__(self, env, seed: int, index: int):
-        self.env, self.seed, self.index = env, seed, index
-        self.episode = -1  # index of the running episode
-        self.actions: list = []
-        self.env_return = 0.0  # env reward collected in the running episode
-
-    def reset(self):
-        self.episode += 1
-        self.actions, self.env_return = [], 0.0
-        return self.env.reset(seed=episode_seed(self.seed, self.index, self.episode))
-
-    def step(self, action):
-        self.actions.append([int(a) for a in action])
-        result = self.env.step(np.asarray(action, dtype=np.int64))
-        self.env_return += float(result[1])
-        return result
-
-    def state(self) -> dict:
-        return {"episode": self.episode, "actions": list(self.actions), "env_return": self.env_return}
-
-    def restore(self, state: dict):
-        """Reset to the saved episode's seed and replay its actions; returns (obs, info)."""
-        self.episode = state["episode"]
-        obs, info = self.env.reset(seed=episode_seed(self.seed, self.index, self.episode))
-        for action in state["actions"]:
-            obs, _, _, _, info = self.env.step(np.asarray(action, dtype=np.int64))
-        self.actions, self.env_return = list(state["actions"]), float(state["env_return"])
-        return obs, info
+# EnvSlot and episode_seed live in leo_tutorial.envpool (its worker builds them); the old names stay here
+from leo_tutorial.envpool import EnvSlot, episode_seed  # noqa: E402,F401
 
 
 class RunLog:
@@ -856,11 +821,3 @@ def _cmd_plot(args) -> int:
     figure.savefig(args.out, dpi=150, bbox_inches="tight")  # the legend may sit below the axes
     print(args.out)
     return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    import sys
-
-    from leo_tutorial.cli import main
-
-    sys.exit(main(["train", *sys.argv[1:]]))

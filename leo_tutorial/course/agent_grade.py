@@ -279,9 +279,7 @@ def _play(found: dict, judge: AgentJudge, seed: int, sandboxed: bool, limits: sa
         finally:
             sandbox.remove_cgroup(cgroups)
     finally:
-        from leo_tutorial.course.grade import remove_tree
-
-        remove_tree(scratch)
+        sandbox.remove_tree(scratch)
 
 
 def _wait(scratch: Path, timeout: float, uid: int | None) -> dict:

@@ -76,6 +76,7 @@ from leo_tutorial.course import _inspect
 from leo_tutorial.course import agent_grade
 from leo_tutorial.course import judge as judge_mod
 from leo_tutorial.course import sandbox
+from leo_tutorial.course.sandbox import remove_tree  # noqa: F401 - its old home; the tests and agent_grade use it
 from leo_tutorial.course import twins as twins_mod
 from leo_tutorial.course._inspect import MAX_NOTEBOOK_BYTES
 from leo_tutorial.course._inspect import prepare as _prepare  # noqa: F401 - used by the tests
@@ -331,31 +332,6 @@ class _Run:
     cgroup_why: str = ""  # why the sandbox had no cgroup of its own, when it had none
     oom_kills: int = 0  # processes its cgroup's memory limit killed
     cgroup_left: str = ""  # cgroups that could not be removed
-
-
-def remove_tree(path: Path) -> str:
-    """Remove the folder ``path`` and everything in it, however deep or locked; "" when gone, else why not.
-
-    A submission can leave a tree thousands of folders deep, folders without permissions
-    and files it keeps writing until its processes are killed (they are, before this runs).
-    Python's ``shutil.rmtree`` recurses once per level and gives up on the first error, so
-    this first makes every folder writable and searchable, then lets GNU ``rm -rf
-    --one-file-system`` (which walks any depth without recursion) remove the tree, and
-    checks that it is gone.
-    """
-    path = Path(path)
-    if not os.path.lexists(path):
-        return ""
-    try:
-        subprocess.run(["chmod", "-R", "u+rwx", "--", str(path)], stdin=subprocess.DEVNULL,
-                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=300, check=False)
-        done = subprocess.run(["rm", "-rf", "--one-file-system", "--", str(path)], stdin=subprocess.DEVNULL,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, timeout=600, check=False)
-    except (OSError, subprocess.TimeoutExpired) as exc:
-        return f"rm failed: {type(exc).__name__}"
-    if os.path.lexists(path):
-        return _first_line(done.stderr.decode("utf-8", "replace")) or f"rm exited {done.returncode}"
-    return ""
 
 
 def _kill_group(pid: int) -> None:

@@ -431,6 +431,33 @@ def kill_uid(uid: int) -> int:
     return killed
 
 
+def remove_tree(path: Path) -> str:
+    """Remove the folder ``path`` and everything in it, however deep or locked; "" when gone, else why not.
+
+    A submission can leave a tree thousands of folders deep, folders without permissions
+    and files it keeps writing until its processes are killed (they are, before this runs).
+    Python's ``shutil.rmtree`` recurses once per level and gives up on the first error, so
+    this first makes every folder writable and searchable, then lets GNU ``rm -rf
+    --one-file-system`` (which walks any depth without recursion) remove the tree, and
+    checks that it is gone.
+    """
+    path = Path(path)
+    if not os.path.lexists(path):
+        return ""
+    try:
+        subprocess.run(["chmod", "-R", "u+rwx", "--", str(path)], stdin=subprocess.DEVNULL,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=300, check=False)
+        done = subprocess.run(["rm", "-rf", "--one-file-system", "--", str(path)], stdin=subprocess.DEVNULL,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, timeout=600, check=False)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return f"rm failed: {type(exc).__name__}"
+    if os.path.lexists(path):
+        err = done.stderr.decode("utf-8", "replace").strip().splitlines()
+        return (err[0][:300] if err else "") or f"rm exited {done.returncode}"
+    return ""
+
+
+
 if __name__ == "__main__":  # the kernel launcher: python -I -S sandbox.py CONFIG.json CONNECTION_FILE
     with open(sys.argv[1], encoding="utf-8") as fh:
         launch(json.load(fh), sys.argv[2] if len(sys.argv) > 2 else None)
