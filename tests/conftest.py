@@ -29,11 +29,12 @@ LONGEST_FIRST = (
 
 
 def pytest_configure(config):
-    """``LEO_SLOW=1`` (pyproject's marker text) opts in to the slow tests too: it lifts addopts'
-    ``-m 'not slow'`` when no other -m was given."""
+    """``LEO_SLOW=1`` (pyproject's marker text) opts in to the ``extra`` checks too: it lifts addopts'
+    ``-m 'not extra'`` when no other -m was given. The tiers: the fast one (``-m 'not slow and not
+    extra'``, the edit loop), the slow one (``-m slow``); the README's command runs both."""
     import os
 
-    if os.environ.get("LEO_SLOW") == "1" and config.option.markexpr == "not slow":
+    if os.environ.get("LEO_SLOW") == "1" and config.option.markexpr == "not extra":
         config.option.markexpr = ""
 
 

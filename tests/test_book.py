@@ -127,6 +127,7 @@ def built_book(tmp_path_factory):
     return work, html
 
 
+@pytest.mark.slow
 def test_every_page_and_lesson_is_built(built_book):
     work, html = built_book
     expected = PAGES + [f"lessons/{p.stem}" for p in sorted((work / "book" / "lessons").glob("*.ipynb"))]
@@ -141,6 +142,7 @@ def test_every_page_and_lesson_is_built(built_book):
             assert any(urlsplit(r).path.endswith(f"{name}.html") for _, r in front.refs), f"{name} not linked from intro"
 
 
+@pytest.mark.slow
 def test_lesson_figures_are_in_the_build(built_book):
     work, html = built_book
     for path in sorted((work / "book" / "lessons").glob("*.ipynb")):
@@ -155,6 +157,7 @@ def test_lesson_figures_are_in_the_build(built_book):
             assert target.is_file() and target.stat().st_size > 0, f"{page.name}: picture {src} missing"
 
 
+@pytest.mark.slow
 def test_results_page_shows_every_result(built_book):
     work, html = built_book
     page = html / "results.html"
@@ -173,6 +176,7 @@ def test_results_page_shows_every_result(built_book):
     assert "Learning curve drawn from" in text and "results/zz_book_test/log.jsonl" in text
 
 
+@pytest.mark.slow
 def test_internal_links_resolve(built_book):
     _, html = built_book
     broken, checked, ids = [], 0, {}

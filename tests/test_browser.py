@@ -33,7 +33,7 @@ CHROME_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
 TOKEN = "leo-browser-test"
 RUN_TIMEOUT_S = 240
 
-pytestmark = pytest.mark.browser
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 
 def _which(*names):

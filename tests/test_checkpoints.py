@@ -11,6 +11,9 @@ import pytest
 from leo_tutorial.train import (CheckpointError, RunBusyError, TrainConfig, _RunLock, read_log, resume,
                                 save_checkpoint, train)
 
+pytestmark = pytest.mark.slow  # the slow tier (tests/conftest.py, README: Contributing)
+
+
 TINY = dict(task="HB1", preset="cpu", heightmap_size=32, patch_size=8, in_hand_size=8, n_envs=2, max_steps=4,
             eval_episodes=2, progress=False, agent="leo-sdqfd", demos=1, eval_every=2, checkpoint_every=4,
             target_update=3, threads=1)

@@ -20,6 +20,8 @@ from leo_tutorial.course.authoring import check, code, md, new_notebook, solutio
 from leo_tutorial.course.build import build_students
 from leo_tutorial.course.grade import NOT_DONE, find_submissions, grade, main_cli
 
+pytestmark = pytest.mark.slow  # the slow tier (tests/conftest.py, README: Contributing)
+
 ADD = "def add(a, b):\n    ### BEGIN SOLUTION\n    return a + b\n    ### END SOLUTION"
 SQUARE = "def square(x):\n    ### BEGIN SOLUTION\n    return x * x\n    ### END SOLUTION"
 MEAN = "def mean(xs):\n    ### BEGIN SOLUTION\n    return sum(xs) / len(xs)\n    ### END SOLUTION"
@@ -38,6 +40,7 @@ check_square(square)
 # the grader-only hidden tests of the made-up course: fresh inputs per run, references in the grader
 JUDGES_PY = """
 from leo_tutorial.course.judge import Judge
+
 
 JUDGES = {
     "01_basics:check_add": Judge("add", lambda rng: [tuple(int(v) for v in rng.integers(-10**6, 10**6, 2))

@@ -28,7 +28,8 @@ from test_grading import RIGHT, _course, _made_course, _submission, alive_with
 
 REPO = Path(__file__).resolve().parents[1]
 
-pytestmark = pytest.mark.skipif(not sandbox.available()[0], reason="the grading sandbox cannot start here")
+pytestmark = [pytest.mark.slow,
+              pytest.mark.skipif(not sandbox.available()[0], reason="the grading sandbox cannot start here")]
 
 WRONG = {"add": "def add(a, b):\n    return 0", "square": "def square(x):\n    return 2 * x",
          "mean": RIGHT["mean"]}

@@ -98,6 +98,7 @@ def test_reading_refuses_what_is_not_the_course_run(tmp_path):
 
 @pytest.mark.skipif(not __import__("leo_tutorial.course.sandbox", fromlist=["x"]).available()[0],
                     reason="the grading sandbox cannot start here")
+@pytest.mark.slow
 def test_leo_grade_scores_the_trained_agent_and_not_random_weights_a_forged_log_or_a_copy(tmp_path):
     """``grade()`` end to end, in the sandbox: each student hands in notebook 09 with runs/hb4/seed0/
     beside it. The trained agent scores on grader-drawn held-out episodes after its log's last

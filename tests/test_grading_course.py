@@ -340,6 +340,7 @@ def _exercise_09(nb):
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not sandbox.available()[0], reason="the grading sandbox cannot start here")
 def test_notebook_09_exercise_is_judged_independently_of_training(tmp_path):
     """Notebook 09's exercise, graded in the sandbox: the judge decides, not the check cell.
@@ -565,7 +566,7 @@ def _run_09(nb, before_training: str = "", first: str = ""):
     return out
 
 
-@pytest.mark.slow  # four sandboxed notebook-09 runs: 2.5 min for one alone on 2 busy cores, more side by side
+@pytest.mark.extra  # four sandboxed notebook-09 runs: 2.5 min for one alone on 2 busy cores, more side by side
 @pytest.mark.skipif(not sandbox.available()[0], reason="the grading sandbox cannot start here")
 def test_notebook_09_run_is_judged_on_the_courses_config_not_on_finishing(tmp_path):
     """Notebook 09's configuration and finished-run checks, graded in the sandbox.

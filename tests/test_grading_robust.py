@@ -27,6 +27,8 @@ from leo_tutorial.course.grade import course_exercises, find_submissions, main_c
 from test_grading import _submission
 from test_grading_adversarial import twin_course
 
+pytestmark = pytest.mark.slow  # the slow tier (tests/conftest.py, README: Contributing)
+
 DEEP = 100_000
 MAGICS = 5_000
 
@@ -354,6 +356,7 @@ def test_every_message_type_counts_against_the_output_cap(batch):
 # --------------------------------------------------------------------------- limits for the whole sandbox
 RESOURCES = """
 import os, subprocess, sys, time
+
 written = 0
 try:
     with open("/submission/fill", "wb") as fh:

@@ -27,6 +27,9 @@ from leo_tutorial.course import sandbox
 from test_grading import _course, _submission
 from test_grading_adversarial import ATTEMPT
 
+pytestmark = pytest.mark.slow  # the slow tier (tests/conftest.py, README: Contributing)
+
+
 REPO = Path(__file__).resolve().parents[1]
 NOBODY = 65534
 

@@ -10,6 +10,9 @@ import pytest
 
 from leo_tutorial.course.build import is_up_to_date
 
+pytestmark = pytest.mark.slow  # the slow tier (tests/conftest.py, README: Contributing)
+
+
 ROOT = Path(__file__).resolve().parents[1]
 SOLUTIONS = sorted((ROOT / "solutions").glob("[0-9][0-9]_*.ipynb"))
 STUDENTS = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))

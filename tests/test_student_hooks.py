@@ -89,6 +89,7 @@ def test_sdqfd_update_trains_with_the_students_margin_loss(expert_episodes):
         make("x")
 
 
+@pytest.mark.slow
 def test_train_hands_the_top_level_the_students_functions(tmp_path):
     """train(config, top_reward_fn=, top_update_fn=) runs an h-SDQfD whose top level learns with them
     (the same run as the library's when they are right); a non-hierarchical agent refuses them."""

@@ -9,6 +9,9 @@ import nbformat
 import pytest
 from nbclient import NotebookClient
 
+pytestmark = pytest.mark.slow  # the slow tier (tests/conftest.py, README: Contributing)
+
+
 ROOT = Path(__file__).resolve().parents[1]
 STUDENTS = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
 

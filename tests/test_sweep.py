@@ -56,6 +56,7 @@ def _is_ray_worker(pid: int) -> bool:
         return False
 
 
+@pytest.mark.slow
 def test_sweep_survives_a_killed_worker_and_equals_one_by_one_runs(tmp_path):
     spec, out = tmp_path / "tiny.toml", tmp_path / "sweep"
     spec.write_text(SPEC)
@@ -164,6 +165,7 @@ def test_sweep_refuses_a_folder_with_another_run(tmp_path):
         {expand({"trials": [{"tasks": ["HB2"], "agents": ["dqn"], "seeds": [0]}]})[0].name: "new"}
 
 
+@pytest.mark.slow
 def test_sweep_test_table_evaluates_finished_trials_on_held_out_seeds(tmp_path, monkeypatch):
     """A ``[test]`` table: a trial that reached its updates plays that many greedy episodes of its final
     checkpoint on the test seeds and writes test_eval.json; until then plan() calls it partial, and a
@@ -206,6 +208,7 @@ def test_sweep_test_table_evaluates_finished_trials_on_held_out_seeds(tmp_path, 
             sweep.load_test_spec(spec)
 
 
+@pytest.mark.slow
 def test_a_finished_trial_copied_without_its_weights_stays_finished(tmp_path):
     """A clean clone holds a trial's record (config, logs, test_eval.json) but not its checkpoints:
     plan() must still call it finished, or a re-run would train it again from update 0 over its

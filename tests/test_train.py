@@ -23,6 +23,7 @@ def _flags(options: dict) -> list[str]:
     return [item for key, value in options.items() for item in ("--" + key.replace("_", "-"), str(value))]
 
 
+@pytest.mark.slow
 def test_kill_9_then_resume_gives_continuous_log(tmp_path):
     run_dir = tmp_path / "run"
     options = dict(TINY, agent="leo-sdqfd", demos=1, updates=16, eval_every=2, checkpoint_every=4,
@@ -58,6 +59,7 @@ def test_kill_9_then_resume_gives_continuous_log(tmp_path):
         train(TrainConfig(**dict(options, out=str(run_dir))))
 
 
+@pytest.mark.slow
 def test_hierarchical_agent_trains_and_evaluates(tmp_path):
     from leo_tutorial.train import load_agent
 
@@ -158,6 +160,7 @@ def test_run_label_names_a_near_miss_abstractor(tmp_path):
     assert run_label(TrainConfig(**base, abstractor_path=str(seen))) == "LEO-SDQfD-5 {cpu-film, on-policy abstractor}"
 
 
+@pytest.mark.slow
 def test_an_agent_can_be_evaluated_with_another_abstractor(tmp_path, capsys):
     """``load_agent(ckpt, abstractor_path=...)`` / ``leo eval --abstractor-path``: the same trained
     networks, goals from another C(s); runs without a learned abstractor refuse it by name."""
@@ -221,6 +224,7 @@ def test_learning_rate_reaches_the_optimiser(tmp_path):
     assert agent.learner.optimizer.param_groups[0]["lr"] == pytest.approx(expected)
 
 
+@pytest.mark.slow
 def test_snapshots_are_kept_and_evaluate_like_the_checkpoint(tmp_path):
     from leo_tutorial.evaluate import evaluate
     from leo_tutorial.train import load_agent
@@ -240,6 +244,7 @@ def test_snapshots_are_kept_and_evaluate_like_the_checkpoint(tmp_path):
         TrainConfig(snapshot_every=0).validate()
 
 
+@pytest.mark.slow
 def test_leo_select_chooses_on_validation_seeds_and_tests_the_choice_and_the_last(tmp_path, monkeypatch):
     """`leo select` (was results/hb4/select_and_test.py): every snapshot from --from on plays the
     validation seeds; the best (the later on a tie) and the last play the test seeds."""
@@ -276,6 +281,7 @@ def test_leo_select_chooses_on_validation_seeds_and_tests_the_choice_and_the_las
         selection.select_and_test(run_dir, val_episodes=0)
 
 
+@pytest.mark.slow
 def test_leo_visited_records_the_agents_states_with_their_true_labels(tmp_path, capsys):
     """`leo visited` (was results/hb4/visited.py): every state of the greedy episodes, with the env's
     true abstract state and the agent's, in an npz that `leo abstractor train --visited` reads."""
