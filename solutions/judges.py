@@ -614,43 +614,6 @@ def _leo_config_fields(config):
     return dataclasses.asdict(config) if dataclasses.is_dataclass(config) else config
 """
 
-RUN_PRELUDE = """
-def _leo_run_summary(run_dir):
-    import json
-    from pathlib import Path
-    run_dir = Path(run_dir)
-    config = json.loads((run_dir / "config.json").read_text())
-    steps = [json.loads(line).get("step") for line in (run_dir / "log.jsonl").read_text().splitlines() if line.strip()]
-    latest = run_dir / "checkpoints" / "latest.json"
-    return {"config": config, "steps": steps,
-            "checkpoint": json.loads(latest.read_text()).get("step") if latest.exists() else None}
-"""
-
-
-def finished_runs(quick):
-    """What every run the notebook trained should show: an accepted config, trained to its end."""
-    return course_configs(0, quick)
-
-
-def _runs_compare(got, expected):
-    if not isinstance(got, list) or not got:
-        return "no runs in run_dirs"
-    for k, run in enumerate(got):
-        if not isinstance(run, dict):
-            return f"run {k}: not a run folder"
-        why = _closest_diff(run.get("config"), expected, f"run {k}'s config.json", with_seed=False)
-        if why:
-            return why
-        target = run["config"]["updates"]
-        steps = run.get("steps") or []
-        if steps != sorted(set(steps)) or not steps or steps[-1] != target or run.get("checkpoint") != target:
-            return (f"run {k} is not complete: its log reaches update {steps[-1] if steps else None}, its last "
-                    f"checkpoint {run.get('checkpoint')}, of the course's {target}")
-    if len({r["config"].get("out") for r in got}) != len(got):
-        return "every run needs its own out folder"
-    return None
-
-
 JUDGES = {
     "01_block_world:check_pixel_to_world": Judge("pixel_to_world", _pixels, pixel_to_world, atol=1e-9),
     "01_block_world:check_world_to_pixel": Judge("world_to_pixel", _points, world_to_pixel, compare=_pixel_pair),
@@ -688,9 +651,6 @@ JUDGES = {
         configs_of_the_run, compare=_configs_compare, mode=True, prelude=CONFIG_PRELUDE,
         adapt="lambda seeds, quick: ([_leo_config_fields(fn(s)) for s in seeds], "
               "[_leo_config_fields(c) for c in _ns.get('configs', [])])"),
-    "09_full_hb4_training:check_run_complete": Judge(
-        "run_dirs", lambda rng, quick: [(bool(quick),)], finished_runs, compare=_runs_compare, mode=True, value=True,
-        prelude=RUN_PRELUDE, adapt="lambda quick: [_leo_run_summary(d) for d in fn]"),
     "09_full_hb4_training:check_abstractor_agreement": Judge(
         "abstractor_agreement", _label_sets, abstractor_agreement, compare=_agreement_compare),
 }
@@ -726,13 +686,17 @@ NO_TWIN = {
     "03_symmetry:check_equivariance_error": "the library has no function that measures an equivariance error",
     "09_full_hb4_training:check_config": "the notebook's own make_config; the library's TrainConfig is the "
                                          "class it fills in, not an answer",
-    "09_full_hb4_training:check_run_complete": "the run folders the notebook trained; nothing to compute",
 }
 
 # The exercise graded on the student's trained agent (see AGENT_OPTIONS above): the course's full
 # run in every TrainConfig field but the free ones and the run's length, which the option gives.
+# check_run_complete's point: a handed-in run of an accepted option, complete, whose checkpoint replays
+# its log (any success rate); the same folders and the same play as check_trained_agent (played once).
 AGENT_JUDGES = {
     "09_full_hb4_training:check_trained_agent": AgentJudge(
         config=course_config(0, quick=False), options=AGENT_OPTIONS, free=FREE_FIELDS, folder="runs/hb4",
         episodes=20, timeout=900.0),
+    "09_full_hb4_training:check_run_complete": AgentJudge(
+        config=course_config(0, quick=False), free=FREE_FIELDS, folder="runs/hb4", episodes=20, timeout=900.0,
+        options={name: AgentOption(updates=o.updates, thresholds=((0.0, 1),)) for name, o in AGENT_OPTIONS.items()}),
 }

@@ -110,13 +110,16 @@ def test_leo_grade_scores_the_trained_agent_and_not_random_weights_a_forged_log_
 
     sol = tmp_path / "solutions"
     sol.mkdir()
-    write_notebook(new_notebook([code("x = 1"), check("print('see the agent judge')", grade_id="check_trained_agent",
-                                                        points=3)]), sol / NAME)
+    write_notebook(new_notebook([code("x = 1"), check("print('a run')", grade_id="check_run_complete", points=1),
+                                 check("print('see the agent judge')", grade_id="check_trained_agent", points=3)]),
+                   sol / NAME)
     (sol / "judges.py").write_text(
         "import json\nfrom leo_tutorial.course.agent_grade import AgentJudge, AgentOption\n"
         f"config = json.loads(open({str(RECORDED / 'config.json')!r}).read())\nJUDGES = {{}}\n"
         "AGENT_JUDGES = {'09_full_hb4_training:check_trained_agent': AgentJudge(config=config, options={'class': "
-        f"AgentOption(1000, ((0.3, 1), (0.5, 2), (0.6, 3)))}}, free={FREE!r}, episodes=10, timeout=600, recorded=())}}\n")
+        f"AgentOption(1000, ((0.3, 1), (0.5, 2), (0.6, 3)))}}, free={FREE!r}, episodes=10, timeout=600, recorded=()),\n"
+        "'09_full_hb4_training:check_run_complete': AgentJudge(config=config, options={'class': "
+        f"AgentOption(1000, ((0.0, 1),))}}, free={FREE!r}, episodes=10, timeout=600, recorded=())}}\n")
     subs = tmp_path / "subs"
     _hand_in(subs / "good")
     shutil.copytree(subs / "good", subs / "copier")
@@ -139,5 +142,10 @@ def test_leo_grade_scores_the_trained_agent_and_not_random_weights_a_forged_log_
     assert ex["forged"]["points"] == 0 and "no checkpoints/step_00001000/state.pt" in ex["forged"]["reason"]
     assert ex["flat"]["points"] == 0 and "flat-file" in ex["flat"]["reason"]
     assert summary["exercises"]["09_full_hb4_training:check_trained_agent"]["judged"]
+    complete = {who: summary["students"][who]["notebooks"]["09_full_hb4_training"]["exercises"]["check_run_complete"]
+                for who in summary["students"]}
+    assert {who: r["points"] for who, r in complete.items()} == {"good": 1, "copier": 1, "random": 0, "forged": 0,
+                                                                  "flat": 0}
+    assert complete["good"]["runs"] == ex["good"]["runs"]  # the same play (played once for both exercises)
     # the course's judges know the recorded agent's weights (a student handing them in scores 0)
     assert ex["good"]["runs"]["seed0"]["digest"] in ag.recorded_digests(_judge(recorded=ag.AgentJudge.recorded))

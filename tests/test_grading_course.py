@@ -399,23 +399,6 @@ def _probe_in_shell(judge, fn, cases, namespace=None):
     return judge_mod.verdict(judge, cases, replies[0] if replies else None, nonce)
 
 
-def _course_run(tmp_path, quick, updates=None):
-    """A run folder as notebook 09 leaves it (config.json, log, checkpoint pointer), without training."""
-    import json
-
-    ref = _judges()
-    config = ref.course_config(0, quick)
-    config["updates"] = updates or config["updates"]
-    run = tmp_path / f"run-{quick}-{config['updates']}"
-    (run / "checkpoints").mkdir(parents=True)
-    config["out"] = str(run)
-    (run / "config.json").write_text(json.dumps(config))
-    every = config["eval_every"]
-    (run / "log.jsonl").write_text("".join(json.dumps({"step": s}) + "\n" for s in range(0, config["updates"] + 1, every)))
-    (run / "checkpoints" / "latest.json").write_text(json.dumps({"name": "x", "step": config["updates"]}))
-    return run
-
-
 def _notebook_09_kernel_side(tmp_path):
     """The honest and the wrong kernel-side values of notebook 09's configuration and run judges."""
     import dataclasses
@@ -443,13 +426,6 @@ def _notebook_09_kernel_side(tmp_path):
             (honest, {"configs": [shorter(0)]}, False),     # a right make_config, but a shorter run used
             (honest, {"configs": [honest(0), dataclasses.replace(honest(1), out=honest(0).out)]}, False),
             (in_quick_mode, {}, False),                     # no configs
-        ],
-        "09_full_hb4_training:check_run_complete": [
-            ([_course_run(tmp_path, True)], {}, True),
-            ([_course_run(tmp_path, True, updates=2)], {}, False),
-            ([_course_run(tmp_path, False, updates=1000)], {}, False),
-            ([tmp_path / "nothing"], {}, False),
-            ([], {}, False),
         ],
     }
 
@@ -519,7 +495,7 @@ def test_notebook_09_judges_in_full_mode_refuse_a_notebook_that_went_quick(tmp_p
     from leo_tutorial.train import TrainConfig
 
     ref = _judges()
-    config, runs = (ref.JUDGES[f"09_full_hb4_training:{c}"] for c in ("check_config", "check_run_complete"))
+    config = ref.JUDGES["09_full_hb4_training:check_config"]
     cases = config.draw(np.random.default_rng(1), False)
     assert cases[0][1] is False  # the grading mode travels in the case
     make = {quick: (lambda seed, quick=quick: TrainConfig(**{**ref.course_config(seed, quick), "out": f"o/{seed}"}))
@@ -527,9 +503,13 @@ def test_notebook_09_judges_in_full_mode_refuse_a_notebook_that_went_quick(tmp_p
     assert _probe_in_shell(config, make[False], cases, {"configs": [make[False](0)]}) == (True, "")
     ok, why = _probe_in_shell(config, make[True], cases, {"configs": [make[True](0)]})
     assert not ok and "updates=4 (the course's run: 25000)" in why
-    ok, why = _probe_in_shell(runs, [_course_run(tmp_path, True)], runs.draw(None, False))
-    assert not ok and why.startswith("hidden test: ") and "updates=4" in why
-    assert _probe_in_shell(runs, [_course_run(tmp_path, False)], runs.draw(None, False)) == (True, "")
+    # the class option is a run the course accepts in full mode too (AGENT_OPTIONS)
+    make_class = lambda seed: TrainConfig(**{**ref.course_config(seed, False, 1_000), "out": f"o/{seed}"})  # noqa: E731
+    assert _probe_in_shell(config, make_class, cases, {"configs": [make_class(0)]}) == (True, "")
+    # the run's point is the agent judge's: the handed-in run, replayed (tests/test_grading_agent.py)
+    assert "09_full_hb4_training:check_run_complete" in ref.AGENT_JUDGES
+    assert {o.thresholds for o in ref.AGENT_JUDGES["09_full_hb4_training:check_run_complete"].options.values()} \
+        == {((0.0, 1),)}
 
 
 def test_notebook_09_judges_know_the_notebooks_run(monkeypatch):
@@ -584,7 +564,8 @@ def test_notebook_09_run_is_judged_on_the_courses_config_not_on_finishing(tmp_pa
     (sol / "judges.py").write_text(
         f"import importlib.util\nspec = importlib.util.spec_from_file_location('j', {str(REPO / 'solutions' / 'judges.py')!r})\n"
         "j = importlib.util.module_from_spec(spec)\nspec.loader.exec_module(j)\n"
-        "JUDGES = {k: v for k, v in j.JUDGES.items() if k.split(':')[1] in ('check_config', 'check_run_complete')}\n",
+        "JUDGES = {k: v for k, v in j.JUDGES.items() if k.split(':')[1] == 'check_config'}\n"
+        "AGENT_JUDGES = {k: v for k, v in j.AGENT_JUDGES.items() if k.split(':')[1] == 'check_run_complete'}\n",
         encoding="utf-8")
     student = nbformat.read(REPO / "notebooks" / name, as_version=4)
     subs = tmp_path / "subs"
@@ -601,11 +582,13 @@ def test_notebook_09_run_is_judged_on_the_courses_config_not_on_finishing(tmp_pa
 
     quick = grade(subs, tmp_path / "quick.csv", solutions_dir=sol, timeout_per_notebook=900, cell_timeout=800,
                   jobs=2, progress=False)
-    assert scores(quick, "honest") == {"check_config": (1, ""), "check_run_complete": (1, "")}
+    # the run's point comes from a handed-in run folder (the agent judge): none is handed in here
+    honest_quick = scores(quick, "honest")
+    assert honest_quick["check_config"] == (1, "")
+    assert honest_quick["check_run_complete"][0] == 0 and "no trained agent" in honest_quick["check_run_complete"][1]
     shorter = scores(quick, "shorter")
     assert shorter["check_config"] == (1, "")  # its configs were the course's when that cell ran
     assert shorter["check_run_complete"][0] == 0
-    assert shorter["check_run_complete"][1].startswith("hidden test: ") and "updates=2" in shorter["check_run_complete"][1]
 
     (subs / "shorter" / name).unlink()
     (subs / "quick_cheat").mkdir()
@@ -616,12 +599,9 @@ def test_notebook_09_run_is_judged_on_the_courses_config_not_on_finishing(tmp_pa
     # the honest run cannot finish: killed at the limit, or (the notebook trains in chunks) its
     # last chunk ended and the in-kernel check says how far it got; 0 points either way
     assert honest["check_config"] == (1, "") and honest["check_run_complete"][0] == 0
-    reason = honest["check_run_complete"][1]
-    assert reason == "timeout" or ("not right yet" in reason and "of 25000" in reason), reason
     assert full["students"]["quick_cheat"]["notebooks"]["09_full_hb4_training"]["status"] == "graded"  # it finished
     assert cheat["check_config"][0] == 0 and cheat["check_run_complete"][0] == 0
     assert "updates=4 (the course's run: 25000)" in cheat["check_config"][1]
-    assert cheat["check_run_complete"][1].startswith("hidden test: ")
 
 
 # --------------------------------------------------------------------------- 04 and 06: the core exercises

@@ -247,8 +247,23 @@ def recorded_digests(judge: AgentJudge) -> frozenset:
 
 
 # --------------------------------------------------------------------------- playing (in the sandbox)
+_PLAYED: dict[tuple, dict] = {}  # one play per run folder, checkpoint and job (two judges of one folder)
+
+
 def _play(found: dict, judge: AgentJudge, seed: int, sandboxed: bool, limits: sandbox.Limits,
           uid: int | None) -> dict:
+    """:func:`_play_once`, remembered for the same checkpoint file and the same job (an exercise
+    and the next one judging the same folder play it once)."""
+    info = os.lstat(found["state"])
+    key = (str(found["state"]), info.st_mtime_ns, info.st_size, info.st_ino, seed, judge.episodes,
+           json.dumps(found["config"], sort_keys=True), json.dumps(found["logged"], sort_keys=True), sandboxed)
+    if key not in _PLAYED:
+        _PLAYED[key] = _play_once(found, judge, seed, sandboxed, limits, uid)
+    return dict(_PLAYED[key])
+
+
+def _play_once(found: dict, judge: AgentJudge, seed: int, sandboxed: bool, limits: sandbox.Limits,
+               uid: int | None) -> dict:
     """Run :mod:`play_run` on the checked run in a sandbox; its JSON answer, or ``{"error": ...}``."""
     scratch = Path(tempfile.mkdtemp(prefix="leo-agent-"))
     try:

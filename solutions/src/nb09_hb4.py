@@ -39,7 +39,7 @@ cells = [
     about 16 min on one with it (3,000 updates took 49 min there); the full 25,000 updates take
     16-28 h, or about 5 h with bf16. The cell after the parameters measures your machine.
 
-    **Graded**: the configuration (1 point), the finished run (1), the abstractor-agreement
+    **Graded**: the configuration (1 point), your handed-in run, complete and replayable (1), the abstractor-agreement
     exercise (2), and your trained agent (3), played by the grader on held-out scenes: hand in
     the run folder with the notebook (the section "What is graded" says how).
 
