@@ -191,6 +191,9 @@ cells = [
     fixed rule, learned. The tables (rows s̄, columns ḡ; the dots mark ḡ = s̄ − 1):
     """),
     code("""
+    if "runs" not in globals():  # the simulation above runs your two functions: finish them first
+        raise NotImplementedError("the tables come from the simulation cell above; it needs top_level_reward "
+                                  "and q_learning_step")
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.8))
     scale = max(1.0, max(np.abs(top.q).max() for top, _ in runs.values()))
     for ax, (scheme, (top, stats)) in zip(axes, runs.items()):
@@ -320,6 +323,9 @@ cells = [
     code("""
     from leo_tutorial.pictures import agent_strip
 
+    if "modified" not in run_dirs:  # the training cell's top levels learn with your two functions
+        raise NotImplementedError("the Modified run comes from the training cell above; it needs top_level_reward "
+                                  "and q_learning_step")
     trained, config = load_agent(run_dirs["modified"])
     fig = agent_strip(trained, "HB1", seed=1_000_000, max_steps=config.max_steps,
                       title=f"h-SDQfD (Modified) after {config.updates} updates, greedy")
