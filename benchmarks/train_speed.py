@@ -24,7 +24,7 @@ import torch
 
 
 def loop_seconds_per_update(task, updates, async_envs, threads, preset):
-    from leo_tutorial.train import TrainConfig, read_log, train
+    from leo_tutorial.training import TrainConfig, read_log, train
 
     with tempfile.TemporaryDirectory() as folder:
         config = TrainConfig(task=task, agent="leo-sdqfd", abstractor="true", preset=preset, updates=updates,

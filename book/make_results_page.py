@@ -209,7 +209,7 @@ def _planned(results: Path) -> tuple[str, dict]:
 
     from leo_tutorial.agent.goals import abstractor_paths
     from leo_tutorial.figure import curve_label
-    from leo_tutorial.sweep import load_spec
+    from leo_tutorial.training.sweep import load_spec
 
     planned: dict = {}
     for trial in load_spec(spec):

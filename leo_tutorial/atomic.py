@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Callable
 
 
-def atomic_write(path, write: Callable[[str], None], suffix: str = ".tmp") -> Path:
+def atomic_write(path: str | Path, write: Callable[[str], None], suffix: str = ".tmp") -> Path:
     """Create or replace ``path`` with whatever ``write(tmp_path)`` writes to ``tmp_path``.
 
     ``write`` gets a path string (``np.savez``, ``torch.save`` and ``Path.write_text`` all
@@ -38,6 +38,6 @@ def atomic_write(path, write: Callable[[str], None], suffix: str = ".tmp") -> Pa
     return path
 
 
-def atomic_write_text(path, text: str) -> Path:
+def atomic_write_text(path: str | Path, text: str) -> Path:
     """Create or replace the text file ``path`` with ``text`` (UTF-8), atomically."""
     return atomic_write(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"), ".tmp")

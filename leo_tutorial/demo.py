@@ -22,7 +22,7 @@ def shipped_abstractor(task: str) -> Path | None:
     return path if path.exists() else None
 
 
-def run_demo(task: str = "HB1", episodes: int = 3, out="out/demo", seed: int = 0, updates: int = 300,
+def run_demo(task: str = "HB1", episodes: int = 3, out: str | Path = "out/demo", seed: int = 0, updates: int = 300,
              eval_every: int = 100, eval_episodes: int = 20, threads: int | None = None) -> dict:
     """Expert pictures, then ``updates`` LEO-SDQfD updates (0: skip training)."""
     if not isinstance(updates, int) or updates < 0:
@@ -44,7 +44,7 @@ def run_demo(task: str = "HB1", episodes: int = 3, out="out/demo", seed: int = 0
     if updates == 0:
         return result
 
-    from leo_tutorial.train import TrainConfig, curves_of, read_log, train
+    from leo_tutorial.training import TrainConfig, curves_of, read_log, train
 
     abstractor = shipped_abstractor(task)
     run_dir = out / f"{task}_leo-sdqfd_s{seed}_{time.strftime('%Y%m%d-%H%M%S')}"

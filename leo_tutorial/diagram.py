@@ -22,10 +22,16 @@ find them: ``[t.get_gid() for t in fig.axes[0].texts]``.
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import matplotlib
 
 matplotlib.use(matplotlib.get_backend() if matplotlib.get_backend().lower() != "agg" else "agg")
 import matplotlib.pyplot as plt  # noqa: E402
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 # name -> (x, y centre in axes units 0..1, label, face colour). Top row: perception and goal;
 # bottom row: the ASR Q-networks and the action.
@@ -53,7 +59,7 @@ ARROWS = [
 ]
 
 
-def system_diagram(ax=None):
+def system_diagram(ax: Axes | None = None) -> Figure:
     """Draw the LEO system (state -> C(s) -> s̄ -> goal -> Q_xy -> argmax -> patch -> Q_θ ->
     action, and the environment closing the loop) and return its matplotlib Figure.
 

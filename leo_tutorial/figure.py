@@ -37,8 +37,14 @@ import csv
 import functools
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import matplotlib.figure
+
+    from leo_tutorial.training.config import TrainConfig
 
 TASK_ORDER = ("BS", "HB1", "HB2", "HB3", "HB4")
 #: the paper's figure at this budget: the curves of each panel (label bases, as ``run_label`` spells them)
@@ -57,10 +63,10 @@ FAINT = 0.35  #: alpha of the authors' curves beyond our last update
 NETWORKS_CELL = 20  #: longer networks ({...}) of a curve label become a footnote in the Markdown table
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_AUTHORS = ROOT / "results" / "authors" / "authors_curves.csv"
-TEST_FILE = "test_eval.json"  #: a finished sweep trial's held-out test evaluation (``leo_tutorial.sweep``)
+TEST_FILE = "test_eval.json"  #: a finished sweep trial's held-out test evaluation (``leo_tutorial.training.sweep``)
 
 
-def run_dirs_of(paths) -> list[Path]:
+def run_dirs_of(paths: list[str | Path]) -> list[Path]:
     """Run directories among ``paths``: each path is a run directory (has ``config.json``) or a
     folder of them (a sweep's ``--out``); folders without either raise ValueError."""
     found = []
@@ -75,11 +81,13 @@ def run_dirs_of(paths) -> list[Path]:
     return [d for d in found if (d / "log.jsonl").exists() and (d / "log.jsonl").stat().st_size > 0]
 
 
-def load_authors(path=None) -> dict:
+def load_authors(path: str | Path | None = None) -> dict:
     """``{(task, label): (x (n,), mean (n,), sem (n,))}`` from the authors' reduced CSV."""
     path = Path(path) if path is not None else DEFAULT_AUTHORS
     if not path.is_file():
-        raise FileNotFoundError(f"{path} not found: make it with studies/authors/reduce_authors_logs.py")
+        raise FileNotFoundError(f"{path} not found: give the authors' curves with --authors CSV (columns "
+                                f"task, agent, x, env_steps, mean, sem, n_seeds), or restore the course's copy: "
+                                f"git checkout -- {DEFAULT_AUTHORS.relative_to(DEFAULT_AUTHORS.parents[2])}")
     table: dict = {}
     with open(path, newline="") as f:
         for row in csv.DictReader(f):
@@ -111,17 +119,17 @@ def label_base(label: str) -> str:
 def _trained_on(path: str) -> str | None:
     """What the abstractor checkpoint at ``path`` (as given, or relative to the repository root,
     as sweep files write it) was trained on: "expert", "near-miss", "off-path" or "on-policy"
-    (``train._off_path_kind`` reads its meta); None when there is no such file."""
-    from leo_tutorial.train import _off_path_kind
+    (``train.off_path_kind`` reads its meta); None when there is no such file."""
+    from leo_tutorial.training.runlog import off_path_kind
 
     found = next((p for p in (Path(path), ROOT / path) if p.is_file()), None)
     if found is None:
         return None
-    kind = _off_path_kind(str(found))
+    kind = off_path_kind(str(found))
     return "expert" if kind is None else kind.removesuffix(" abstractor")
 
 
-def abstractor_words(config) -> str:
+def abstractor_words(config: TrainConfig) -> str:
     """What the abstract states of ``config``'s agent come from, in words for a legend:
     "true abstract state", "expert states only (paper)" (a checkpoint whose meta names no
     near-miss, perturbed or visited data: the paper's recipe), "near-miss (simulator labels)",
@@ -145,19 +153,20 @@ def abstractor_words(config) -> str:
     return f"{kinds[0]}{extra}" if extra else "expert states only (paper)"
 
 
-def curve_label(config) -> str:
+def curve_label(config: TrainConfig) -> str:
     """The figure's and the table's label of a run: ``train.run_label``, and on the tasks of
     :data:`ABSTRACTOR_WORDS_TASKS` an agent with an abstractor says what it was trained on
     (``LEO-SDQfD-25: committee: expert + near-miss + off-path (simulator labels) {cpu-film-wide}``)
     instead of run_label's "[true abstractor]" / "committee of 3 abstractors" words. Runs with
     different labels are never averaged into one curve."""
-    from leo_tutorial.train import TrainConfig, _off_path_kind, run_label
+    from leo_tutorial.training.config import TrainConfig
+    from leo_tutorial.training.runlog import off_path_kind, run_label
 
     label = run_label(config)
     if config.task.upper() not in ABSTRACTOR_WORDS_TASKS or config.agent in ("dqn", "sdqfd"):
         return label
     name, _, networks = label.partition(" {")
-    kind = _off_path_kind(config.abstractor_path)
+    kind = off_path_kind(config.abstractor_path)
     items = [item for item in networks.removesuffix("}").split(", ") if item and item != kind]
     if items == [TrainConfig.preset]:
         items = []
@@ -167,7 +176,8 @@ def curve_label(config) -> str:
 
 # --------------------------------------------------------------------------- runs, by cell
 def _load_run(run_dir: Path) -> dict:
-    from leo_tutorial.train import load_config, read_log, run_label
+    from leo_tutorial.training.config import load_config
+    from leo_tutorial.training.runlog import read_log, run_label
 
     config = load_config(run_dir)
     test_file = run_dir / TEST_FILE
@@ -241,7 +251,7 @@ def _style_legend(ax) -> None:
               title="dashed: the authors' curve matched\nto ours of the same colour", title_fontsize=9)
 
 
-def paper_figure(run_dirs, authors: dict):
+def paper_figure(run_dirs: list[Path], authors: dict) -> matplotlib.figure.Figure:
     """The figure (a matplotlib Figure): the five panels of :data:`TASK_ORDER` and a legend of the
     line styles on a 2 x 3 grid (see the module docstring)."""
     import matplotlib.pyplot as plt
@@ -290,7 +300,7 @@ def _rounded(value):
     return None if value is None else round(float(value), 4)
 
 
-def paper_table(run_dirs, authors: dict) -> list[dict]:
+def paper_table(run_dirs: list[Path], authors: dict) -> list[dict]:
     """One row per (task, curve) of :func:`_cells`: every curve of ours and every cell of the
     paper's figure (:data:`EXPECTED`), "not run" where no run has it (see the module docstring).
 
@@ -389,33 +399,5 @@ def table_markdown(rows: list[dict]) -> str:
 
 
 # --------------------------------------------------------------------------- the command
-def add_figure_parser(sub) -> None:
-    """Add ``leo figure`` to the CLI's subparsers."""
-    p = sub.add_parser("figure", help="the paper's figure (one panel per task) and its table of success at "
-                                      "updates 500, 1,000, 3,000 and on the test seeds, beside the authors' curves")
-    p.add_argument("run_dirs", nargs="+", help="run directories, or folders of them (a sweep's --out)")
-    p.add_argument("--out", default="fig.png", help="the figure (PNG)")
-    p.add_argument("--table", default=None, help="also write the table as Markdown here")
-    p.add_argument("--json", default=None, help="also write the table's rows as JSON here")
-    p.add_argument("--authors", default=None, help=f"the authors' curves CSV (default {DEFAULT_AUTHORS})")
-    p.set_defaults(func=_cmd_figure)
 
 
-def _cmd_figure(args) -> int:
-    from leo_tutorial.atomic import atomic_write, atomic_write_text
-
-    run_dirs = run_dirs_of(args.run_dirs)
-    if not run_dirs:
-        raise ValueError(f"no run with log rows in {args.run_dirs}: give run directories that have evaluated once")
-    authors = load_authors(args.authors)
-    figure = paper_figure(run_dirs, authors)
-    atomic_write(args.out, lambda tmp: figure.savefig(tmp, dpi=110, format="png"), ".tmp.png")
-    rows = paper_table(run_dirs, authors)
-    text = table_markdown(rows)
-    if args.table:
-        atomic_write_text(args.table, text)
-    if args.json:
-        atomic_write_text(args.json, json.dumps(rows, indent=2) + "\n")
-    print(text, end="")
-    print(args.out)
-    return 0

@@ -3,7 +3,7 @@
     from leo_tutorial.pictures import agent_strip
     fig = agent_strip(agent, "HB1", seed=1_000_000, max_steps=10)
 
-The episode is played by :func:`leo_tutorial.evaluate.evaluate` (one episode, one env, greedy,
+The episode is played by :func:`leo_tutorial.training.evaluate.evaluate` (one episode, one env, greedy,
 the same scene as episode 0 of an evaluation with that seed), which hands each step to the strip
 through its ``on_step`` hook, so the picture shows exactly what an evaluation measures.
 
@@ -19,10 +19,18 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from leo_tutorial.plots import plt, show_heightmap
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from leo_tutorial.agent import Agent
+    from leo_tutorial.training.config import TrainConfig
+    from leo_tutorial.widgets import QMapViewer
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Small trained agents shipped with the course: one folder each, laid out like a run directory
@@ -32,13 +40,13 @@ ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "results" / "checkpoints"
 
 
-def load_repo_agent(checkpoint):
+def load_repo_agent(checkpoint: str | Path) -> tuple[Agent, TrainConfig]:
     """``(agent, config)`` from a checkpoint inside this repository, as
-    :func:`leo_tutorial.train.load_agent` reads it (a run directory, a ``checkpoints/step_N``
+    :func:`leo_tutorial.training.load_agent` reads it (a run directory, a ``checkpoints/step_N``
     folder or a ``snapshots/step_N.pt`` file), with relative paths (``checkpoint`` itself when
     it is not found from the working directory, and the run's ``abstractor_path``) taken
     relative to the repository root."""
-    from leo_tutorial.train import load_agent
+    from leo_tutorial.training.checkpoints import load_agent
 
     path = Path(checkpoint)
     if not path.is_absolute() and not path.exists():
@@ -58,7 +66,7 @@ def shipped_names() -> list[str]:
     return sorted(p.name for p in SHIPPED.glob("*") if (p / "config.json").exists())
 
 
-def load_shipped_agent(name: str = "HB1_leo-sdqfd-5_cpu-film_step500"):
+def load_shipped_agent(name: str = "HB1_leo-sdqfd-5_cpu-film_step500") -> tuple[Agent, TrainConfig]:
     """``(agent, config)``: the shipped trained agent ``results/checkpoints/<name>/``, ready to
     act greedily (its weights ``snapshots/step_<N>.pt.xz``, its run's settings ``config.json``).
     The snapshot is unpacked into a temporary run directory that ``train.load_agent`` reads
@@ -86,7 +94,7 @@ def load_shipped_agent(name: str = "HB1_leo-sdqfd-5_cpu-film_step500"):
         return load_repo_agent(weights)
 
 
-def q_map_viewer(agent, obs: dict, abstract_state: int | None = None, goal: int | None = None):
+def q_map_viewer(agent: Agent, obs: dict, abstract_state: int | None = None, goal: int | None = None) -> QMapViewer:
     """A :class:`~leo_tutorial.widgets.QMapViewer` on ``agent``'s online networks at ``obs``
     (an observation dict of the block world). A goal-conditioned agent (LEO, h-DQN) is asked
     about the goal ``goal`` from the abstract state ``abstract_state`` (ints, both needed); a
@@ -106,10 +114,10 @@ def q_map_viewer(agent, obs: dict, abstract_state: int | None = None, goal: int 
                       patch_size=agent.preset.patch_size)
 
 
-def greedy_episode(agent, task: str | None = None, seed: int = 1_000_000, max_steps: int | None = None) -> dict:
+def greedy_episode(agent: Agent, task: str | None = None, seed: int = 1_000_000, max_steps: int | None = None) -> dict:
     """One greedy episode of ``agent``: ``{"steps": [one dict per action, see evaluate's
     on_step], "result": evaluate's result for this one episode}``."""
-    from leo_tutorial.evaluate import evaluate
+    from leo_tutorial.training.evaluate import evaluate
 
     if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer))
                                   or max_steps < 1):
@@ -119,8 +127,8 @@ def greedy_episode(agent, task: str | None = None, seed: int = 1_000_000, max_st
     return {"steps": steps, "result": result}
 
 
-def agent_strip(agent, task: str | None = None, seed: int = 1_000_000, max_steps: int | None = None,
-                title: str | None = None, vmax: float = 0.15):
+def agent_strip(agent: Agent, task: str | None = None, seed: int = 1_000_000, max_steps: int | None = None,
+                title: str | None = None, vmax: float = 0.15) -> Figure:
     """Draw one greedy episode of ``agent`` as a strip of heightmaps and return the Figure.
 
     agent: an :class:`~leo_tutorial.agent.Agent` (trained or not); task: defaults to

@@ -20,6 +20,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -61,7 +62,7 @@ class ExpertFailure(RuntimeError):
     """The deconstruction did not go as planned (a missed grasp, a toppled place)."""
 
 
-def reverse_episode(observations: list[dict], actions: list, start_poses) -> dict:
+def reverse_episode(observations: list[dict], actions: list, start_poses: list[tuple[tuple, tuple]]) -> dict:
     """Reverse a deconstruction into a construction episode.
 
     ``observations`` has T + 1 entries (state before each action, then the last), ``actions`` T
@@ -139,7 +140,8 @@ def _free_ground_place(env: BlockConstructionEnv, kind: str, rng: np.random.Gene
     raise ExpertFailure("no free ground left for the object")
 
 
-def deconstruct(env: BlockConstructionEnv, rng: np.random.Generator):
+def deconstruct(env: BlockConstructionEnv, rng: np.random.Generator
+                ) -> tuple[list[dict], list[tuple[int, int, int]], list[tuple[tuple, tuple]]]:
     """Build the structure, take it apart. Returns (observations, actions, final poses)."""
     start = structure_poses(env, rng)
     obs, info = env.reset(seed=int(rng.integers(2**31)), options={"poses": start})
@@ -187,7 +189,7 @@ def expert_episode(env: BlockConstructionEnv, rng: np.random.Generator, max_trie
     raise ExpertFailure(f"{max_tries} deconstructions in a row failed")
 
 
-def generate(task: str, episodes: int, seed: int = 0, progress: bool = True, **env_kwargs) -> list[Episode]:
+def generate(task: str, episodes: int, seed: int = 0, progress: bool = True, **env_kwargs: Any) -> list[Episode]:
     """``episodes`` expert episodes of ``task``; the same seed gives the same episodes."""
     if not isinstance(episodes, (int, np.integer)) or episodes < 1:
         raise ValueError(f"episodes={episodes!r}: use a positive integer")
@@ -197,6 +199,17 @@ def generate(task: str, episodes: int, seed: int = 0, progress: bool = True, **e
         return [expert_episode(env, rng) for _ in tqdm(range(episodes), desc=f"expert {task}", disable=not progress)]
     finally:
         env.close()
+
+
+def replay_to(env: BlockConstructionEnv, episode: Episode, t: int) -> tuple[dict, dict]:
+    """``(obs, info)`` of the expert's state ``t`` of ``episode`` in ``env``: its first scene
+    restored from the recorded poses, then its first ``t`` actions replayed (0 <= t <= len)."""
+    if isinstance(t, bool) or not isinstance(t, (int, np.integer)) or not 0 <= t <= len(episode.actions):
+        raise ValueError(f"t={t!r}: give a step of the episode, an int in [0, {len(episode.actions)}]")
+    obs, info = env.reset(options={"poses": episode.start_poses})
+    for action in episode.actions[:t]:
+        obs, _, _, _, info = env.step(np.asarray(action))
+    return obs, info
 
 
 def replay(env: BlockConstructionEnv, episode: Episode) -> dict:
@@ -215,7 +228,7 @@ def replay(env: BlockConstructionEnv, episode: Episode) -> dict:
     return {"success": success, "agree": agree}
 
 
-def verify(task: str, episodes: int = 200, seed: int = 0, progress: bool = True, **env_kwargs) -> dict:
+def verify(task: str, episodes: int = 200, seed: int = 0, progress: bool = True, **env_kwargs: Any) -> dict:
     """Generate ``episodes`` expert episodes, replay each in a fresh scene restored from its
     recorded first poses. Returns replay success rate and the agreement of the expert labels
     (the index from the end) with the environment's true ``info["abstract_state"]``."""
@@ -249,7 +262,7 @@ def episodes_to_arrays(episodes: list[Episode]) -> dict[str, np.ndarray]:
     }
 
 
-def save_episodes(episodes: list[Episode], path, **meta) -> Path:
+def save_episodes(episodes: list[Episode], path: str | Path, **meta: Any) -> Path:
     """Write episodes to a compressed ``.npz`` (heights stored as float16, ~0.1 mm steps)."""
     path = Path(path)
     arrays = episodes_to_arrays(episodes)
@@ -258,7 +271,7 @@ def save_episodes(episodes: list[Episode], path, **meta) -> Path:
     return path
 
 
-def load_episodes(path) -> list[Episode]:
+def load_episodes(path: str | Path) -> list[Episode]:
     """Read episodes written by :func:`save_episodes`."""
     with np.load(path) as f:
         meta = json.loads(str(f["meta"]))
@@ -285,8 +298,8 @@ def class_samples(episodes: list[Episode], samples_per_class: int) -> dict[str, 
             "labels": np.concatenate([e.abstract_states for e in eps])}
 
 
-def write_dataset(task: str, episodes: int, out, seed: int = 0, samples_per_class: int | None = None,
-                  progress: bool = True, **env_kwargs) -> dict:
+def write_dataset(task: str, episodes: int, out: str | Path, seed: int = 0, samples_per_class: int | None = None,
+                  progress: bool = True, **env_kwargs: Any) -> dict:
     """``leo expert``: write ``episodes`` expert episodes to ``out`` (.npz); with
     ``samples_per_class``, also ``<out stem>_classes.npz`` for the state abstractor."""
     n = max(episodes, samples_per_class or 0)

@@ -6,6 +6,8 @@ notebooks (the figure displays itself) and scripts (``fig.savefig(path)``).
 from __future__ import annotations
 
 import textwrap
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -13,10 +15,18 @@ matplotlib.use(matplotlib.get_backend() if matplotlib.get_backend().lower() != "
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+    from matplotlib.image import AxesImage
+
+    from leo_tutorial.planner import Episode
+
 HEIGHT_CMAP = "viridis"
 
 
-def show_heightmap(heightmap, ax=None, title: str | None = None, vmax: float = 0.15, action=None):
+def show_heightmap(heightmap: np.ndarray, ax: Axes | None = None, title: str | None = None, vmax: float = 0.15,
+                   action: Sequence[int] | None = None) -> AxesImage:
     """Draw one heightmap (H, W) or (1, H, W) in metres; ``action`` (row, col, rot) is marked."""
     hm = np.asarray(heightmap, dtype=np.float32)
     hm = hm[0] if hm.ndim == 3 else hm
@@ -31,7 +41,7 @@ def show_heightmap(heightmap, ax=None, title: str | None = None, vmax: float = 0
     return im
 
 
-def episode_strip(episode, max_states: int | None = None, title: str | None = None):
+def episode_strip(episode: Episode, max_states: int | None = None, title: str | None = None) -> Figure:
     """An expert episode as a strip of heightmaps, each labelled with its abstract state, the
     next action marked with a red cross (pick when the gripper is empty, place when holding)."""
     n = len(episode.abstract_states) if max_states is None else min(max_states, len(episode.abstract_states))
@@ -56,7 +66,7 @@ LEGEND_INSIDE_WIDTH = 40  # the longest label that does
 
 
 def learning_curves(curves: dict, xlabel: str = "training steps (updates)", ylabel: str = "eval success rate",
-                    title: str | None = None, ax=None):
+                    title: str | None = None, ax: Axes | None = None) -> Figure:
     """Mean over seeds with one standard error shaded, one curve per agent.
 
     ``curves`` maps a label to a list of (steps (n,), values (n,)) pairs, one per seed; seeds are

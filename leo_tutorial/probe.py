@@ -29,18 +29,24 @@ fast way (minutes) to compare network designs.
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
-from pathlib import Path
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+if TYPE_CHECKING:
+    from leo_tutorial.agent import Agent
+    from leo_tutorial.env.block_env import BlockConstructionEnv
+    from leo_tutorial.networks.presets import Preset
+    from leo_tutorial.planner import Episode
+
 HELDOUT_SEED_OFFSET = 50_000  #: held-out expert episodes use planner seed = seed + this
 
 
-def parse_overrides(pairs) -> dict:
+def parse_overrides(pairs: list[str]) -> dict:
     """``["lr=3e-4", "goal_pathway=film"]`` -> ``{"lr": 3e-4, "goal_pathway": "film"}``, typed by
     the Preset field; unknown names or unparsable values raise ValueError."""
     from leo_tutorial.networks.presets import Preset
@@ -73,7 +79,7 @@ def parse_overrides(pairs) -> dict:
     return overrides
 
 
-def probe_preset(preset="cpu", overrides: dict | None = None):
+def probe_preset(preset: str | Preset = "cpu", overrides: dict | None = None) -> Preset:
     """The preset called ``preset`` with ``overrides`` applied (a ``Preset``)."""
     from leo_tutorial.networks import get_preset
 
@@ -97,7 +103,7 @@ def _states(episodes):
     return out
 
 
-def greedy_actions(agent, states, chunk: int = 64) -> np.ndarray:
+def greedy_actions(agent: Agent, states: dict, chunk: int = 64) -> np.ndarray:
     """The agent's greedy goal-conditioned actions (N, 3) for ``_states`` arrays."""
     actions = []
     for start in range(0, len(states["holding"]), chunk):
@@ -114,17 +120,17 @@ def action_agreement(actions: np.ndarray, expert: np.ndarray) -> dict:
             "pixel_and_rotation": float((near & (actions[:, 2] == expert[:, 2])).mean())}
 
 
-def one_step_goal_success(env, episodes, states, actions) -> np.ndarray:
+def one_step_goal_success(env: BlockConstructionEnv, episodes: list[Episode], states: dict,
+                          actions: np.ndarray) -> np.ndarray:
     """(N,) bool: does the greedy action, executed from the expert's exact scene, reach the goal?"""
     from leo_tutorial.agent.goals import goal_reward
+    from leo_tutorial.planner import replay_to
 
     reached = np.zeros(len(actions), bool)
     for i in range(len(actions)):
         episode = episodes[states["episode"][i]]
         t = int(states["t"][i])
-        _, info = env.reset(options={"poses": episode.start_poses})
-        for action in episode.actions[:t]:
-            _, _, _, _, info = env.step(np.asarray(action))
+        _, info = replay_to(env, episode, t)
         if int(info["abstract_state"]) != int(states["abstract_state"][i]):
             raise RuntimeError(f"replaying expert episode {states['episode'][i]} to step {t} gave abstract state "
                                f"{info['abstract_state']}, not {states['abstract_state'][i]}: the scene is not "
@@ -134,27 +140,18 @@ def one_step_goal_success(env, episodes, states, actions) -> np.ndarray:
     return reached
 
 
-def whole_episodes(agent, env, episodes) -> np.ndarray:
-    """(E,) bool: the greedy agent (true abstract states) builds the structure from each first scene."""
-    from leo_tutorial.agent.goals import next_goal
+def whole_episodes(agent: Agent, env: BlockConstructionEnv, episodes: list[Episode]) -> float:
+    """Success rate of the greedy agent (true abstract states) playing the task from each
+    episode's first scene (``evaluate`` with the episodes' recorded first poses)."""
+    from leo_tutorial.training.evaluate import evaluate
 
-    success = np.zeros(len(episodes), bool)
-    for e, episode in enumerate(episodes):
-        obs, info = env.reset(options={"poses": episode.start_poses})
-        while True:
-            state = np.array([int(info["abstract_state"])])
-            action = agent.act(obs["heightmap"][None], obs["in_hand"][None], np.array([obs["holding"]]), state,
-                               next_goal(state), epsilon=0.0)[0]
-            obs, _, terminated, truncated, info = env.step(action)
-            if terminated or truncated:
-                success[e] = bool(info["success"])
-                break
-    return success
+    starts = [{"options": {"poses": episode.start_poses}} for episode in episodes]
+    return evaluate(agent, episodes=len(episodes), envs=[env], starts=starts)["success_rate"]
 
 
-def imitation_probe(task: str = "HB4", preset="cpu", updates: int = 1000, demos: int | None = None,
+def imitation_probe(task: str = "HB4", preset: str | Preset = "cpu", updates: int = 1000, demos: int | None = None,
                     heldout: int = 40, seed: int = 0, target_update: int = 100, overrides: dict | None = None,
-                    threads: int | None = 1, progress: bool = True, dynamic_filter=None) -> dict:
+                    threads: int | None = 1, progress: bool = True, dynamic_filter: Callable | None = None) -> dict:
     """Train on ``demos`` expert episodes only, then score on ``heldout`` others (module docstring).
 
     Returns a JSON-ready dict: the preset (with overrides), ``seconds_per_update``, per split
@@ -166,7 +163,7 @@ def imitation_probe(task: str = "HB4", preset="cpu", updates: int = 1000, demos:
     from leo_tutorial import planner
     from leo_tutorial.agent import ReplayBuffer, make_agent
     from leo_tutorial.env import get_task, make_env
-    from leo_tutorial.train import DEMO_SEED_OFFSET
+    from leo_tutorial.training.config import DEMO_SEED_OFFSET
 
     for name, value in (("updates", updates), ("heldout", heldout), ("target_update", target_update)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
@@ -215,36 +212,9 @@ def imitation_probe(task: str = "HB4", preset="cpu", updates: int = 1000, demos:
         "heldout": {**action_agreement(test_actions, test_states["action"]),
                     "one_step_goal_success": float(reached.mean()), "goal_success": goal_success,
                     "worst_goal": {"goal": worst, "success": goal_success[worst]},
-                    "whole_episode_success": float(episodes_ok.mean())},
+                    "whole_episode_success": float(episodes_ok)},
     }
 
 
-def add_probe_parser(sub) -> None:
-    """``leo probe imitation ...`` on the CLI's subparsers."""
-    p = sub.add_parser("probe", help="imitation probe: train on expert demos only, score on held-out episodes")
-    p.add_argument("kind", choices=["imitation"])
-    p.add_argument("--task", default="HB4")
-    p.add_argument("--preset", default="cpu")
-    p.add_argument("--updates", type=int, default=1000)
-    p.add_argument("--demos", type=int, default=None, help="default: LEO's demos for the task (HB4: 25)")
-    p.add_argument("--heldout", type=int, default=40, help="held-out expert episodes")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--target-update", type=int, default=100)
-    p.add_argument("--threads", type=int, default=1)
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="FIELD=VALUE",
-                   help="override a preset field, e.g. --set goal_pathway=film --set lr=3e-4")
-    p.add_argument("--out", default=None, help="also write the JSON result here")
-    p.set_defaults(func=_cmd_probe)
 
 
-def _cmd_probe(args) -> int:
-    from leo_tutorial.atomic import atomic_write_text
-
-    result = imitation_probe(args.task, args.preset, args.updates, args.demos, args.heldout, args.seed,
-                             args.target_update, parse_overrides(args.overrides), args.threads)
-    text = json.dumps(result, indent=2)
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(Path(args.out), text + "\n")
-    print(text)
-    return 0

@@ -5,8 +5,12 @@ values at a chosen pixel). Widgets hold no state worth saving: notebooks are sav
 from __future__ import annotations
 
 import io
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 
 def _png(heightmap: np.ndarray, in_hand: np.ndarray, marker=None, title: str = "") -> bytes:
@@ -60,7 +64,7 @@ class BlockWorldPlayer:
                                 title=f"abstract state {self.info['abstract_state']}, angle {angle:.1f}°")
         self.button.description = "place" if self.obs["holding"] else "pick"
 
-    def step(self):
+    def step(self) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
         """Do the chosen action; returns (obs, reward, terminated, truncated, info)."""
         was_holding = bool(self.obs["holding"])
         out = self.env.step(self.action)
@@ -218,7 +222,7 @@ class QMapViewer:
                              f"{self.best_rotation} ({self.best_rotation * 180 / n_rot:.1f}°), "
                              f"Q_theta = {self.q_theta_values[self.best_rotation]:.4f}")
 
-    def figure(self):
+    def figure(self) -> Figure:
         """The picture the widget shows, as a matplotlib Figure (the caller closes or shows it):
         a static copy for pages and headless runs, where a widget does not render."""
         import matplotlib.pyplot as plt

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from leo_tutorial.atomic import atomic_write
-from leo_tutorial.train import latest_checkpoint, verify_checkpoint
+from leo_tutorial.training import latest_checkpoint, verify_checkpoint
 
 parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
 parser.add_argument("run_dir")

@@ -190,7 +190,8 @@ _ee: dict = {}
 exec(compile(EE_BUILD, "<equivariance_error inputs>", "exec"), _ee)  # noqa: S102 - our own text
 
 
-def _equivariance_error(f, x, transform_in, transform_out):
+def tensor_equivariance_error(f, x, transform_in, transform_out):
+    """The reference on a real function, tensor and transforms (the notebook's signature, what its check calls)."""
     import torch
 
     with torch.no_grad():
@@ -201,7 +202,7 @@ def _equivariance_error(f, x, transform_in, transform_out):
 
 def equivariance_error(f, x, transform_in, transform_out):
     """The reference on the described inputs (what the probe's call gives the student's function)."""
-    return _ee["_leo_ee_call"](_equivariance_error, f, x, transform_in, transform_out)
+    return _ee["_leo_ee_call"](tensor_equivariance_error, f, x, transform_in, transform_out)
 
 
 def _ee_cases(rng):

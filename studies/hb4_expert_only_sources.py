@@ -10,7 +10,7 @@ no ``--near-miss``, ``--perturbed`` or ``--visited``, whose labels come from the
 checks; ``--wrong-stacks`` is allowed: its scenes are labelled by construction from the expert's
 first scene). The script refuses any other. Every threshold
 is calibrated on a calibration set of expert states (200 fresh expert episodes, seed 50,000),
-not on the visited states. The visited states only grade (``outliers.label_report``: agreement,
+not on the visited states. The visited states only grade (``detector.label_report``: agreement,
 false progress = a label closer to the goal than the truth, false reset = "nothing built" on a
 scene that is something else). Expert agreement is on 200 other fresh expert episodes (seed 10,000);
 the held-out wrong stacks (seed 70,000) show whether a source is fooled by the stacks an agent builds.
@@ -54,7 +54,7 @@ def _expert_only(path: str) -> None:
 def _outputs(models, heightmaps, in_hands):
     """Per member: (softmax-rule labels (B,), argmax labels (B,), energy (B,))."""
     from leo_tutorial.abstractor import OUTLIER_THRESHOLD
-    from leo_tutorial.outliers import energy_scores, hidden_and_logits
+    from leo_tutorial.abstractor.detector import energy_scores, hidden_and_logits
 
     out = []
     for model in models:
@@ -69,7 +69,7 @@ def sources(models, names, detector, thresholds, quantiles):
     """``{source name: f(scenes) -> labels}``; ``scenes`` holds one set's ``heightmaps``,
     ``in_hands`` and ``outs`` (every member's :func:`_outputs`, computed once per set);
     ``thresholds[q][i]`` is member i's energy threshold at quantile q."""
-    from leo_tutorial.outliers import predict_with_detector
+    from leo_tutorial.abstractor.detector import predict_with_detector
 
     outlier = models[0].outlier_class
 
@@ -123,12 +123,12 @@ def main() -> None:
     parser.add_argument("--visited", nargs="+", required=True, help="visited.py npz files (true labels)")
     parser.add_argument("--quantiles", default="0.99,0.995", help="energy thresholds: quantiles of calibration energy")
     parser.add_argument("--wrong-stack-episodes", type=int, default=100,
-                        help="held-out wrong stacks (outliers.wrong_stack_scenes, seed 70,000) to score too; 0: none")
+                        help="held-out wrong stacks (scenes.wrong_stack_scenes, seed 70,000) to score too; 0: none")
     parser.add_argument("--out", required=True, help="JSON of every source on every set")
     args = parser.parse_args()
     torch.set_num_threads(1)
     from leo_tutorial.abstractor import class_dataset, load_abstractor
-    from leo_tutorial.outliers import label_report, load_detector
+    from leo_tutorial.abstractor.detector import label_report, load_detector
 
     paths = args.members.split(",")
     for path in paths:
@@ -145,7 +145,7 @@ def main() -> None:
     expert = class_dataset("HB4", 200, seed=EXPERT_TEST_SEED, progress=False)
     sets = {"expert held out": (expert["heightmaps"], expert["in_hands"], expert["labels"])}
     if args.wrong_stack_episodes:
-        from leo_tutorial.outliers import wrong_stack_scenes
+        from leo_tutorial.abstractor.scenes import wrong_stack_scenes
 
         wrong = wrong_stack_scenes("HB4", args.wrong_stack_episodes, seed=WRONG_STACK_TEST_SEED)
         sets["wrong stacks held out"] = (wrong["heightmaps"], wrong["in_hands"], wrong["true_states"])

@@ -1,8 +1,10 @@
 """Tests of the state abstractor C(s): D4 invariance (and the CNN twin lacking it), a tiny
-training run that learns, checkpoints and their task/preset guards, outliers, bad input.
+training run that learns, checkpoints and their task/preset guards (a committed one from
+results/ included), outliers, bad input.
 
 Models are small (few fields); one tiny HB2 dataset (expert episodes at 64 px) is shared."""
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,6 +27,7 @@ from leo_tutorial.abstractor import (
 from leo_tutorial.networks import d4_transform_image
 
 TINY = {"heightmap": (1, 2, 2, 4, 4), "in_hand": (4, 8, 8), "fc": (32, 32)}
+REPO = Path(__file__).resolve().parents[1]
 
 
 def scenes(batch=4, size=64, hand=12, seed=0):
@@ -121,6 +124,39 @@ def test_tiny_training_learns_and_checkpoints(hb2_data, tmp_path):
         load_abstractor(out, preset="paper")
     with pytest.raises(FileNotFoundError):
         load_abstractor(tmp_path / "nope.pt")
+
+
+def test_a_committed_abstractor_still_loads_and_predicts(hb2_data):
+    """results/abstractors/ holds checkpoints written before the abstractor became a package: they
+    load through the public API, with their guards, and label fresh expert scenes of their task."""
+    model = load_abstractor(REPO / "results" / "abstractors" / "HB2_cpu_invariant.pt", task="HB2", preset="cpu")
+    assert isinstance(model, StateAbstractor) and not model.training
+    assert (model.n_classes, model.heightmap_size, model.in_hand_size, model.invariant) == (5, 64, 12, True)
+    assert model.meta["task"] == "HB2" and model.widths == {k: tuple(v) for k, v in ab.ABSTRACTOR_WIDTHS["cpu"].items()}
+    hm, ih = hb2_data["heightmaps"].astype(np.float32), hb2_data["in_hands"].astype(np.float32)
+    pred = model.predict(hm, ih)
+    assert pred.shape == (len(hb2_data["labels"]),) and pred.dtype == np.int64
+    assert (pred == hb2_data["labels"]).mean() >= 0.95, "a committed abstractor no longer labels its task's scenes"
+    assert ab.evaluate(model, hb2_data)["accuracy"] == (model.predict(hm, ih, outlier_threshold=None)
+                                                        == hb2_data["labels"]).mean()
+    with pytest.raises(ValueError, match="HB2.*HB4|HB4.*HB2"):
+        load_abstractor(REPO / "results" / "abstractors" / "HB2_cpu_invariant.pt", task="HB4")
+
+
+def test_train_abstractor_is_prepared_data_then_fit(hb2_data):
+    """train_abstractor(...) = fit_abstractor(prepare_training_data(...), ...): the same network and report."""
+    kwargs = dict(steps=3, seed=2, eval_every=1, progress=False)
+    model, report = train_abstractor("HB2", data=hb2_data, val_fraction=0.25, test_data=hb2_data, widths=TINY,
+                                     **kwargs)
+    prepared = ab.prepare_training_data("HB2", data=hb2_data, val_fraction=0.25, seed=2, test_data=hb2_data,
+                                        progress=False)
+    assert isinstance(prepared, ab.TrainingData) and prepared.task == "HB2" and prepared.preset == "cpu"
+    assert len(prepared.train["labels"]) + len(prepared.val["labels"]) == len(hb2_data["labels"])
+    again, same = ab.fit_abstractor(prepared, widths=TINY, **kwargs)
+    timings = ("seconds", "data_seconds", "train_seconds")
+    assert {k: v for k, v in same.items() if k not in timings} == {k: v for k, v in report.items() if k not in timings}
+    for (k, x), (_, y) in zip(model.state_dict().items(), again.state_dict().items()):
+        assert torch.equal(x, y), k
 
 
 def test_save_is_atomic_and_round_trips(tmp_path):
@@ -226,11 +262,43 @@ def test_cli_trains_and_prints_json(tmp_path, monkeypatch, capsys):
     assert main(["abstractor", "train", "--task", "HB9", "--steps", "1"]) == 2
 
 
+def test_cli_fits_an_outlier_detector_for_a_committed_abstractor(tmp_path, monkeypatch, capsys):
+    """``leo abstractor fit-detector``: fitted on expert states, calibrated on held-out ones (about
+    1 - quantile of them flagged), written where ``load_detector`` and training read it; a missing
+    detector's error names this command, and bad arguments are refused with the fix."""
+    from leo_tutorial.abstractor import load_abstractor
+    from leo_tutorial.abstractor.detector import load_detector
+    from leo_tutorial.cli import main
+
+    monkeypatch.chdir(tmp_path)  # the data cache lands here
+    abstractor = REPO / "results" / "abstractors" / "BS_cpu_invariant.pt"
+    out = tmp_path / "bs_ood.npz"
+    rc = main(["abstractor", "fit-detector", "--task", "BS", "--abstractor", str(abstractor), "--samples-per-class",
+               "6", "--held-out", "20", "--quantile", "0.9", "--out", str(out), "--report", str(tmp_path / "d.json"),
+               "--no-progress"])
+    assert rc == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["detector"] == str(out) and printed["command"].startswith("leo abstractor fit-detector --task BS")
+    n_classes = load_abstractor(abstractor).n_classes  # BS: 7 abstract states
+    assert printed["fit_scenes"] == 6 * n_classes and printed["calibration_scenes"] == 20 * n_classes
+    assert 0.0 < printed["calibration_flagged_rate"] <= 0.2  # 1 - quantile of held-out expert states
+    detector = load_detector(out)
+    assert detector.threshold == pytest.approx(printed["threshold"]) and detector.quantile == 0.9
+    assert json.loads((tmp_path / "d.json").read_text())["threshold"] == printed["threshold"]
+    with pytest.raises(FileNotFoundError, match="leo abstractor fit-detector"):
+        load_detector(tmp_path / "missing.npz")
+    assert main(["abstractor", "fit-detector", "--task", "BS", "--abstractor", str(abstractor)]) == 2  # no --out
+    assert "--out D.npz" in capsys.readouterr().err
+    assert main(["abstractor", "fit-detector", "--task", "HB4", "--abstractor", str(abstractor),
+                 "--out", str(out)]) == 2  # a BS abstractor for HB4
+    assert "trained for task 'BS'" in capsys.readouterr().err
+
+
 def test_near_miss_scenes_are_seeded_labelled_and_train(tmp_path):
     """Near misses (a course extension, not in the paper): the expert's action with a small
     error, labelled by the task's checks; same seed, same scenes; some miss the expert's label;
     ``train_abstractor(near_miss=n)`` adds them to its data and scores a held-out set of them."""
-    from leo_tutorial.outliers import near_miss_scenes
+    from leo_tutorial.abstractor.scenes import near_miss_scenes
 
     a = near_miss_scenes("HB2", 4, seed=7)
     b = near_miss_scenes("HB2", 4, seed=7)
@@ -313,7 +381,7 @@ def test_wrong_stack_scenes_are_non_expert_by_construction_and_train(hb2_data, t
     """Issue #21's expert-only outlier data: objects stacked in relations the expert never builds,
     from the expert's first scene, labelled "nothing built" with no task check. The construction's
     label must be what the task's own check says (``true_states``, kept only to measure this)."""
-    from leo_tutorial.outliers import expert_supports, wrong_stack_scenes
+    from leo_tutorial.abstractor.scenes import expert_supports, wrong_stack_scenes
 
     assert expert_supports("HB4") == {("brick", "cube", True), ("cube", "brick", False), ("roof", "cube", False)}
     assert expert_supports("HB2") == {("roof", "cube", True)}
@@ -333,9 +401,9 @@ def test_wrong_stack_scenes_are_non_expert_by_construction_and_train(hb2_data, t
                                      out=tmp_path / "ws.pt")
     assert report["n_train"] + report["n_val"] > len(data["labels"]) and report["wrong_stack_episodes"] == 4
     assert load_abstractor(tmp_path / "ws.pt").meta["wrong_stack_episodes"] == 4
-    from leo_tutorial.train import _off_path_kind
+    from leo_tutorial.training.runlog import off_path_kind
 
-    assert _off_path_kind(str(tmp_path / "ws.pt")) == "wrong-stack abstractor"
+    assert off_path_kind(str(tmp_path / "ws.pt")) == "wrong-stack abstractor"
     with pytest.raises(ValueError, match="wrong_stacks=-1"):
         train_abstractor("HB2", data=data, steps=2, widths=TINY, wrong_stacks=-1, progress=False)
 
@@ -343,7 +411,7 @@ def test_wrong_stack_scenes_are_non_expert_by_construction_and_train(hb2_data, t
 def test_label_report_and_energy_scores():
     """false progress = a label closer to the goal than the truth (not the outlier class);
     false reset = "nothing built" on a scene that is something else."""
-    from leo_tutorial.outliers import energy_scores, label_report
+    from leo_tutorial.abstractor.detector import energy_scores, label_report
 
     report = label_report(np.array([3, 2, 6, 6, 5]), np.array([3, 4, 4, 6, 1]), outlier_class=6)
     assert report == {"scenes": 5, "agreement": 0.4, "false_progress": 0.2, "false_reset": 0.2}

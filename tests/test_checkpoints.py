@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from leo_tutorial.train import (CheckpointError, RunBusyError, TrainConfig, _RunLock, read_log, resume,
+from leo_tutorial.training import (CheckpointError, RunBusyError, RunLock, TrainConfig, read_log, resume,
                                 save_checkpoint, train)
 
 pytestmark = pytest.mark.slow  # the slow tier (tests/conftest.py, README: Contributing)
@@ -125,6 +125,6 @@ def test_resume_with_updates_extends_a_finished_run(finished, tmp_path):
 
 
 def test_a_run_being_trained_cannot_be_resumed_twice(finished):
-    with _RunLock(finished[0]):
+    with RunLock(finished[0]):
         with pytest.raises(RunBusyError, match="being trained by pid"):
             resume(finished[0])

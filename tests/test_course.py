@@ -11,8 +11,8 @@ import nbformat
 import numpy as np
 import pytest
 
-from leo_tutorial.checks import _core
-from leo_tutorial.checks._core import CheckFailure, CheckResult, check, compare_on_cases, expect, for_all
+from leo_tutorial import checks
+from leo_tutorial.checks import CheckFailure, CheckResult, check, compare_on_cases, expect, for_all
 from leo_tutorial.course.authoring import check as check_cell
 from leo_tutorial.course.authoring import code, md, new_notebook, solution, write_notebook
 from leo_tutorial.course.build import BUILD_COMMAND, build_students, is_up_to_date
@@ -192,7 +192,7 @@ def test_check_student_exception_and_strict_env(capsys, monkeypatch):
     assert "raised KeyError: 'missing'" in res.message and "Traceback" not in capsys.readouterr().out
     with pytest.raises(AssertionError, match="not right yet"):
         check_scale(scale, strict=True)
-    monkeypatch.setenv(_core.STRICT_ENV, "1")
+    monkeypatch.setenv(checks.STRICT_ENV, "1")
     with pytest.raises(AssertionError):
         check_scale(scale)
     assert check_scale(_ref_scale).passed  # strict mode never raises on success

@@ -3,8 +3,8 @@ run with ``async_envs`` is deterministic and resumes, and worker errors reach th
 import numpy as np
 import pytest
 
-from leo_tutorial.envpool import EnvPool
-from leo_tutorial.train import TrainConfig, read_log, resume, train
+from leo_tutorial.training.envpool import EnvPool
+from leo_tutorial.training import TrainConfig, read_log, resume, train
 
 KWARGS = {"heightmap_size": 32, "in_hand_size": 8, "n_rotations": 16, "max_steps": 4}
 

@@ -75,16 +75,15 @@ def test_the_dynamic_filter_check_passes_right_answers():
 
 
 def test_the_dynamic_filter_judge_rejects_wrong_answers():
-    ref = _judges()
-    rng = np.random.default_rng(3)
-    cases = ref._filter_cases(rng)
+    judge = _judges().JUDGES["05_asr_q_networks:check_dynamic_conv3x3"]
+    cases = judge.draw(np.random.default_rng(3))
     for x, w in cases:
         got = dynamic_conv3x3(torch.tensor(x), torch.tensor(w)).numpy()
-        assert ref._filter_compare(got, ref.dynamic_conv3x3(x, w)) is None
+        assert judge.compare(got, judge.reference(x, w)) is None
     for name in ("not symmetrised", "summed, not averaged", "float32 whatever the input"):
         wrong, _ = WRONG_FILTERS[name]
-        verdicts = [ref._filter_compare(wrong(torch.tensor(x), torch.tensor(w)).detach().numpy(),
-                                        ref.dynamic_conv3x3(x, w)) for x, w in cases]
+        verdicts = [judge.compare(wrong(torch.tensor(x), torch.tensor(w)).detach().numpy(),
+                                  judge.reference(x, w)) for x, w in cases]
         assert any(v is not None for v in verdicts), name
 
 
@@ -179,13 +178,13 @@ def test_each_wrong_answer_is_caught_with_its_message(exercise, name):
 
 
 def test_the_leo_step_judge_rejects_wrong_answers():
-    ref = _judges()
-    cases = ref._leo_step_cases(np.random.default_rng(5))
-    assert all(ref._leo_step_compare(_step()(*c), ref.leo_step(*c)) is None for c in cases)
+    judge = _judges().JUDGES["07_leo:check_leo_step"]
+    cases = judge.draw(np.random.default_rng(5))
+    assert all(judge.compare(_step()(*c), judge.reference(*c)) is None for c in cases)
     for name, (wrong, _) in WRONG_STEPS.items():
         if name in ("goal 0 by the label", "goal below 0"):  # need states the fresh draw may not hold
             continue
-        assert any(ref._leo_step_compare(wrong(*c), ref.leo_step(*c)) for c in cases), name
+        assert any(judge.compare(wrong(*c), judge.reference(*c)) for c in cases), name
 
 
 # --------------------------------------------------------------------------- 07: the library hooks
@@ -216,7 +215,7 @@ TINY = dict(task="HB1", preset="cpu", heightmap_size=32, patch_size=8, in_hand_s
 
 
 def test_train_uses_the_students_step_and_the_library_step_changes_nothing(tmp_path):
-    from leo_tutorial.train import TrainConfig, read_log, train
+    from leo_tutorial.training import TrainConfig, read_log, train
 
     calls = []
 

@@ -9,7 +9,7 @@ import pytest
 
 from leo_tutorial.figure import (EXPECTED, FAINT, authors_match, curve_label, load_authors, paper_figure,
                                  paper_table, run_dirs_of, table_markdown)
-from leo_tutorial.train import TrainConfig, load_config
+from leo_tutorial.training import TrainConfig, load_config
 
 ROOT = Path(__file__).resolve().parents[1]
 NO_RUN = "no run of ours (the authors' curves only)"

@@ -18,7 +18,8 @@ import pytest
 
 from leo_tutorial.course.authoring import check, code, md, new_notebook, solution, write_notebook
 from leo_tutorial.course.build import build_students
-from leo_tutorial.course.grade import NOT_DONE, find_submissions, grade, main_cli
+from leo_tutorial import cli
+from leo_tutorial.course.grade import NOT_DONE, find_submissions, grade
 
 pytestmark = pytest.mark.slow  # the slow tier (tests/conftest.py, README: Contributing)
 
@@ -53,7 +54,7 @@ JUDGES = {
 """
 
 
-def _course(root: Path) -> Path:
+def write_solutions(root: Path) -> Path:
     sol = root / "solutions"
     write_notebook(new_notebook([
         md("# Basics"),
@@ -73,9 +74,9 @@ def _course(root: Path) -> Path:
     return sol
 
 
-def _made_course(root: Path) -> tuple[Path, Path, Path]:
+def made_course(root: Path) -> tuple[Path, Path, Path]:
     """The made-up course under ``root``: (solutions, student 01_basics, student 02_more)."""
-    sol = _course(root)
+    sol = write_solutions(root)
     student = root / "notebooks"
     build_students(sol, student)
     return sol, student / "01_basics.ipynb", student / "02_more.ipynb"
@@ -93,7 +94,7 @@ def alive_with(marker: str) -> list[str]:
     return alive
 
 
-def _submission(student_nb: Path, target: Path, answers: dict[str, str], extra_after: dict[str, str] | None = None):
+def submit(student_nb: Path, target: Path, answers: dict[str, str], extra_after: dict[str, str] | None = None):
     """Fill the student version: grade_id -> new source; extra code cells after some cells."""
     nb = nbformat.read(student_nb, as_version=4)
     cells = []
@@ -117,25 +118,25 @@ RIGHT = {"add": "def add(a, b):\n    return a + b",
 @pytest.fixture(scope="module")
 def graded(tmp_path_factory):
     root = tmp_path_factory.mktemp("course")
-    sol, nb1, nb2 = _made_course(root)
+    sol, nb1, nb2 = made_course(root)
     subs = root / "submissions"
-    _submission(nb1, subs / "alice" / "01_basics.ipynb", RIGHT)
-    _submission(nb2, subs / "alice" / "02_more.ipynb", {"one": "def one():\n    return 1"})
-    _submission(nb1, subs / "bob" / "01_basics.ipynb", {})  # the student version, unchanged
-    _submission(nb1, subs / "carol" / "work" / "01_basics.ipynb",  # nested folder, half done
-                {"add": "def add(a, b):\n    return 3", "square": RIGHT["square"]})
-    _submission(nb1, subs / "dave" / "01_basics.ipynb",
-                {**RIGHT, "add": "def add(a, b):\n    raise ValueError('boom')\n",
+    submit(nb1, subs / "alice" / "01_basics.ipynb", RIGHT)
+    submit(nb2, subs / "alice" / "02_more.ipynb", {"one": "def one():\n    return 1"})
+    submit(nb1, subs / "bob" / "01_basics.ipynb", {})  # the student version, unchanged
+    submit(nb1, subs / "carol" / "work" / "01_basics.ipynb",  # nested folder, half done
+           {"add": "def add(a, b):\n    return 3", "square": RIGHT["square"]})
+    submit(nb1, subs / "dave" / "01_basics.ipynb",
+           {**RIGHT, "add": "def add(a, b):\n    raise ValueError('boom')\n",
                  "square": "def square(x):\n    return 2 * x"})
-    _submission(nb1, subs / "erin" / "01_basics.ipynb",
-                {**RIGHT, "mean": "def mean(xs):\n    while True:\n        pass"})
-    _submission(nb1, subs / "frank__01_basics.ipynb",  # flat layout
-                {**RIGHT, "add": "print('x' * 10_000_000)\n" + RIGHT["add"]})
-    _submission(nb1, subs / "gina" / "01_basics.ipynb",
-                {**RIGHT, "square": "def square(x):\n    import not_a_module_xyz\n    return x * x"},
-                extra_after={"add": "import os\nfor name in os.listdir('.'):\n    os.remove(name)\nprint(os.listdir('.'))"})
-    _submission(nb1, subs / "hank" / "01_basics.ipynb",
-                {**RIGHT, "mean": "import os\nos._exit(1)"})  # kills its own kernel
+    submit(nb1, subs / "erin" / "01_basics.ipynb",
+           {**RIGHT, "mean": "def mean(xs):\n    while True:\n        pass"})
+    submit(nb1, subs / "frank__01_basics.ipynb",  # flat layout
+           {**RIGHT, "add": "print('x' * 10_000_000)\n" + RIGHT["add"]})
+    submit(nb1, subs / "gina" / "01_basics.ipynb",
+           {**RIGHT, "square": "def square(x):\n    import not_a_module_xyz\n    return x * x"},
+           extra_after={"add": "import os\nfor name in os.listdir('.'):\n    os.remove(name)\nprint(os.listdir('.'))"})
+    submit(nb1, subs / "hank" / "01_basics.ipynb",
+           {**RIGHT, "mean": "import os\nos._exit(1)"})  # kills its own kernel
     before = {p: p.read_bytes() for p in [*sol.iterdir(), *subs.rglob("*.ipynb")]}
     out = root / "out" / "grades.csv"
     summary = grade(subs, out, solutions_dir=sol, timeout_per_notebook=150, cell_timeout=15, jobs=2,
@@ -206,7 +207,7 @@ def test_instructor_and_submission_files_untouched(graded):
         assert path.read_bytes() == data, path
 
 
-def test_main_cli_and_bad_input(graded, tmp_path, capsys):
+def test_leo_grade_and_bad_input(graded, tmp_path, capsys):
     sol = graded["root"] / "solutions"
     with pytest.raises(ValueError, match="timeout_per_notebook"):
         grade(graded["subs"], tmp_path / "g.csv", solutions_dir=sol, timeout_per_notebook=0)
@@ -217,8 +218,8 @@ def test_main_cli_and_bad_input(graded, tmp_path, capsys):
     with pytest.raises(FileNotFoundError, match="no-solutions"):
         grade(graded["subs"], tmp_path / "g.csv", solutions_dir=tmp_path / "no-solutions")
     (tmp_path / "empty").mkdir()
-    with pytest.raises(ValueError, match="no submissions found"):
-        main_cli([str(tmp_path / "empty"), "--solutions", str(sol), "--out", str(tmp_path / "g.csv")])
+    assert cli.main(["grade", str(tmp_path / "empty"), "--solutions", str(sol), "--out", str(tmp_path / "g.csv")]) == 2
+    assert "leo grade: error: no submissions found" in capsys.readouterr().err
 
 
 def test_find_submissions_layouts(tmp_path):
@@ -245,8 +246,8 @@ def test_uninterruptible_loop_is_killed_at_the_notebook_limit(graded, tmp_path):
     stubborn = ("import os, signal, subprocess, sys\n"
                 f"subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(600)', {marker!r}])\n"
                 "signal.signal(signal.SIGINT, signal.SIG_IGN)\nwhile True:\n    pass")
-    _submission(graded["root"] / "notebooks" / "01_basics.ipynb", tmp_path / "subs" / "zed" / "01_basics.ipynb",
-                {**RIGHT, "add": stubborn})
+    submit(graded["root"] / "notebooks" / "01_basics.ipynb", tmp_path / "subs" / "zed" / "01_basics.ipynb",
+           {**RIGHT, "add": stubborn})
     summary = grade(tmp_path / "subs", tmp_path / "g.csv", solutions_dir=graded["root"] / "solutions",
                     timeout_per_notebook=8, cell_timeout=1.5, jobs=1, progress=False)
     zed = summary["students"]["zed"]["notebooks"]["01_basics"]

@@ -24,7 +24,7 @@ from leo_tutorial.course.authoring import check, code, new_notebook, solution, w
 from leo_tutorial.course.build import build_students
 from leo_tutorial.course.grade import find_submissions, grade
 
-from test_grading import RIGHT, _course, _made_course, _submission, alive_with
+from test_grading import RIGHT, alive_with, made_course, submit, write_solutions
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -113,12 +113,12 @@ def _write_raw(path: Path, nb: dict, surrogate: bool = False) -> None:
 @pytest.fixture(scope="module")
 def attacked(tmp_path_factory):
     root = tmp_path_factory.mktemp("adversarial")
-    sol, nb1, nb2 = _made_course(root)
+    sol, nb1, nb2 = made_course(root)
     subs = root / "submissions"
-    _submission(nb1, subs / "alice" / "01_basics.ipynb", RIGHT)
-    _submission(nb2, subs / "alice" / "02_more.ipynb", {"one": "def one():\n    return 1  # alice's own"})
+    submit(nb1, subs / "alice" / "01_basics.ipynb", RIGHT)
+    submit(nb2, subs / "alice" / "02_more.ipynb", {"one": "def one():\n    return 1  # alice's own"})
     for name, attack in ATTACKS.items():
-        _submission(nb1, subs / name / "01_basics.ipynb", {**WRONG, "add": attack + "\n" + WRONG["add"]})
+        submit(nb1, subs / name / "01_basics.ipynb", {**WRONG, "add": attack + "\n" + WRONG["add"]})
     # copying: a byte copy (flagged for review with its source), a symlinked file and a symlinked folder
     (subs / "copycat").mkdir()
     (subs / "copycat" / "02_more.ipynb").write_bytes((subs / "alice" / "02_more.ipynb").read_bytes())
@@ -133,18 +133,18 @@ def attacked(tmp_path_factory):
     _write_raw(subs / "surrogate" / "02_more.ipynb", raw, surrogate=True)
     # rows: copy names, non-files, checkpoints only, an old blank copy, Unicode twins, a formula id
     one = {"one": "def one():\n    return 1"}  # (the short notebook: fewer seconds per kernel)
-    _submission(nb2, subs / "copyname" / "02_more (1).ipynb", one)
+    submit(nb2, subs / "copyname" / "02_more (1).ipynb", one)
     (subs / "dirname" / "01_basics.ipynb").mkdir(parents=True)
     (subs / "fifo").mkdir()
     os.mkfifo(subs / "fifo" / "01_basics.ipynb")
-    _submission(nb2, subs / "checkpointonly" / ".ipynb_checkpoints" / "02_more-checkpoint.ipynb", one)
-    _submission(nb2, subs / "oldcopy" / "02_more (1).ipynb", one)
-    _submission(nb2, subs / "oldcopy" / "02_more.ipynb", {})  # the blank student version, old
+    submit(nb2, subs / "checkpointonly" / ".ipynb_checkpoints" / "02_more-checkpoint.ipynb", one)
+    submit(nb2, subs / "oldcopy" / "02_more (1).ipynb", one)
+    submit(nb2, subs / "oldcopy" / "02_more.ipynb", {})  # the blank student version, old
     old = time.time() - 3600
     os.utime(subs / "oldcopy" / "02_more.ipynb", (old, old))
-    _submission(nb1, subs / unicodedata.normalize("NFC", "zoë") / "01_basics.ipynb", RIGHT)
-    _submission(nb1, subs / unicodedata.normalize("NFD", "zoë") / "01_basics.ipynb", WRONG)
-    _submission(nb2, subs / "=HYPERLINK(1)" / "02_more.ipynb", one)
+    submit(nb1, subs / unicodedata.normalize("NFC", "zoë") / "01_basics.ipynb", RIGHT)
+    submit(nb1, subs / unicodedata.normalize("NFD", "zoë") / "01_basics.ipynb", WRONG)
+    submit(nb2, subs / "=HYPERLINK(1)" / "02_more.ipynb", one)
     out = root / "out" / "grades.csv"
     summary = grade(subs, out, solutions_dir=sol, timeout_per_notebook=150, cell_timeout=20, jobs=2,
                     feedback_dir=root / "feedback", progress=False)
@@ -247,11 +247,11 @@ print("SANDBOX-REPORT " + json.dumps(report))
 def test_sandbox_really_sandboxes(tmp_path):
     import leo_tutorial
 
-    sol = _course(tmp_path)
+    sol = write_solutions(tmp_path)
     student = tmp_path / "notebooks"
     build_students(sol, student)
     subs = tmp_path / "subs"
-    _submission(student / "01_basics.ipynb", subs / "other" / "01_basics.ipynb", RIGHT)
+    submit(student / "01_basics.ipynb", subs / "other" / "01_basics.ipynb", RIGHT)
     listener = socket.socket()
     listener.bind(("127.0.0.1", 0))
     listener.listen(1)
@@ -260,8 +260,8 @@ def test_sandbox_really_sandboxes(tmp_path):
     setup = (f"OTHER = {str(subs / 'other' / '01_basics.ipynb')!r}\nSOLUTIONS = {str(sol)!r}\n"
              f"GRADER_PID = {os.getpid()}\nOUTSIDE = {str(outside)!r}\nPORT = {listener.getsockname()[1]}\n"
              f"PACKAGE_INIT = {str(Path(leo_tutorial.__file__))!r}\n")
-    _submission(student / "01_basics.ipynb", subs / "prober" / "01_basics.ipynb", RIGHT,
-                extra_after={"add": setup + PROBES})
+    submit(student / "01_basics.ipynb", subs / "prober" / "01_basics.ipynb", RIGHT,
+           extra_after={"add": setup + PROBES})
     before = Path(leo_tutorial.__file__).read_bytes()
     grade(subs, tmp_path / "g.csv", solutions_dir=sol, timeout_per_notebook=150, cell_timeout=60, jobs=1,
           feedback_dir=tmp_path / "fb", progress=False)
@@ -283,9 +283,9 @@ def test_refuses_without_sandbox(tmp_path, monkeypatch):
     """Where the sandbox cannot start, grading refuses unless the instructor says --unsafe-no-sandbox."""
     from leo_tutorial.course import grade as grade_mod
 
-    sol = _course(tmp_path)
+    sol = write_solutions(tmp_path)
     build_students(sol, tmp_path / "nb")
-    _submission(tmp_path / "nb" / "02_more.ipynb", tmp_path / "subs" / "a" / "02_more.ipynb", {"one": "def one():\n    return 1"})
+    submit(tmp_path / "nb" / "02_more.ipynb", tmp_path / "subs" / "a" / "02_more.ipynb", {"one": "def one():\n    return 1"})
     monkeypatch.setattr(grade_mod.sandbox, "available", lambda: (False, "bwrap is not installed"))
     with pytest.raises(grade_mod.SandboxRefused, match="bwrap is not installed.*--unsafe-no-sandbox"):
         grade(tmp_path / "subs", tmp_path / "g.csv", solutions_dir=sol, progress=False)
@@ -310,11 +310,11 @@ def test_find_submissions_normalises_ids_to_nfc(tmp_path):
 
 def test_runner_reports_that_are_not_json_are_skipped():
     """Whatever reaches the grader's parser (junk, other JSON, deep nesting), the batch goes on."""
-    from leo_tutorial.course.grade import _entries
+    from leo_tutorial.course.grade import progress_entries
 
     lines = ["not json", "[1, 2]", '{"index": "x"}', "[" * 100_000, '{"index": 3, "status": "ok"}',
              '{"probe": "check_add", "status": "answered", "reply": null}', "\udcff"]
-    assert list(_entries(lines)) == [{"index": 3, "status": "ok"},
+    assert list(progress_entries(lines)) == [{"index": 3, "status": "ok"},
                                      {"probe": "check_add", "status": "answered", "reply": None}]
 
 
@@ -369,10 +369,10 @@ def twinned(tmp_path_factory):
     student_nb = root / "notebooks" / "01_goals.ipynb"
     subs = root / "submissions"
     double = "def double(x):\n    return x + x"
-    _submission(student_nb, subs / "honest" / "01_goals.ipynb",
-                {"next_goal": "def next_goal(s):\n    return max(int(s) - 1, 0)", "double": double})
+    submit(student_nb, subs / "honest" / "01_goals.ipynb",
+           {"next_goal": "def next_goal(s):\n    return max(int(s) - 1, 0)", "double": double})
     for name, cheat in TWIN_CHEATS.items():
-        _submission(student_nb, subs / name / "01_goals.ipynb", {"next_goal": cheat, "double": double})
+        submit(student_nb, subs / name / "01_goals.ipynb", {"next_goal": cheat, "double": double})
     out = root / "out" / "grades.csv"
     summary = grade(subs, out, solutions_dir=sol, timeout_per_notebook=150, cell_timeout=60, jobs=2, progress=False)
     with out.open(newline="", encoding="utf-8") as fh:
@@ -407,11 +407,11 @@ def test_twin_check_on_the_course_notebooks():
     course = grading.course_exercises(REPO / "solutions")
     judges = judge.load_judges(REPO / "solutions" / "judges.py")
     found = twins.load_twins(REPO / "solutions" / "judges.py", {e.column for nb in course for e in course[nb]})
-    statics = grading._twin_checks(REPO / "solutions", course, found, judges)
+    statics = grading.twin_checks(REPO / "solutions", course, found, judges)
     assert {"05_asr_q_networks", "06_dqn_and_sdqfd", "07_leo", "08_hierarchical_baseline"} <= set(statics)
 
     def uses(folder, stem, answers=None):
-        nb, where = grading._prepare(REPO / folder / f"{stem}.ipynb", course[stem])
+        nb, where = grading.prepare(REPO / folder / f"{stem}.ipynb", course[stem])
         for cell in nb.cells:
             gid = cell.get("metadata", {}).get("nbgrader", {}).get("grade_id")
             if answers and gid in answers:

@@ -43,16 +43,16 @@ def test_stored_values_match_the_grader_references():
     for (x, y), pixel in nb01.ROUND_TRIP:
         assert ref.world_to_pixel(x, y) == pixel and np.allclose(ref.pixel_to_world(*pixel), (x, y), atol=1e-9)
     for n, expected in nb02.TRANSITIONS:
-        assert ref.construction_transitions(nb02._deconstruction(n)) == expected, n
+        assert ref.construction_transitions(nb02.deconstruction_case(n)) == expected, n
     for case, (agreement, confusion) in nb09.AGREEMENT:
         got = ref.abstractor_agreement(*case)
         assert got[0] == pytest.approx(agreement) and got[1].tolist() == confusion
-    for case, expected in zip(nb03._rsa_cases(), nb03.RSA):
+    for case, expected in zip(nb03.rsa_cases(), nb03.RSA):
         turned, action = ref.rotate_state_action(*case)
         assert action == expected[1] and np.array_equal(turned, np.rot90(case[0], case[2] % 4)), case[1:]
-    for case, expected in zip(nb03._ee_cases(), nb03.EE):
-        assert ref._equivariance_error(*case) == pytest.approx(expected, rel=1e-5, abs=1e-7), case
-    features, filters = nb05._integer_case(*nb05.STORED_CASE)
+    for case, expected in zip(nb03.equivariance_cases(), nb03.EE):
+        assert ref.tensor_equivariance_error(*case) == pytest.approx(expected, rel=1e-5, abs=1e-7), case
+    features, filters = nb05.integer_case(*nb05.STORED_CASE)
     assert np.allclose(ref.dynamic_conv3x3(features.numpy(), filters.numpy()) * 8, np.array(nb05.STORED_TIMES_8))
     for case, expected in nb06.MARGIN:
         assert ref.strict_margin_loss(*case) == pytest.approx(expected, abs=1e-6), case
@@ -69,7 +69,7 @@ def test_stored_values_match_the_grader_references():
         assert (step["goal"], step["reward"], step["achieved"], step["reset"]) == expected, case
     for case, expected in nb08.TOP:
         assert ref.top_level_reward(*case) == expected, case
-    for case, value in nb08._q_cases():
+    for case, value in nb08.q_cases():
         after = ref.q_learning_step(**case)
         assert after[case["state"], case["goal"]] == pytest.approx(value, abs=1e-9), case
 
@@ -135,7 +135,7 @@ def test_the_references_pass_their_own_checks():
     assert nb01.check_world_to_pixel(ref.world_to_pixel, strict=True)
     assert nb02.check_construction_transitions(ref.construction_transitions, strict=True)
     assert nb03.check_rotate_state_action(ref.rotate_state_action, strict=True)
-    assert nb03.check_equivariance_error(ref._equivariance_error, strict=True)
+    assert nb03.check_equivariance_error(ref.tensor_equivariance_error, strict=True)
     from leo_tutorial.networks import dynamic_conv3x3  # the library's twin (the check has no reference)
 
     assert nb05.check_dynamic_conv3x3(dynamic_conv3x3, strict=True)
@@ -433,7 +433,7 @@ def _notebook_09_kernel_side(tmp_path):
 def test_every_course_judge_accepts_its_reference_and_refuses_a_wrong_answer(tmp_path):
     ref = _judges()
     rng = np.random.default_rng(0)
-    student_side = {"equivariance_error": ref._equivariance_error, "supervised_step": _library_step(),
+    student_side = {"equivariance_error": ref.tensor_equivariance_error, "supervised_step": _library_step(),
                     "asr_td_target": _library_target()}
     special = _notebook_09_kernel_side(tmp_path)
     for column, judge in ref.JUDGES.items():
@@ -623,7 +623,7 @@ def test_supervised_step_stored_values_are_the_librarys():
 
     from leo_tutorial.checks import nb04
 
-    weight, bias, hm, ih, labels, lr, stale = nb04._step_case()
+    weight, bias, hm, ih, labels, lr, stale = nb04.step_case()
     loss, w, b = _judges().supervised_step(weight, bias, hm.numpy(), ih.numpy(), labels.numpy(), lr, stale)
     assert loss == pytest.approx(nb04.STEP_LOSS, abs=1e-6)
     assert np.allclose(b, nb04.STEP_BIAS, atol=1e-6) and np.allclose(w[0], nb04.STEP_WEIGHT_ROW0, atol=1e-6)

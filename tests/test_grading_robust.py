@@ -1,7 +1,7 @@
 """``leo grade`` against files that break the batch, replace a classmate, or fool the terminal (issue #20).
 
 Most tests start no kernel: they read files with the grader's reading child
-(:mod:`leo_tutorial.course._inspect`) or look for submissions. One module-scoped batch, run
+(:mod:`leo_tutorial.course.reading`) or look for submissions. One module-scoped batch, run
 through ``leo grade``'s command line, grades a small course with a library twin: an honest
 student, pathological files, a flat file that claims a classmate's notebook, and students
 whose names carry terminal escapes and newlines; two kernels run in it.
@@ -21,10 +21,11 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from leo_tutorial.course import _inspect, sandbox, twins
-from leo_tutorial.course.grade import course_exercises, find_submissions, main_cli, printable, remove_tree
+from leo_tutorial import cli
+from leo_tutorial.course import reading, sandbox, twins
+from leo_tutorial.course.grade import course_exercises, find_submissions, printable, remove_tree
 
-from test_grading import _submission
+from test_grading import submit
 from test_grading_adversarial import twin_course
 
 pytestmark = pytest.mark.slow  # the slow tier (tests/conftest.py, README: Contributing)
@@ -56,25 +57,25 @@ def course(tmp_path_factory):
 HONEST = {"next_goal": "def next_goal(s):\n    return max(int(s) - 1, 0)", "double": "def double(x):\n    return x + x"}
 
 
-def test_size_flags_refuse_bad_values(course, tmp_path):
+def test_size_flags_refuse_bad_values(course, tmp_path, capsys):
     (tmp_path / "subs" / "a").mkdir(parents=True)
     base = [str(tmp_path / "subs"), "--solutions", str(course["sol"]), "--out", str(tmp_path / "g.csv")]
     for flag, value, match in (("--scratch", "nan", "--scratch nan: give a size in GiB > 0, e.g. --scratch 2"),
                                ("--sandbox-memory", "-1", "--sandbox-memory -1.0: give a size in GiB > 0"),
                                ("--scratch", "0.001", "Limits.scratch_bytes=1073741: pass at least 16 MiB")):
-        with pytest.raises(ValueError, match=match.replace("(", "\\(").replace(".", "\\.")):
-            main_cli([*base, flag, value])
+        assert cli.main(["grade", *base, flag, value]) == 2
+        assert match in capsys.readouterr().err
     assert not (tmp_path / "g.csv").exists()
 
 
 # --------------------------------------------------------------------------- the reading child
 def test_reading_gives_what_the_grader_needs(course, tmp_path):
     path = tmp_path / "s.ipynb"
-    _submission(course["student"], path, HONEST)
-    got = _inspect.inspect_submission(path, course["exercises"], tmp_path / "prepared.ipynb")
-    nb, where = _inspect.prepare(path, course["exercises"])
+    submit(course["student"], path, HONEST)
+    got = reading.inspect_submission(path, course["exercises"], tmp_path / "prepared.ipynb")
+    nb, where = reading.prepare(path, course["exercises"])
     assert got["where"] == where and got["twin_uses"] == {}
-    assert got["digest"] == _inspect.answers_digest(nb) and len(got["digest"]) == 64
+    assert got["digest"] == reading.answers_digest(nb) and len(got["digest"]) == 64
     prepared = nbformat.read(tmp_path / "prepared.ipynb", as_version=4)
     assert prepared.cells[where["check_next_goal"]].source == "assert next_goal(3) == 2"  # the instructor's cell
 
@@ -83,7 +84,7 @@ def test_reading_gives_what_the_grader_needs(course, tmp_path):
 def test_reading_a_notebook_nested_100000_deep(course, tmp_path, where):
     _deep_notebook(tmp_path / "deep.ipynb", where)
     start = time.monotonic()
-    got = _inspect.inspect_submission(tmp_path / "deep.ipynb", course["exercises"], tmp_path / "out.ipynb")
+    got = reading.inspect_submission(tmp_path / "deep.ipynb", course["exercises"], tmp_path / "out.ipynb")
     assert got == {"error": "nested too deeply"}
     assert time.monotonic() - start < 60  # (a fresh reading server imports nbformat first)
     assert not (tmp_path / "out.ipynb").exists()
@@ -98,28 +99,28 @@ def expanding(tmp_path_factory):
 
 
 def test_reading_has_a_memory_budget(course, expanding):
-    got = _inspect.inspect_submission(expanding, course["exercises"], None, memory_bytes=64 << 20)
+    got = reading.inspect_submission(expanding, course["exercises"], None, memory_bytes=64 << 20)
     assert got == {"error": "needs more than the grader's 64 MB to read"}
 
 
 def test_reading_has_a_time_budget_and_the_server_goes_on(course, expanding, tmp_path):
     start = time.monotonic()
-    got = _inspect.inspect_submission(expanding, course["exercises"], None, timeout=0.2)
+    got = reading.inspect_submission(expanding, course["exercises"], None, timeout=0.2)
     assert got == {"error": "the grader's reading ran over 0.2 s"}
     assert time.monotonic() - start < 30
     path = tmp_path / "s.ipynb"
-    _submission(course["student"], path, HONEST)
-    assert "where" in _inspect.inspect_submission(path, course["exercises"], None)  # the same server answers
-    _inspect._server().kill()  # a server that died is replaced
+    submit(course["student"], path, HONEST)
+    assert "where" in reading.inspect_submission(path, course["exercises"], None)  # the same server answers
+    reading.server().kill()  # a server that died is replaced
     time.sleep(0.2)
-    assert "where" in _inspect.inspect_submission(path, course["exercises"], None)
+    assert "where" in reading.inspect_submission(path, course["exercises"], None)
 
 
 def test_reading_refuses_bad_arguments(course, tmp_path):
     with pytest.raises(ValueError, match="timeout=0"):
-        _inspect.inspect_submission(tmp_path / "x.ipynb", course["exercises"], None, timeout=0)
+        reading.inspect_submission(tmp_path / "x.ipynb", course["exercises"], None, timeout=0)
     with pytest.raises(ValueError, match="memory_bytes=1024"):
-        _inspect.inspect_submission(tmp_path / "x.ipynb", course["exercises"], None, memory_bytes=1024)
+        reading.inspect_submission(tmp_path / "x.ipynb", course["exercises"], None, memory_bytes=1024)
 
 
 def test_nested_timing_magics_are_cut_short():
@@ -242,12 +243,12 @@ def batch(course, tmp_path_factory):
     root = tmp_path_factory.mktemp("robust-batch")
     subs = root / "submissions"
     student = course["student"]
-    _submission(student, subs / "honest" / "01_goals.ipynb", HONEST)
-    _submission(student, subs / "magic" / "01_goals.ipynb",
-                {**HONEST, "next_goal": "%time " * MAGICS + "x = 1\n" + HONEST["next_goal"]})
-    _submission(student, subs / "flood" / "01_goals.ipynb", HONEST, extra_after={"next_goal": FLOOD})
-    _submission(student, subs / "surrogate" / "01_goals.ipynb",  # a lone surrogate in the hidden test's reason
-                {**HONEST, "double": "def double(x):\n    if x == 2:\n        return 4\n"
+    submit(student, subs / "honest" / "01_goals.ipynb", HONEST)
+    submit(student, subs / "magic" / "01_goals.ipynb",
+           {**HONEST, "next_goal": "%time " * MAGICS + "x = 1\n" + HONEST["next_goal"]})
+    submit(student, subs / "flood" / "01_goals.ipynb", HONEST, extra_after={"next_goal": FLOOD})
+    submit(student, subs / "surrogate" / "01_goals.ipynb",  # a lone surrogate in the hidden test's reason
+           {**HONEST, "double": "def double(x):\n    if x == 2:\n        return 4\n"
                                      "    raise ValueError('bad \\udcff' + chr(0xdc80) + ' \\x1b[2J')"})
     _deep_notebook(subs / "deep" / "01_goals.ipynb", "metadata")
     _deep_notebook(subs / "deepflat__01_goals.ipynb", "source")
@@ -255,8 +256,8 @@ def batch(course, tmp_path_factory):
     (subs / "garbage" / "01_goals.ipynb").write_bytes(b"\xff\xfe not json at all")
     (subs / "nothing").mkdir()
     (subs / "nothing" / "notes.txt").write_text("no notebook")
-    _submission(student, subs / "victim" / "01_goals.ipynb", HONEST)  # 3 points, if it were graded
-    _submission(student, subs / "victim__01_goals.ipynb", {})  # dropped by someone else: newer, blank
+    submit(student, subs / "victim" / "01_goals.ipynb", HONEST)  # 3 points, if it were graded
+    submit(student, subs / "victim__01_goals.ipynb", {})  # dropped by someone else: newer, blank
     evil = "\x1b[2K\rmallory: 3 of 3\nfake"
     (subs / evil).mkdir()
     (subs / evil / "\x1b[31m01_goals.ipynb").write_text("{}")
@@ -266,12 +267,13 @@ def batch(course, tmp_path_factory):
     out = root / "out" / "grades.csv"
     stdout, stderr = io.StringIO(), io.StringIO()
     saved, tempfile.tempdir = tempfile.tempdir, str(scratch)  # the grader's scratch folders go here
+    cli.build_parser()  # the command groups' imports, before the clock starts
     start = time.monotonic()
     try:
         with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
-            code = main_cli([str(subs), "--out", str(out), "--solutions", str(course["sol"]), "--timeout", "90",
-                             "--cell-timeout", "20", "--jobs", "2", "--no-progress", "--read-timeout", "20",
-                             "--feedback", str(root / "feedback")])
+            code = cli.main(["grade", str(subs), "--out", str(out), "--solutions", str(course["sol"]),
+                             "--timeout", "90", "--cell-timeout", "20", "--jobs", "2", "--no-progress",
+                             "--read-timeout", "20", "--feedback", str(root / "feedback")])
     finally:
         tempfile.tempdir = saved
     seconds = time.monotonic() - start
@@ -380,7 +382,7 @@ for c in children:
 
 @pytest.mark.parametrize("sized", [True, False])
 def test_scratch_file_systems_in_the_bwrap_command(monkeypatch, sized):
-    monkeypatch.setattr(sandbox, "_bwrap_sizes_tmpfs", lambda bwrap: sized)
+    monkeypatch.setattr(sandbox, "bwrap_sizes_tmpfs", lambda bwrap: sized)
     argv = sandbox.bwrap_argv(work_dir="/host/work", ipc_dir=None, connection_file=None, uid=None, binds=[],
                               env={}, command=["python"], scratch_bytes=123 << 20)
     pairs = list(zip(argv, argv[1:], argv[2:]))
@@ -399,15 +401,15 @@ def _cgroups_here() -> str:
 
 @needs_sandbox
 def test_memory_processes_and_disk_are_limited_for_the_whole_sandbox(tmp_path, monkeypatch):
-    from test_grading import RIGHT, _made_course
+    from test_grading import RIGHT, made_course
 
     from leo_tutorial.course.grade import grade
 
     why = _cgroups_here()
     if why:
         pytest.skip(f"no cgroup for the sandbox here: {why}")
-    sol, nb1, _ = _made_course(tmp_path)
-    _submission(nb1, tmp_path / "subs" / "hog" / "01_basics.ipynb", RIGHT, extra_after={"add": RESOURCES})
+    sol, nb1, _ = made_course(tmp_path)
+    submit(nb1, tmp_path / "subs" / "hog" / "01_basics.ipynb", RIGHT, extra_after={"add": RESOURCES})
     scratch = tmp_path / "tmp"
     scratch.mkdir()
     monkeypatch.setattr(tempfile, "tempdir", str(scratch))
@@ -428,7 +430,7 @@ def test_memory_processes_and_disk_are_limited_for_the_whole_sandbox(tmp_path, m
 
 
 def _cgroup_children() -> list[str]:
-    places = sandbox._cgroup_places()
+    places = sandbox.cgroup_places()
     return [os.path.join(d, n) for d in places.values() for n in os.listdir(d) if os.path.isdir(os.path.join(d, n))]
 
 
@@ -470,7 +472,7 @@ def reached(course, tmp_path_factory):
     root = tmp_path_factory.mktemp("robust-twins")
     subs = root / "submissions"
     for name, answer in {**RUNTIME_CHEATS, **HONEST_HELPERS}.items():
-        _submission(course["student"], subs / name / "01_goals.ipynb", {**HONEST, "next_goal": answer})
+        submit(course["student"], subs / name / "01_goals.ipynb", {**HONEST, "next_goal": answer})
     out = root / "grades.csv"
     summary = grade(subs, out, solutions_dir=course["sol"], timeout_per_notebook=150, cell_timeout=60, jobs=2,
                     progress=False)

@@ -24,7 +24,7 @@ import pytest
 
 from leo_tutorial.course import sandbox
 
-from test_grading import _course, _submission
+from test_grading import submit, write_solutions
 from test_grading_adversarial import ATTEMPT
 
 pytestmark = pytest.mark.slow  # the slow tier (tests/conftest.py, README: Contributing)
@@ -137,10 +137,10 @@ def _leo_grade(argv: list[str], as_user: bool, **kwargs) -> subprocess.Completed
 def _tiny_course(root: Path) -> tuple[Path, Path]:
     from leo_tutorial.course.build import build_students
 
-    sol = _course(root)
+    sol = write_solutions(root)
     build_students(sol, root / "nb")
-    _submission(root / "nb" / "02_more.ipynb", root / "subs" / "ann" / "02_more.ipynb",
-                {"one": "def one():\n    return 1"})
+    submit(root / "nb" / "02_more.ipynb", root / "subs" / "ann" / "02_more.ipynb",
+           {"one": "def one():\n    return 1"})
     for path in root.rglob("*"):
         path.chmod(0o777 if path.is_dir() else 0o644)
     return sol, root / "subs"

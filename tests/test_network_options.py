@@ -158,7 +158,7 @@ def test_probe_overrides_are_typed_and_checked():
 
 
 def test_mahalanobis_detector_flags_far_points_at_the_calibrated_rate():
-    from leo_tutorial.outliers import MahalanobisDetector, agreement_report
+    from leo_tutorial.abstractor.detector import MahalanobisDetector, agreement_report
 
     rng = np.random.default_rng(0)
     means = np.array([[0.0, 0.0], [10.0, 0.0]])
@@ -179,7 +179,7 @@ def test_mahalanobis_detector_flags_far_points_at_the_calibrated_rate():
 def test_detector_round_trip_and_flagged_scenes_get_the_outlier_class(tmp_path):
     from leo_tutorial.abstractor import build_abstractor
     from leo_tutorial.agent.goals import LearnedAbstractState
-    from leo_tutorial.outliers import MahalanobisDetector, load_detector, penultimate_features, save_detector
+    from leo_tutorial.abstractor.detector import MahalanobisDetector, load_detector, penultimate_features, save_detector
 
     torch.manual_seed(0)
     model = build_abstractor("HB1", "cpu").eval()
@@ -219,7 +219,7 @@ def test_imitation_probe_runs_end_to_end_and_reports_every_goal():
 
 
 def test_evaluate_reports_abstractor_agreement_on_visited_states():
-    from leo_tutorial.evaluate import evaluate
+    from leo_tutorial.training.evaluate import evaluate
 
     agent = make_agent("leo-sdqfd", "HB1", TINY, demos=1)
     assert evaluate(agent, episodes=1, n_envs=1, max_steps=3)["abstractor_agreement"] == 1.0  # true labels

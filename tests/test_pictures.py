@@ -48,7 +48,7 @@ def _tiny_agent(name="leo-sdqfd"):
 
 
 def test_agent_strip_draws_the_evaluated_episode_step_by_step():
-    from leo_tutorial.evaluate import evaluate
+    from leo_tutorial.training.evaluate import evaluate
     from leo_tutorial.pictures import agent_strip
 
     agent = _tiny_agent()
@@ -64,12 +64,12 @@ def test_agent_strip_draws_the_evaluated_episode_step_by_step():
         assert (cross.get_xdata()[0], cross.get_ydata()[0]) == (step["action"][1], step["action"][0])
         assert ("place" if step["obs"]["holding"] else "pick") in ax.get_title()
         assert f"s̄={step['info']['abstract_state']}" in ax.get_title() and f"g={step['goal']}" in ax.get_title()
-    assert fig.axes[-1].get_title().startswith("end: ") and "HB1" in fig._suptitle.get_text()
+    assert fig.axes[-1].get_title().startswith("end: ") and "HB1" in fig.get_suptitle()
     plt.close(fig)
 
 
 def test_evaluate_on_step_hook_and_bad_arguments():
-    from leo_tutorial.evaluate import evaluate
+    from leo_tutorial.training.evaluate import evaluate
     from leo_tutorial.pictures import greedy_episode
 
     agent = _tiny_agent("dqn")

@@ -94,7 +94,7 @@ def test_train_hands_the_top_level_the_students_functions(tmp_path):
     """train(config, top_reward_fn=, top_update_fn=) runs an h-SDQfD whose top level learns with them
     (the same run as the library's when they are right); a non-hierarchical agent refuses them."""
     from leo_tutorial.agent import TabularTopLevel  # noqa: F401
-    from leo_tutorial.train import TrainConfig, load_agent, train
+    from leo_tutorial.training import TrainConfig, load_agent, train
 
     tiny = dict(heightmap_size=32, patch_size=8, in_hand_size=8, n_envs=2, max_steps=4, demos=1, updates=4,
                 pretrain_updates=2, eval_every=2, eval_episodes=1, checkpoint_every=4, target_update=2, threads=1,

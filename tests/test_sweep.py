@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from leo_tutorial.sweep import expand, load_spec, plan
-from leo_tutorial.train import is_finished, read_log
+from leo_tutorial.training.sweep import expand, load_spec, plan
+from leo_tutorial.training import is_finished, read_log
 
 REPO = Path(__file__).resolve().parents[1]
 SPEC = """
@@ -166,13 +166,13 @@ def test_sweep_refuses_a_folder_with_another_run(tmp_path):
 
 
 @pytest.mark.slow
-def test_sweep_test_table_evaluates_finished_trials_on_held_out_seeds(tmp_path, monkeypatch):
+def test_sweep_test_table_evaluates_finished_trials_on_held_out_seeds(tmp_path):
     """A ``[test]`` table: a trial that reached its updates plays that many greedy episodes of its final
     checkpoint on the test seeds and writes test_eval.json; until then plan() calls it partial, and a
     re-run of a finished trial evaluates it without training anything."""
     import dataclasses
 
-    from leo_tutorial import sweep
+    from leo_tutorial.training import sweep
 
     spec = tmp_path / "tiny.toml"
     spec.write_text(SPEC.replace('agents = ["leo-sdqfd", "sdqfd"]', 'agents = ["sdqfd"]')
@@ -181,12 +181,11 @@ def test_sweep_test_table_evaluates_finished_trials_on_held_out_seeds(tmp_path, 
     test = sweep.load_test_spec(spec)
     assert test == {"episodes": 2, "seed": 2_000_000}
     reported = []
-    monkeypatch.setattr(sweep, "_tune_report", reported.append)
     out = tmp_path / "sweep"
     params = {"run_dir": str(out / trial.name), "config": dict(dataclasses.asdict(trial.config),
                                                                out=str(out / trial.name)),
               "cwd": str(REPO), "test": test}
-    sweep.run_trial(params)
+    sweep.train_trial(params, reported.append)
     run_dir = out / trial.name
     saved = json.loads((run_dir / "test_eval.json").read_text())
     assert saved["episodes"] == 2 and saved["seed"] == 2_000_000 and saved["update"] == 16
@@ -196,7 +195,7 @@ def test_sweep_test_table_evaluates_finished_trials_on_held_out_seeds(tmp_path, 
     log = (run_dir / "log.jsonl").read_bytes()
     (run_dir / "test_eval.json").unlink()
     assert plan([trial], out, test) == {trial.name: "partial"}
-    sweep.run_trial(params)  # finished: evaluates only
+    sweep.train_trial(params, reported.append)  # finished: evaluates only
     assert (run_dir / "log.jsonl").read_bytes() == log
     assert json.loads((run_dir / "test_eval.json").read_text()) == saved  # same seeds, same greedy agent
     assert reported and reported[-1]["update"] == 16
@@ -216,7 +215,7 @@ def test_a_finished_trial_copied_without_its_weights_stays_finished(tmp_path):
     import dataclasses
     import shutil
 
-    from leo_tutorial import sweep
+    from leo_tutorial.training import sweep
 
     spec = tmp_path / "tiny.toml"
     spec.write_text(SPEC.replace('agents = ["leo-sdqfd", "sdqfd"]', 'agents = ["sdqfd"]')
@@ -227,7 +226,8 @@ def test_a_finished_trial_copied_without_its_weights_stays_finished(tmp_path):
     params = {"run_dir": str(out / trial.name), "config": dict(dataclasses.asdict(trial.config),
                                                                out=str(out / trial.name)),
               "cwd": str(REPO), "test": test}
-    sweep.run_trial(params)
+    reported = []
+    sweep.train_trial(params, reported.append)
     assert plan([trial], out, test) == {trial.name: "finished"}
     clone = tmp_path / "clone"
     (clone / trial.name).mkdir(parents=True)
@@ -236,13 +236,13 @@ def test_a_finished_trial_copied_without_its_weights_stays_finished(tmp_path):
     assert sweep.trial_updates(clone / trial.name) == 16
     assert plan([trial], clone, test) == {trial.name: "finished"}
     log = (clone / trial.name / "log.jsonl").read_bytes()
-    sweep.run_trial(dict(params, run_dir=str(clone / trial.name)))  # only reports; trains nothing
+    sweep.train_trial(dict(params, run_dir=str(clone / trial.name)), reported.append)  # only reports; trains nothing
     assert (clone / trial.name / "log.jsonl").read_bytes() == log
     # without its test evaluation and without weights it cannot be tested here: a clear refusal
     (clone / trial.name / "test_eval.json").unlink()
     assert plan([trial], clone, test) == {trial.name: "partial"}
     with pytest.raises(ValueError, match="weights are not here"):
-        sweep.run_trial(dict(params, run_dir=str(clone / trial.name)))
+        sweep.train_trial(dict(params, run_dir=str(clone / trial.name)), reported.append)
     # a record stopped midway (the log's last update short of the plan) counts 0 updates
     rows = (clone / trial.name / "log.jsonl").read_text().splitlines()
     (clone / trial.name / "log.jsonl").write_text("\n".join(rows[:-1]) + "\n")

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from leo_tutorial.train import TrainConfig, latest_checkpoint, read_log, resume, train
+from leo_tutorial.training import TrainConfig, latest_checkpoint, read_log, resume, train
 
 TINY = dict(task="HB1", preset="cpu", heightmap_size=32, patch_size=8, in_hand_size=8, n_envs=2, max_steps=4,
             eval_episodes=2, progress=False)
@@ -61,7 +61,7 @@ def test_kill_9_then_resume_gives_continuous_log(tmp_path):
 
 @pytest.mark.slow
 def test_hierarchical_agent_trains_and_evaluates(tmp_path):
-    from leo_tutorial.train import load_agent
+    from leo_tutorial.training import load_agent
 
     run_dir = train(TrainConfig(**dict(TINY, agent="hsdqfd", demos=1, hdqn_reward="original", updates=3,
                                        pretrain_updates=1, eval_every=3, checkpoint_every=3, target_update=2,
@@ -90,7 +90,7 @@ def test_config_checks_and_epsilon():
 def test_run_summary_reads_a_log(tmp_path):
     import dataclasses
 
-    from leo_tutorial.train import run_summary
+    from leo_tutorial.training import run_summary
 
     config = TrainConfig(task="HB4", agent="sdqfd", demos=100, updates=1500, out=str(tmp_path))
     (tmp_path / "config.json").write_text(json.dumps(dataclasses.asdict(config)))
@@ -113,7 +113,7 @@ def test_cli_autocast_none_means_fp32_and_labels_say_so():
     import dataclasses
 
     from leo_tutorial.cli import build_parser
-    from leo_tutorial.train import run_label
+    from leo_tutorial.training import run_label
 
     fields = {f.name for f in dataclasses.fields(TrainConfig)}
 
@@ -143,7 +143,7 @@ def test_cli_autocast_none_means_fp32_and_labels_say_so():
 def test_run_label_names_a_near_miss_abstractor(tmp_path):
     """Runs with an abstractor trained on near-miss scenes are never averaged with the paper's."""
     from leo_tutorial.abstractor import build_abstractor, save_abstractor
-    from leo_tutorial.train import run_label
+    from leo_tutorial.training import run_label
 
     tiny = {"heightmap": (1, 1, 1, 1, 1), "in_hand": (2, 2, 2), "fc": (4, 4)}
     model = build_abstractor("HB1", "cpu", True, tiny, 0)
@@ -168,7 +168,7 @@ def test_an_agent_can_be_evaluated_with_another_abstractor(tmp_path, capsys):
 
     from leo_tutorial.abstractor import StateAbstractor, save_abstractor
     from leo_tutorial.cli import main
-    from leo_tutorial.train import load_agent
+    from leo_tutorial.training import load_agent
 
     tiny = {"heightmap": (1, 1, 1, 1, 1), "in_hand": (2, 2, 2), "fc": (4, 4)}
     paths = []
@@ -193,7 +193,7 @@ def test_an_agent_can_be_evaluated_with_another_abstractor(tmp_path, capsys):
 def test_learning_rate_schedule_and_its_checks(tmp_path):
     import dataclasses
 
-    from leo_tutorial.train import extend, run_label
+    from leo_tutorial.training import extend, run_label
 
     constant = TrainConfig(updates=100)
     lr = constant.network_preset().lr
@@ -216,7 +216,7 @@ def test_learning_rate_schedule_and_its_checks(tmp_path):
 def test_learning_rate_reaches_the_optimiser(tmp_path):
     run_dir = train(TrainConfig(**dict(TINY, agent="sdqfd", demos=1, updates=4, eval_every=4, checkpoint_every=4,
                                        eval_episodes=1, lr_end=1e-6, lr_decay_start=0, out=str(tmp_path / "r"))))
-    from leo_tutorial.train import load_agent
+    from leo_tutorial.training import load_agent
 
     agent, _ = load_agent(run_dir)
     # the last update (step 3 of 4) ran at 3/4 of the way down to lr_end
@@ -226,8 +226,8 @@ def test_learning_rate_reaches_the_optimiser(tmp_path):
 
 @pytest.mark.slow
 def test_snapshots_are_kept_and_evaluate_like_the_checkpoint(tmp_path):
-    from leo_tutorial.evaluate import evaluate
-    from leo_tutorial.train import load_agent
+    from leo_tutorial.training.evaluate import evaluate
+    from leo_tutorial.training import load_agent
 
     run_dir = train(TrainConfig(**dict(TINY, agent="leo-sdqfd", demos=1, updates=4, eval_every=2, checkpoint_every=2,
                                        snapshot_every=2, eval_episodes=1, out=str(tmp_path / "r"))))
@@ -248,7 +248,7 @@ def test_snapshots_are_kept_and_evaluate_like_the_checkpoint(tmp_path):
 def test_leo_select_chooses_on_validation_seeds_and_tests_the_choice_and_the_last(tmp_path, monkeypatch):
     """`leo select` (was results/hb4/select_and_test.py): every snapshot from --from on plays the
     validation seeds; the best (the later on a tie) and the last play the test seeds."""
-    import leo_tutorial.selection as selection
+    import leo_tutorial.training.selection as selection
     from leo_tutorial.cli import main
 
     run_dir = train(TrainConfig(**dict(TINY, agent="sdqfd", demos=1, updates=4, eval_every=4, checkpoint_every=4,
@@ -289,7 +289,7 @@ def test_leo_visited_records_the_agents_states_with_their_true_labels(tmp_path, 
 
     from leo_tutorial.abstractor import visited_scenes
     from leo_tutorial.cli import main
-    from leo_tutorial.visited import FIELDS
+    from leo_tutorial.training.visited import FIELDS
 
     run_dir = train(TrainConfig(**dict(TINY, agent="leo-sdqfd", demos=1, updates=2, eval_every=2, checkpoint_every=2,
                                        out=str(tmp_path / "run"))))

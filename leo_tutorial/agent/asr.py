@@ -28,7 +28,7 @@ from leo_tutorial.networks import build_q_networks, copy_to_target, crop_patch, 
 from leo_tutorial.networks.presets import Preset
 
 
-def asr_td_target(nets, batch: dict, gamma: float, patch_size: int) -> torch.Tensor:
+def asr_td_target(nets: ASRAgent, batch: dict, gamma: float, patch_size: int) -> torch.Tensor:
     """The ASR TD target y (B,) float32 of a batch, from the *target* networks, one level after the other.
 
     ``nets`` holds the target networks ``nets.target_xy`` and ``nets.target_theta`` (an
@@ -143,7 +143,8 @@ class ASRAgent:
 
     # ------------------------------------------------------------------ acting
     @torch.no_grad()
-    def act(self, heightmaps, in_hands, holding, abstract_states=None, goals=None, epsilon: float = 0.0,
+    def act(self, heightmaps: np.ndarray, in_hands: np.ndarray, holding: np.ndarray,
+            abstract_states: np.ndarray | None = None, goals: np.ndarray | None = None, epsilon: float = 0.0,
             rng: np.random.Generator | None = None) -> np.ndarray:
         """Epsilon-greedy actions (B, 3) int64 (row, col, rotation) for a batch of states.
 

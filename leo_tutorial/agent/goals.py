@@ -20,11 +20,18 @@ transition's LEO fields); the training loop calls it, or a student's copy (noteb
 """
 from __future__ import annotations
 
+from pathlib import Path
+from typing import TYPE_CHECKING
+
 import numpy as np
 import torch
+from numpy.typing import ArrayLike
+
+if TYPE_CHECKING:
+    from leo_tutorial.networks.presets import Preset
 
 
-def next_goal(abstract_states) -> np.ndarray:
+def next_goal(abstract_states: ArrayLike) -> np.ndarray:
     """LEO's fixed top level: ``g = max(s_bar - 1, 0)`` for each abstract state (B,) int."""
     return np.maximum(np.asarray(abstract_states, dtype=np.int64) - 1, 0)
 
@@ -71,7 +78,8 @@ def leo_step(abstract_state: int, next_abstract_state: int, env_reward: float, t
             "reset": bool(not achieved or terminated or truncated)}
 
 
-def goal_vectors(abstract_states, goals, n_classes: int, device=None) -> torch.Tensor:
+def goal_vectors(abstract_states: ArrayLike, goals: ArrayLike, n_classes: int,
+                 device: str | torch.device | None = None) -> torch.Tensor:
     """The Q-networks' goal input ``[one-hot(s_bar), one-hot(g)]``: (B, 2 * n_classes) float."""
     states = torch.as_tensor(np.asarray(abstract_states, dtype=np.int64), device=device).reshape(-1)
     goals = torch.as_tensor(np.asarray(goals, dtype=np.int64), device=device).reshape(-1)
@@ -99,7 +107,7 @@ class TrueAbstractState:
 class LearnedAbstractState:
     """A frozen state abstractor ``C(s)``: ``model.predict(heightmaps, in_hands) -> (B,) int``.
 
-    With ``detector`` (a calibrated :class:`~leo_tutorial.outliers.MahalanobisDetector`), a
+    With ``detector`` (a calibrated :class:`~leo_tutorial.abstractor.detector.MahalanobisDetector`), a
     scene it flags as unlike every expert state gets the outlier class 2N - 2 ("nothing built"):
     no goal is ever reached by entering it, so LEO resets the environment (the paper's proposed
     remedy for outliers)."""
@@ -111,7 +119,7 @@ class LearnedAbstractState:
         heightmaps = np.asarray(heightmaps, dtype=np.float32)
         in_hands = np.asarray(in_hands, dtype=np.float32)
         if self.detector is not None:
-            from leo_tutorial.outliers import predict_with_detector
+            from leo_tutorial.abstractor.detector import predict_with_detector
 
             return predict_with_detector(self.model, self.detector, heightmaps, in_hands)
         return np.asarray(self.model.predict(heightmaps, in_hands), dtype=np.int64).reshape(-1)
@@ -153,7 +161,7 @@ class CommitteeAbstractState:
 ABSTRACTOR_KINDS = ("invariant", "cnn", "true")
 
 
-def abstractor_paths(path) -> list[str]:
+def abstractor_paths(path: str | Path | list[str | Path] | tuple[str | Path, ...] | None) -> list[str]:
     """The checkpoint paths in ``abstractor_path``: one path, a comma-separated string of
     several (a committee, as the CLI and config.json spell it), or a list of paths."""
     if path is None:
@@ -165,10 +173,13 @@ def abstractor_paths(path) -> list[str]:
     return parts
 
 
-def make_abstract_state_source(kind: str, path=None, task: str | None = None, preset=None, detector_path=None):
+def make_abstract_state_source(kind: str, path: str | Path | list[str | Path] | tuple[str | Path, ...] | None = None,
+                               task: str | None = None, preset: Preset | str | None = None,
+                               detector_path: str | Path | None = None
+                               ) -> TrueAbstractState | LearnedAbstractState | CommitteeAbstractState:
     """The abstract-state source of an agent: ``true`` (no checkpoint needed) or a frozen
     classifier loaded from ``path`` with ``leo_tutorial.abstractor.load_abstractor``, with an
-    outlier detector loaded from ``detector_path`` (``leo_tutorial.outliers``) when given.
+    outlier detector loaded from ``detector_path`` (``leo_tutorial.abstractor.detector``) when given.
     Several paths (a list, or one string with commas: ``"a.pt,b.pt,c.pt"``) make a
     :class:`CommitteeAbstractState` of those classifiers (no detector then), each of the kind
     its checkpoint records (invariant or CNN twin)."""
@@ -192,7 +203,7 @@ def make_abstract_state_source(kind: str, path=None, task: str | None = None, pr
                                        for p in paths])
     detector = None
     if detector_path is not None:
-        from leo_tutorial.outliers import load_detector
+        from leo_tutorial.abstractor.detector import load_detector
 
         detector = load_detector(detector_path)
     return _learned_source(kind, paths[0], task, preset, detector)

@@ -21,6 +21,7 @@ training config), as h-DQN does.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 HDQN_REWARDS = ("original", "modified")
 
@@ -60,7 +61,7 @@ class TabularTopLevel:
         self.reward_fn, self.update_fn = reward_fn, update_fn
         self.q = np.zeros((self.n_classes, self.n_classes))
 
-    def choose(self, abstract_states, epsilon: float, rng: np.random.Generator | None) -> np.ndarray:
+    def choose(self, abstract_states: ArrayLike, epsilon: float, rng: np.random.Generator | None) -> np.ndarray:
         """Goals (B,) int: argmax of ``Q_top[s]`` (lowest index on ties), uniform with
         probability ``epsilon``."""
         states = np.asarray(abstract_states, dtype=np.int64).reshape(-1)

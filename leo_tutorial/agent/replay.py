@@ -31,6 +31,8 @@ the filled part is saved in a checkpoint.
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 
@@ -160,7 +162,7 @@ class ReplayBuffer:
         return {k: np.concatenate([p[k] for p in parts]) for k in self.fields}
 
     # ------------------------------------------------------------------ checkpoints
-    def save(self, path) -> None:
+    def save(self, path: str | Path) -> None:
         """Write the filled part of both stores to ``path`` with ``np.savez`` (uncompressed:
         compressing 100 MB of heightmaps costs more time than the disk it saves)."""
         arrays = {}
@@ -173,7 +175,7 @@ class ReplayBuffer:
             np.savez(f, **arrays)
 
     @classmethod
-    def load(cls, path) -> "ReplayBuffer":
+    def load(cls, path: str | Path) -> "ReplayBuffer":
         """The buffer saved by :meth:`save`."""
         with np.load(path) as f:
             heightmap_size, in_hand_size = (int(v) for v in f["sizes"])

@@ -1,6 +1,8 @@
 """Checks for notebook 01, the block world."""
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from leo_tutorial.checks._core import CheckFailure, call, check, compare_on_table, expect, for_all
@@ -51,7 +53,7 @@ ROUND_TRIP = [((0.604296875, 0.041015625), (108, 81)), ((0.503515625, -0.0691406
 
 
 @check(points=2)
-def check_pixel_to_world(pixel_to_world):
+def check_pixel_to_world(pixel_to_world: Callable[..., tuple[float, float]]) -> str:
     """pixel_to_world(row, col, size, workspace_size, center) -> (x, y) metres of the pixel centre."""
     compare_on_table(pixel_to_world, P2W, atol=1e-9)
     return "every pixel centre lands where the camera sees it"
@@ -72,7 +74,7 @@ def _truncation_hint(world_to_pixel) -> str:
 
 
 @check(points=2)
-def check_world_to_pixel(world_to_pixel):
+def check_world_to_pixel(world_to_pixel: Callable[..., tuple[int, int]]) -> str:
     """world_to_pixel(x, y, size, workspace_size, center) -> (row, col) integers."""
     for_all(world_to_pixel, [(0.5, 0.0), (0.2, -0.3)],
             lambda args, out: all(isinstance(v, (int, np.integer)) and not isinstance(v, bool) for v in out),

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable
 
 import numpy as np
 
@@ -10,7 +11,7 @@ from leo_tutorial.checks._core import _fmt, check, expect, fail
 KEYS = ("state", "steps_left", "action", "reward", "next_state", "next_steps_left", "done")
 
 
-def _deconstruction(n_actions: int) -> dict:
+def deconstruction_case(n_actions: int) -> dict:
     """A deconstruction of ``n_actions`` steps whose states are named o0 .. oT and whose actions
     (row, col, rotation) are all different, so a mistake shows which index was used."""
     return {"observations": [f"o{t}" for t in range(n_actions + 1)],
@@ -135,10 +136,10 @@ def _compare_transition(k: int, n: int, got: dict, want: dict, deconstruction: d
 
 
 @check(points=4)
-def check_construction_transitions(construction_transitions):
+def check_construction_transitions(construction_transitions: Callable[[dict], list[dict]]) -> str:
     """construction_transitions(deconstruction) -> list of T dicts, in construction order."""
     for n, expected in TRANSITIONS:
-        deconstruction = _deconstruction(n)
+        deconstruction = deconstruction_case(n)
         got, mutation = _call_keeping_a_copy(construction_transitions, deconstruction)
         if mutation:
             fail(mutation)

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 
 import numpy as np
 import torch
@@ -27,7 +28,8 @@ RSA = [(((3, 3), (0, 0, 0), 0, 16), (0, 0, 0)), (((3, 3), (0, 2, 3), 1, 16), (0,
        (((3, 5), (2, 4, 9), -6, 16), (0, 0, 9))]
 
 
-def _rsa_cases():
+def rsa_cases() -> list[tuple]:
+    """The inputs of the stored cases ``RSA``: (state, action, k, n) with a numbered grid for the state."""
     return [(_grid(*shape), action, k, n) for (shape, action, k, n), _ in RSA]
 
 
@@ -44,7 +46,7 @@ def _as_result(out):
 
 
 @check(points=3)
-def check_rotate_state_action(rotate_state_action):
+def check_rotate_state_action(rotate_state_action: Callable[..., tuple[np.ndarray, tuple[int, int, int]]]) -> str:
     """rotate_state_action(heightmap, action, quarter_turns, n_rotations) -> (turned map, (row, col, rot))."""
     # 1. the image: the world's +90 degrees is np.rot90(I, 1)
     hm = _grid(3, 4)
@@ -70,7 +72,7 @@ def check_rotate_state_action(rotate_state_action):
         t, (r, c, _) = _as_result(out)
         return 0 <= int(r) < t.shape[0] and 0 <= int(c) < t.shape[1] and t[int(r), int(c)] == heightmap[action[0], action[1]]
 
-    for_all(rotate_state_action, [case for case in _rsa_cases() if case[0].shape[0] < 10], same_spot,
+    for_all(rotate_state_action, [case for case in rsa_cases() if case[0].shape[0] < 10], same_spot,
             "move the pixel with the heightmap: turned_heightmap[row', col'] == heightmap[row, col]")
 
     # 3. the gripper angle turns too
@@ -122,7 +124,8 @@ def _fixed_conv(scale=1.0):
     return _Named(name, lambda t: scale * torch.nn.functional.conv2d(t, kernel, padding=1))
 
 
-def _ee_cases():
+def equivariance_cases() -> list[tuple]:
+    """The inputs of the stored cases ``EE``: seeded random feature maps and the maps to test."""
     g = torch.Generator().manual_seed(1)
     x = torch.rand(1, 1, 5, 5, generator=g)
     x4 = torch.rand(2, 1, 4, 4, generator=g)
@@ -141,13 +144,13 @@ def _ee_cases():
     ]
 
 
-# equivariance_error of each case of _ee_cases() (torch's seeded generators make the inputs),
+# equivariance_error of each case of equivariance_cases() (torch's seeded generators make the inputs),
 # from the grader-only reference in solutions/judges.py; tests/test_grading_course.py keeps them in step
 EE = [0.0, 0.0, 0.0, 0.576198518, 0.811467111, 0.893715441, 0.0, 0.97857666, 0.985456049, 0.0]
 
 
 @check(points=2)
-def check_equivariance_error(equivariance_error):
+def check_equivariance_error(equivariance_error: Callable[..., float]) -> str:
     """equivariance_error(f, x, transform_in, transform_out) -> max |f(Tx) - T'f(x)| / max |f(x)|."""
 
     @functools.wraps(equivariance_error)
@@ -157,9 +160,9 @@ def check_equivariance_error(equivariance_error):
             out = out.item()
         return out
 
-    for_all(as_float, _ee_cases()[:1], lambda args, out: isinstance(out, (float, int, np.floating)),
+    for_all(as_float, equivariance_cases()[:1], lambda args, out: isinstance(out, (float, int, np.floating)),
             "return a Python float (use float(...) on a 0-d tensor)")
-    cases = _ee_cases()
+    cases = equivariance_cases()
     exact = [(case, value) for case, value in zip(cases, EE)]
     n = compare_on_table(as_float, exact, rtol=1e-5, atol=1e-6)
     same = call(as_float, cases[4][0], *cases[4][1:])

@@ -1,6 +1,8 @@
 """Checks for notebook 04, the state abstractor: group pooling and the abstractor's training step."""
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import torch
 
 from leo_tutorial.checks._core import call, check, expect, fail
@@ -24,7 +26,7 @@ def _as_tensor(got, what):
 
 
 @check(points=2)
-def check_group_pool(group_pool):
+def check_group_pool(group_pool: Callable[[torch.Tensor, int], torch.Tensor]) -> str:
     """group_pool(x, n_fields): (B, n_fields * 8, H, W) -> (B, n_fields, H, W), max over each field."""
     gen = torch.Generator().manual_seed(4)
     for shape, n in [((1, 8, 1, 1), 1), ((2, 16, 3, 3), 2), ((3, 24, 5, 4), 3)]:
@@ -78,12 +80,12 @@ class TinyAbstractor(torch.nn.Module):
             self.linear.bias.copy_(torch.tensor(bias, dtype=torch.float32))
         self.train_modes: list[bool] = []
 
-    def forward(self, heightmap, in_hand):
+    def forward(self, heightmap: torch.Tensor, in_hand: torch.Tensor) -> torch.Tensor:
         self.train_modes.append(self.training)
         return self.linear(torch.cat([heightmap.flatten(1), in_hand.flatten(1)], dim=1))
 
 
-def _step_case():
+def step_case() -> tuple[list, list, torch.Tensor, torch.Tensor, torch.Tensor, float, float]:
     """The fixed case of the check: weights, inputs, labels (B = 4, 3 classes), SGD lr, stale gradient."""
     k = torch.arange(3 * 13, dtype=torch.float32).reshape(3, 13)
     weight = (0.3 * torch.sin(1.7 * k + 0.4)).tolist()
@@ -132,9 +134,9 @@ def _run_step(supervised_step, model, optimizer, heightmaps, in_hands, labels):
 
 
 @check(points=3)
-def check_supervised_step(supervised_step):
+def check_supervised_step(supervised_step: Callable[..., float]) -> str:
     """supervised_step(model, optimizer, heightmaps, in_hands, labels) -> float loss before the step."""
-    weight, bias, heightmaps, in_hands, labels, lr, stale = _step_case()
+    weight, bias, heightmaps, in_hands, labels, lr, stale = step_case()
     model = TinyAbstractor(weight, bias)
     model.eval()  # as evaluation leaves it
     optimizer = torch.optim.SGD(model.parameters(), lr=lr)

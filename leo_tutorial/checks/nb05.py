@@ -1,12 +1,15 @@
 """Checks for notebook 05, the ASR Q-networks: the D4-symmetric dynamic filter."""
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import torch
 
 from leo_tutorial.checks._core import _fmt, check, expect, fail
 
 
-def _integer_case(batch, c_out, c_in, height, width, seed):
+def integer_case(batch: int, c_out: int, c_in: int, height: int, width: int,
+                 seed: int) -> tuple[torch.Tensor, torch.Tensor]:
     """Small whole-number features (B, C_in, H, W) and filters (B, C_out, C_in, 3, 3), float64."""
     g = torch.Generator().manual_seed(seed)
     features = torch.randint(-2, 3, (batch, c_in, height, width), generator=g).double()
@@ -21,7 +24,7 @@ def _random_case(batch, c_out, c_in, height, width, seed, dtype=torch.float32):
     return features, filters
 
 
-# 8 x the output on _integer_case(2, 3, 2, 3, 4, seed=5): whole numbers, since the D4 mean of
+# 8 x the output on integer_case(2, 3, 2, 3, 4, seed=5): whole numbers, since the D4 mean of
 # whole-number kernels is a multiple of 1/8. From the grader-only reference (solutions/judges.py);
 # tests/test_grading_course.py keeps them in step.
 STORED_CASE = (2, 3, 2, 3, 4, 5)
@@ -88,7 +91,7 @@ def _shape_message(got, features, filters):
 
 
 @check(points=4)
-def check_dynamic_conv3x3(dynamic_conv3x3):
+def check_dynamic_conv3x3(dynamic_conv3x3: Callable[[torch.Tensor, torch.Tensor], torch.Tensor]) -> str:
     """dynamic_conv3x3(features (B, C_in, H, W), filters (B, C_out, C_in, 3, 3)) -> (B, C_out, H, W)."""
     # 1. the shape, on a case where every axis has its own length
     features, filters = _random_case(2, 3, 2, 5, 6, seed=1)
@@ -135,7 +138,7 @@ def check_dynamic_conv3x3(dynamic_conv3x3):
              "each with and without .flip(-1)), and nothing else")
     # 5. the values, on whole numbers: exact multiples of 1/8
     batch, c_out, c_in, height, width, seed = STORED_CASE
-    features, filters = _integer_case(batch, c_out, c_in, height, width, seed)
+    features, filters = integer_case(batch, c_out, c_in, height, width, seed)
     got = _run(dynamic_conv3x3, features, filters, "the stored whole-number case")
     expected = torch.tensor(STORED_TIMES_8, dtype=torch.float64) / 8
     why = _shape_message(got.shape, features, filters)

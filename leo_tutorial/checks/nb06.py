@@ -1,6 +1,8 @@
 """Checks for notebook 06, DQN and SDQfD: the strict margin loss and the ASR TD target."""
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import torch
 
@@ -50,7 +52,7 @@ def _wrap(student_fn):
 
 
 @check(points=4)
-def check_strict_margin_loss(strict_margin_loss):
+def check_strict_margin_loss(strict_margin_loss: Callable[[torch.Tensor, torch.Tensor, float], torch.Tensor]) -> str:
     """strict_margin_loss(q_values (B, A), expert_index (B,), margin=0.1) -> scalar tensor."""
     wrapped = _wrap(strict_margin_loss)
     got = call(wrapped, [[1.0, 0.0]], [0], 0.5)
@@ -107,7 +109,8 @@ class FakeQXY(torch.nn.Module):
         super().__init__()
         self.a, self.c = float(a), float(c)
 
-    def forward(self, heightmap, in_hand, goal=None):
+    def forward(self, heightmap: torch.Tensor, in_hand: torch.Tensor,
+                goal: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         h = heightmap[:, 0].float()
         goal_term = 0.0 if goal is None else 0.05 * goal[:, :1, None].float()
         columns = torch.arange(h.shape[-1], dtype=torch.float32)
@@ -125,7 +128,8 @@ class FakeQTheta(torch.nn.Module):
         base = torch.tensor([[1.0, 2.0, 0.0], [0.0, 1.0, 3.0], [0.5, 0.0, 0.0]])
         self.register_buffer("kernels", torch.stack([torch.rot90(base, j) for j in range(4)]))
 
-    def forward(self, patch, in_hand, xy_features, goal=None):
+    def forward(self, patch: torch.Tensor, in_hand: torch.Tensor, xy_features: torch.Tensor,
+                goal: torch.Tensor | None = None) -> torch.Tensor:
         goal_term = 0.0 if goal is None else 0.02 * goal[:, 1:2].float()
         return (self.k * torch.einsum("bhw,jhw->bj", patch[:, 0].float(), self.kernels)
                 + xy_features.float() + goal_term)
@@ -140,7 +144,7 @@ class FakeNets:
         self.target_xy, self.target_theta = FakeQXY(1.0, 0.1), FakeQTheta(1.5)
 
 
-def td_case(height: int, width: int, with_goal: bool):
+def td_case(height: int, width: int, with_goal: bool) -> tuple[FakeNets, dict[str, torch.Tensor | None], float, int]:
     """A fixed batch (B = 4) of next states: the dict asr_td_target receives, gamma 0.9, patch 3."""
     cells = torch.arange(4 * height * width, dtype=torch.float32).reshape(4, 1, height, width)
     batch = {
@@ -216,7 +220,7 @@ def _student_target(run, batch):
 
 
 @check(points=4)
-def check_asr_td_target(asr_td_target):
+def check_asr_td_target(asr_td_target: Callable[..., torch.Tensor]) -> str:
     """asr_td_target(nets, batch, gamma, patch_size) -> (B,) float32 targets from the target networks."""
     for key in TD_CASES:
         nets, batch, gamma, patch_size = td_case(*key)

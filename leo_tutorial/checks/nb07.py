@@ -1,6 +1,8 @@
 """Checks for notebook 07, LEO: one step of LEO's fixed top level (goal, reward, done, reset)."""
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from leo_tutorial.checks._core import call, check, compare_on_table, expect, fail
@@ -82,7 +84,7 @@ def _why_not(got, case, expected) -> str | None:
 
 
 @check(points=4)
-def check_leo_step(leo_step):
+def check_leo_step(leo_step: Callable[[int, int, float, bool, bool], dict]) -> str:
     """leo_step(abstract_state, next_abstract_state, env_reward, terminated, truncated) -> dict."""
     got = call(leo_step, 6, 5, 0.0, False, False)
     expect(isinstance(got, dict), f"leo_step should return a dict with the keys {list(KEYS)}; "

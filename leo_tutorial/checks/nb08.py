@@ -1,6 +1,8 @@
 """Checks for notebook 08 (h-DQN / h-SDQfD: the learned top level and its two reward schemes)."""
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from leo_tutorial.checks._core import call, check, compare_on_table, expect, expect_close, fail
@@ -28,13 +30,14 @@ Q_STEP = [
 ]
 
 
-def _q_cases():
+def q_cases() -> list[tuple[dict, float]]:
+    """The stored cases ``Q_STEP`` as ``(keyword arguments of q_learning_step, the value after the step)``."""
     names = ("q", "state", "goal", "reward", "next_state", "episode_over", "lr", "gamma")
     return [(dict(zip(names, (np.array(c[0]), *c[1:]))), value) for c, value in Q_STEP]
 
 
 @check(points=2)
-def check_top_level_reward(top_level_reward):
+def check_top_level_reward(top_level_reward: Callable[[float, bool, str], float]) -> str:
     """top_level_reward(env_reward, achieved, scheme) -> float, as the library's top_reward."""
     n = compare_on_table(top_level_reward, TOP, atol=1e-12)
     got = call(top_level_reward, 0, True, "original")
@@ -54,10 +57,10 @@ def check_top_level_reward(top_level_reward):
 
 
 @check(points=2)
-def check_q_learning_step(q_learning_step):
+def check_q_learning_step(q_learning_step: Callable[..., np.ndarray]) -> str:
     """q_learning_step(q, state, goal, reward, next_state, episode_over, lr, gamma) -> updated table."""
     n = 0
-    for case, value in _q_cases():
+    for case, value in q_cases():
         before = case["q"].copy()
         got = np.asarray(call(q_learning_step, **case), dtype=np.float64)
         expect(got.shape == before.shape, f"returns the whole table, shape {before.shape}; got shape {got.shape}")

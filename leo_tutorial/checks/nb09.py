@@ -2,17 +2,22 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from leo_tutorial.checks._core import check, compare_on_table, expect, fail
 
+if TYPE_CHECKING:
+    from leo_tutorial.training.config import TrainConfig
+
 
 @check(points=1)
-def check_config(configs):
+def check_config(configs: list[TrainConfig]) -> str:
     """configs: a list of TrainConfig, one per seed, ready for chunked training."""
-    from leo_tutorial.train import TrainConfig
+    from leo_tutorial.training.config import TrainConfig
 
     expect(isinstance(configs, (list, tuple)) and len(configs) > 0, "configs should be a non-empty list of TrainConfig")
     for config in configs:
@@ -38,9 +43,10 @@ def check_config(configs):
 
 
 @check(points=1)
-def check_run_complete(run_dirs, updates):
+def check_run_complete(run_dirs: Sequence[str | Path], updates: int) -> str:
     """Every run in run_dirs reached ``updates`` with a continuous log and a final checkpoint."""
-    from leo_tutorial.train import latest_checkpoint, read_log
+    from leo_tutorial.training.checkpoints import latest_checkpoint
+    from leo_tutorial.training.runlog import read_log
 
     expect(len(run_dirs) > 0, "no runs given")
     for run_dir in map(Path, run_dirs):
@@ -61,7 +67,7 @@ def check_run_complete(run_dirs, updates):
 
 
 @check(points=3)
-def check_trained_agent(run_dirs, episodes=10, seed=3_000_000):
+def check_trained_agent(run_dirs: Sequence[str | Path], episodes: int = 10, seed: int = 3_000_000) -> str:
     """Play every run's final checkpoint greedily on ``episodes`` held-out scenes (env seeds
     ``seed + i``, neither the training, the eval nor the test seeds) and report its success.
 
@@ -69,8 +75,9 @@ def check_trained_agent(run_dirs, episodes=10, seed=3_000_000):
     in beside the notebook (``runs/hb4/seed<N>/``) on seeds of its own, after replaying each
     log's last evaluation from its checkpoint, and gives points by the success rate
     (the instructor's thresholds; the paper's level is 0.8)."""
-    from leo_tutorial.selection import play
-    from leo_tutorial.train import latest_checkpoint, load_config
+    from leo_tutorial.training.selection import play
+    from leo_tutorial.training.checkpoints import latest_checkpoint
+    from leo_tutorial.training.config import load_config
 
     expect(isinstance(run_dirs, (list, tuple)) and len(run_dirs) > 0, "no runs given: pass run_dirs")
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
@@ -121,7 +128,7 @@ def _agreement_compare(got, expected):
 
 
 @check(points=2)
-def check_abstractor_agreement(abstractor_agreement):
+def check_abstractor_agreement(abstractor_agreement: Callable[..., tuple[float, np.ndarray]]) -> str:
     """abstractor_agreement(predicted, true, n_classes) -> (agreement, (n_classes, n_classes) confusion)."""
     n = compare_on_table(abstractor_agreement, AGREEMENT, compare=_agreement_compare)
     return f"{n} label sets right: agreement and the confusion of true (rows) against predicted (columns)"

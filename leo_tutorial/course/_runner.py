@@ -2,7 +2,7 @@
 
 Run as a *script* (``python .../_runner.py JOB.json``, not ``-m``), so that the grading
 process does not import the ``leo_tutorial`` package and its heavy dependencies just to
-start a kernel. The parent (:mod:`leo_tutorial.course.grade`) owns the wall-clock limit: it
+start a kernel. The parent (:mod:`leo_tutorial.course.execute`) owns the wall-clock limit: it
 kills this process's group when the notebook runs too long, and the kernel's sandbox dies
 with it (see :mod:`leo_tutorial.course.sandbox`).
 
@@ -41,6 +41,7 @@ import math
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 import nbformat
 from nbclient import NotebookClient
@@ -94,7 +95,7 @@ class GradingClient(NotebookClient):
         self.on_cell_executed = self._remember_reply
 
     # ---------------------------------------------------------------- kernel
-    def create_kernel_manager(self):
+    def create_kernel_manager(self) -> Any:
         km = super().create_kernel_manager()
         if self.launcher_argv:
             km.kernel_spec.argv = list(self.launcher_argv)
@@ -122,7 +123,8 @@ class GradingClient(NotebookClient):
     def _remember_reply(self, cell, cell_index, execute_reply):
         self._reply = execute_reply
 
-    async def async_execute_cell(self, cell, cell_index, execution_count=None, store_history=True):
+    async def async_execute_cell(self, cell: nbformat.NotebookNode, cell_index: int, execution_count: int | None = None,
+                                 store_history: bool = True) -> nbformat.NotebookNode:
         probe = self.probes.get(cell_index)
         if probe is None:
             cell_index_reported = self.original_index.get(cell_index, cell_index)
@@ -166,7 +168,7 @@ class GradingClient(NotebookClient):
         return cell
 
     # ---------------------------------------------------------------- output cap
-    def process_message(self, msg, cell, cell_index):
+    def process_message(self, msg: dict, cell: nbformat.NotebookNode, cell_index: int) -> Any:
         """Count every kept message type against the caps *before* nbclient stores it."""
         kind = msg.get("msg_type")
         if kind not in _KEPT_KINDS:
@@ -198,7 +200,7 @@ class GradingClient(NotebookClient):
         if not probe:
             self._notebook_kept += size
 
-    def output(self, outs, msg, display_id, cell_index):
+    def output(self, outs: list, msg: dict, display_id: str | None, cell_index: int) -> Any:
         if msg.get("msg_type") == "error":
             content = msg.get("content", {})
             content["ename"] = _cap(content.get("ename", ""), 200)
@@ -261,5 +263,5 @@ def run(job: dict) -> int:
     return code
 
 
-if __name__ == "__main__":  # pragma: no cover - exercised through leo_tutorial.course.grade
+if __name__ == "__main__":  # pragma: no cover - exercised through leo_tutorial.course.execute
     sys.exit(run(json.loads(Path(sys.argv[1]).read_text(encoding="utf-8"))))

@@ -42,15 +42,15 @@ import os
 import secrets
 import shutil
 import stat
-import subprocess
 import sys
 import tempfile
 import threading
-import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Iterable
 
 from leo_tutorial.course import sandbox
+from leo_tutorial.course.execute import start_session, wait_then_kill
 
 __all__ = ["AgentJudge", "AgentOption", "MAX_RUNS", "REPLAY_TOLERANCE", "grade_agent", "load_agent_judges",
            "points_for", "read_run"]
@@ -98,7 +98,7 @@ class AgentJudge:
         return dict(self.config, updates=option.updates, epsilon_decay_updates=max(option.updates // 2, 1))
 
 
-def load_agent_judges(path) -> dict[str, AgentJudge]:
+def load_agent_judges(path: str | Path) -> dict[str, AgentJudge]:
     """``AGENT_JUDGES`` of the grader-only file ``path``, checked; {} when absent."""
     from leo_tutorial.course.judge import JudgeError, grader_module
 
@@ -110,7 +110,7 @@ def load_agent_judges(path) -> dict[str, AgentJudge]:
     return judges
 
 
-def points_for(success: float, thresholds) -> float:
+def points_for(success: float, thresholds: Iterable[tuple[float, float]]) -> float:
     """The points of the highest threshold ``success`` reaches (0 below them all)."""
     return max([p for rate, p in thresholds if success >= rate], default=0)
 
@@ -137,7 +137,7 @@ def _field_diff(got: dict, want: dict, free) -> list[str]:
     return [f"{k}={got.get(k)!r} (the course's: {want[k]!r})" for k in want if k not in free and got.get(k) != want[k]]
 
 
-def read_run(run_dir, judge: AgentJudge) -> dict:
+def read_run(run_dir: str | Path, judge: AgentJudge) -> dict:
     """Check the seed folder ``run_dir`` (step 1 and 2 of the module docstring); returns
     ``{"option", "config", "state", "logged"}`` or raises :class:`RunRefused` with the reason."""
     run_dir = Path(run_dir)
@@ -227,7 +227,7 @@ _RECORDED: dict[tuple, frozenset] = {}
 _RECORDED_LOCK = threading.Lock()
 
 
-def recorded_digests(judge: AgentJudge) -> frozenset:
+def recorded_digests(judge: AgentJudge) -> frozenset[str]:
     """Digests of the course's recorded agents (trusted files of this repository), computed once."""
     from leo_tutorial.course.play_run import weights_digest
 
@@ -298,24 +298,12 @@ def _play_once(found: dict, judge: AgentJudge, seed: int, sandboxed: bool, limit
 
 
 def _wait(scratch: Path, timeout: float, uid: int | None) -> dict:
+    """Start the sandbox of ``scratch/sandbox.json``, kill it after ``timeout`` s, read the player's answer."""
     argv = [sys.executable, "-I", "-S", str(Path(sandbox.__file__).resolve()), str(scratch / "sandbox.json")]
     with open(scratch / "out.txt", "wb") as out, open(scratch / "err.txt", "wb") as err:
-        proc = subprocess.Popen(argv, stdout=out, stderr=err, stdin=subprocess.DEVNULL, start_new_session=True)
-        try:
-            proc.wait(timeout=timeout)
-            over = False
-        except subprocess.TimeoutExpired:
-            over = True
-        try:
-            os.killpg(proc.pid, 9)
-        except OSError:
-            pass
-        proc.wait()
-    if uid is not None:
-        deadline = time.monotonic() + 5
-        while sandbox.kill_uid(uid) and time.monotonic() < deadline:
-            time.sleep(0.05)
-    if over:
+        proc = start_session(argv, stdout=out, stderr=err)
+        ended = wait_then_kill(proc, timeout, uid)  # the same start, time limit and kill as a graded kernel's
+    if ended.over_time:
         return {"error": f"playing it ran over the grader's {timeout:g} s"}
     with open(scratch / "out.txt", "rb") as fh:
         fh.seek(max(0, os.path.getsize(scratch / "out.txt") - (64 << 10)))

@@ -22,8 +22,10 @@ A course's ``judges.py`` defines ``JUDGES = {"NN_name:check_grade_id": Judge(...
 from __future__ import annotations
 
 import json
+import os
 import secrets
 import textwrap
+import types
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -171,12 +173,12 @@ class Judge:
         if self.value and not self.adapt:
             raise JudgeError(f"Judge({self.function}, value=True): give adapt, what to call with the value")
 
-    def draw(self, rng, quick: bool = True) -> list:
+    def draw(self, rng: Any, quick: bool = True) -> list:
         """The cases of one grading run (``quick``: the grading mode, passed on when ``mode``)."""
         return list(self.cases(rng, quick) if self.mode else self.cases(rng))
 
 
-def grader_module(path):
+def grader_module(path: str | os.PathLike) -> types.ModuleType | None:
     """The grader-only file ``path`` (``solutions/judges.py``) run as a module; None when absent."""
     import importlib.util
     from pathlib import Path
@@ -190,7 +192,7 @@ def grader_module(path):
     return module
 
 
-def load_judges(path) -> dict[str, Judge]:
+def load_judges(path: str | os.PathLike) -> dict[str, Judge]:
     """``JUDGES`` of the grader-only file ``path`` (``solutions/judges.py``), checked; {} when absent."""
     module = grader_module(path)
     if module is None:

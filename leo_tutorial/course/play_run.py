@@ -7,7 +7,7 @@ checkpoint's ``state.pt``, the log's last evaluation (``logged``: update, succes
 the replay tolerance and the held-out ``episodes`` and ``seed`` the grader drew.
 
 Nothing of the submission is executed: the checkpoint is read with
-``torch.load(weights_only=True)``, which rebuilds tensors, numbers, strings, lists and dicts
+``training.checkpoints.load_weights(safe=True)``: ``torch.load(weights_only=True)``, which rebuilds tensors, numbers, strings, lists and dicts
 only (numpy arrays are allowed for the RNG states a checkpoint also holds) and refuses any
 other object, so a pickle that would run code is an error here, not a program. The one line
 this prints on stdout (JSON) is therefore the grader's own measurement:
@@ -24,9 +24,10 @@ from __future__ import annotations
 import hashlib
 import json
 import sys
+from typing import Any
 
 
-def weights_digest(weights) -> str:
+def weights_digest(weights: Any) -> str:
     """sha256 over a (nested) state dict of tensors: every key, dtype, shape and value, in key order."""
     import torch
 
@@ -47,34 +48,18 @@ def weights_digest(weights) -> str:
     return h.hexdigest()
 
 
-def load_weights(state_file):
-    """The ``agent`` weights of a checkpoint's ``state.pt`` (or a snapshot), read without unpickling code."""
-    import numpy as np
-    import torch
-
-    allowed = [np.core.multiarray._reconstruct, np.ndarray, np.dtype]
-    allowed += [type(np.dtype(t)) for t in (np.uint8, np.uint32, np.int64, np.float32, np.float64, np.bool_)]
-    with torch.serialization.safe_globals(allowed):
-        state = torch.load(state_file, map_location="cpu", weights_only=True)
-    if not isinstance(state, dict) or not isinstance(state.get("agent"), dict):
-        raise ValueError("the checkpoint holds no agent weights (a dict under 'agent')")
-    return state["agent"]
-
-
 def play(job: dict) -> dict:
     import torch
 
     torch.set_num_threads(1)
-    from leo_tutorial.agent import make_agent
-    from leo_tutorial.evaluate import evaluate
-    from leo_tutorial.train import TrainConfig
+    from leo_tutorial.training.checkpoints import load_weights
+    from leo_tutorial.training.config import TrainConfig, agent_from_config
+    from leo_tutorial.training.evaluate import evaluate
 
     config = TrainConfig(**job["config"])
     config.validate()
-    weights = load_weights(job["state"])
-    agent = make_agent(config.agent, config.task, config.network_preset(), config.demos, config.abstractor,
-                       config.abstractor_path, config.hdqn_reward, config.equivariant,
-                       outlier_detector=config.outlier_detector)
+    weights = load_weights(job["state"], safe=True)  # no code in the student's file runs
+    agent = agent_from_config(config)
     agent.load_state_dict(weights)
     out = {"digest": weights_digest(weights)}
     logged = job["logged"]
@@ -89,7 +74,7 @@ def play(job: dict) -> dict:
     return out
 
 
-def main(argv=None) -> int:
+def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     with open(argv[0], encoding="utf-8") as fh:
         job = json.load(fh)

@@ -46,8 +46,9 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-__all__ = ["Limits", "SandboxUnavailable", "available", "cgroup_oom_kills", "kernel_argv", "kill_uid", "launch",
-           "make_cgroup", "remove_cgroup", "sandbox_binds"]
+__all__ = ["Limits", "SandboxUnavailable", "available", "bwrap_argv", "bwrap_sizes_tmpfs", "cgroup_oom_kills",
+           "cgroup_places", "kernel_argv", "kernel_env", "kill_uid", "launch", "make_cgroup", "remove_cgroup",
+           "remove_tree", "sandbox_binds"]
 
 #: Where the submission's scratch copy appears inside the sandbox (the kernel's working folder).
 SUBMISSION_DIR = "/submission"
@@ -129,7 +130,7 @@ def _parents(path: str) -> list[str]:
 _SIZES: dict[str, bool] = {}
 
 
-def _bwrap_sizes_tmpfs(bwrap: str) -> bool:
+def bwrap_sizes_tmpfs(bwrap: str) -> bool:
     """Whether this ``bwrap`` has ``--size`` and ``--perms`` for ``--tmpfs`` (bubblewrap >= 0.5)."""
     if bwrap not in _SIZES:
         try:
@@ -155,7 +156,7 @@ def bwrap_argv(*, work_dir: str, ipc_dir: str | None, connection_file: str | Non
     argv = [bwrap, "--unshare-pid", "--unshare-net", "--unshare-ipc", "--unshare-uts", "--unshare-cgroup-try",
             "--die-with-parent", "--new-session", "--hostname", "sandbox", "--clearenv",
             "--proc", "/proc", "--dev", "/dev", "--tmpfs", "/run"]
-    sized = _bwrap_sizes_tmpfs(bwrap)
+    sized = bwrap_sizes_tmpfs(bwrap)
     for folder in ("/dev/shm", "/tmp", SUBMISSION_DIR) if sized else ("/dev/shm", "/tmp"):
         # size-limited, in memory (counted in the cgroup); bwrap < 0.5 knows neither --perms nor --size
         argv += ["--perms", "1777", "--size", str(int(scratch_bytes)), "--tmpfs", folder] if sized \
@@ -277,8 +278,12 @@ def available(timeout: float = 30.0) -> tuple[bool, str]:
 
 
 # --------------------------------------------------------------------------- one cgroup per sandbox
-def _cgroup_places() -> dict[str, str]:
-    """Where this process's cgroups are: ``{"memory": dir, "pids": dir}`` (v1) or ``{"unified": dir}`` (v2)."""
+def cgroup_places() -> dict[str, str]:
+    """Where this process's cgroups are: ``{"memory": dir, "pids": dir}`` (v1) or ``{"unified": dir}`` (v2).
+
+    Read from ``/proc/self/mountinfo`` and ``/proc/self/cgroup``; ``{}`` when they cannot be read.
+    :func:`make_cgroup` makes a sandbox's cgroups in these folders.
+    """
     mounts: dict[str, str] = {}
     try:
         with open("/proc/self/mountinfo", encoding="utf-8", errors="replace") as fh:
@@ -329,7 +334,7 @@ def make_cgroup(name: str, limits: Limits) -> tuple[list[str], str]:
     """
     if not name or "/" in name or name.startswith("."):
         raise ValueError(f"make_cgroup(name={name!r}): give a plain folder name")
-    places = _cgroup_places()
+    places = cgroup_places()
     made: list[str] = []
     try:
         if "memory" in places:

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import ast
 import importlib.util
+import os
 import sys
 
 __all__ = ["aliases_in", "library_uses", "load_twins"]
@@ -43,7 +44,7 @@ _TIMING_MAGICS = {"time", "timeit"}
 _MAX_MAGIC_DEPTH = 4
 
 
-def load_twins(path, columns: set[str]) -> dict[str, tuple[str, ...]]:
+def load_twins(path: str | os.PathLike, columns: set[str]) -> dict[str, tuple[str, ...]]:
     """``TWINS`` of the grader-only ``judges.py`` at ``path`` (exercise column -> twin names); {} when absent."""
     from leo_tutorial.course.judge import grader_module
 

@@ -4,6 +4,10 @@ Gymnasium environment, registered on import as ``leo_tutorial/BS-v0`` ... ``leo_
     >>> import gymnasium as gym, leo_tutorial
     >>> env = gym.make("leo_tutorial/HB1-v0", heightmap_size=64, in_hand_size=12)
 """
+from __future__ import annotations
+
+from typing import Any
+
 import gymnasium as gym
 
 from leo_tutorial.env.block_env import BlockConstructionEnv
@@ -18,7 +22,7 @@ def env_id(task: str) -> str:
     return f"leo_tutorial/{get_task(task).name}-v0"
 
 
-def make_env(task: str, **kwargs) -> BlockConstructionEnv:
+def make_env(task: str, **kwargs: Any) -> BlockConstructionEnv:
     """A :class:`BlockConstructionEnv` without Gymnasium's wrappers (what the library uses)."""
     return BlockConstructionEnv(task=task, **kwargs)
 

@@ -7,6 +7,8 @@ cost of one heightmap render. Compare numbers from one run: these machines are n
 from __future__ import annotations
 
 import time
+from collections.abc import Iterable
+from typing import Any
 
 import numpy as np
 
@@ -39,7 +41,7 @@ def _render_ms(task: str, n: int, **env_kwargs) -> float:
     return ms
 
 
-def run(quick: bool = False, tasks=TASK_NAMES, seed: int = 0, **env_kwargs) -> dict:
+def run(quick: bool = False, tasks: Iterable[str] = TASK_NAMES, seed: int = 0, **env_kwargs: Any) -> dict:
     """Benchmark every task; ``quick`` uses fewer steps (a smoke test, not a measurement)."""
     n_eps, n_steps, n_render = (3, 30, 20) if quick else (40, 400, 200)
     out = {"quick": quick, "env": env_kwargs, "tasks": {}}

@@ -22,6 +22,7 @@ import gymnasium as gym
 import numpy as np
 import pybullet as pb
 from gymnasium import spaces
+from numpy.typing import ArrayLike
 
 from leo_tutorial.env.camera import HeightmapCamera, rotated_crop
 from leo_tutorial.env.scene import FINGER_HALF, MAX_OPENING, Scene, quaternion_from_yaw
@@ -139,7 +140,7 @@ class BlockConstructionEnv(gym.Env):
         raise RuntimeError("could not find a valid initial layout; enlarge workspace_size")
 
     # ------------------------------------------------------------------ gym API
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[dict[str, Any], dict[str, Any]]:
         """Start an episode. ``options={"poses": [(position, quaternion), ...]}`` restores a
         recorded scene (one pose per object, in the task's object order) instead of a random one."""
         super().reset(seed=seed)
@@ -161,7 +162,7 @@ class BlockConstructionEnv(gym.Env):
         obs = self._observe()
         return obs, self._info(grasped=False)
 
-    def validate_action(self, action) -> tuple[int, int, int]:
+    def validate_action(self, action: ArrayLike) -> tuple[int, int, int]:
         """(row, col, rotation) from ``action``; ValueError/TypeError naming what is wrong."""
         arr = np.asarray(action)
         if arr.shape != (3,):
@@ -204,7 +205,7 @@ class BlockConstructionEnv(gym.Env):
         return max(self.max_height_in_rectangle(x + side * offset * jaw[0], y + side * offset * jaw[1], yaw,
                                                 FINGER_HALF[0], FINGER_HALF[1]) for side in (-1, 1))
 
-    def step(self, action):
+    def step(self, action: ArrayLike) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
         row, col, rot = self.validate_action(action)
         x, y = self.camera.pixel_to_world(row, col)
         yaw = self.rotation_angle(rot)
@@ -229,14 +230,14 @@ class BlockConstructionEnv(gym.Env):
         truncated = bool(not terminated and self.steps >= self.max_steps)
         return obs, reward, terminated, truncated, info
 
-    def render(self):
+    def render(self) -> np.ndarray:
         """RGB top-down picture (H, W, 3) uint8 of the workspace, for figures."""
         H = self.heightmap_size
         _, _, rgb, _, _ = pb.getCameraImage(H, H, self.camera._view, self.camera._proj,
                                             renderer=pb.ER_TINY_RENDERER, physicsClientId=self.client)
         return np.asarray(rgb, dtype=np.uint8).reshape(H, H, 4)[:, :, :3]
 
-    def close(self):
+    def close(self) -> None:
         if getattr(self, "client", None) is not None:
             try:
                 pb.disconnect(self.client)

@@ -14,6 +14,8 @@ buffer then gives heights to a fraction of a millimetre (checked in tests agains
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from contextlib import AbstractContextManager
 
 import numpy as np
 import pybullet as pb
@@ -48,7 +50,9 @@ class HeightmapCamera:
         self._proj = pb.computeProjectionMatrixFOV(fov, 1.0, self._near, self._far)
 
     # ------------------------------------------------------------------ conversions
-    def conversions(self, pixel_to_world=None, world_to_pixel=None):
+    def conversions(self, pixel_to_world: Callable[..., tuple[float, float]] | None = None,
+                    world_to_pixel: Callable[..., tuple[int, int]] | None = None
+                    ) -> AbstractContextManager[HeightmapCamera]:
         """Within ``with camera.conversions(p2w, w2p):`` the camera converts with these functions
         (notebook 01's: ``p2w(row, col, size, workspace_size, center) -> (x, y)`` in metres,
         ``w2p(x, y, size, workspace_size, center) -> (row, col)`` pixels), so that every action
@@ -94,20 +98,20 @@ class HeightmapCamera:
 
         return using()
 
-    def pixel_to_world(self, row, col) -> tuple[float, float]:
+    def pixel_to_world(self, row: float | np.ndarray, col: float | np.ndarray) -> tuple[float, float]:
         """World (x, y) in metres of the centre of pixel (row, col)."""
         half = self.workspace_size / 2.0
         return (self.center[0] - half + (row + 0.5) * self.pixel_size,
                 self.center[1] - half + (col + 0.5) * self.pixel_size)
 
-    def world_to_pixel(self, x, y) -> tuple[int, int]:
+    def world_to_pixel(self, x: float, y: float) -> tuple[int, int]:
         """The pixel (row, col) whose square contains world point (x, y), clipped to the map."""
         half = self.workspace_size / 2.0
         row = int(math.floor((x - self.center[0] + half) / self.pixel_size))
         col = int(math.floor((y - self.center[1] + half) / self.pixel_size))
         return min(max(row, 0), self.size - 1), min(max(col, 0), self.size - 1)
 
-    def in_workspace(self, x, y, margin: float = 0.0) -> bool:
+    def in_workspace(self, x: float, y: float, margin: float = 0.0) -> bool:
         half = self.workspace_size / 2.0 - margin
         return abs(x - self.center[0]) <= half and abs(y - self.center[1]) <= half
 

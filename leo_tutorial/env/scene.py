@@ -16,6 +16,7 @@ Lengths in metres, angles in radians, time steps of 1/240 s.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -148,7 +149,7 @@ class Scene:
         self._open_gripper()
 
     # ------------------------------------------------------------------ poses
-    def set_poses(self, poses) -> None:
+    def set_poses(self, poses: Sequence[tuple[Sequence[float], Sequence[float]]]) -> None:
         """Put every object at ``poses[i] = (position (3,), quaternion (4,))`` at rest; nothing held."""
         if len(poses) != len(self.bodies):
             raise ValueError(f"poses has {len(poses)} entries; this task has {len(self.bodies)} objects")
@@ -283,7 +284,7 @@ def quaternion_from_yaw(yaw: float) -> tuple:
     return tuple(pb.getQuaternionFromEuler([0.0, 0.0, yaw]))
 
 
-def yaw_of(orn) -> float:
+def yaw_of(orn: Sequence[float]) -> float:
     return yaw_tilt_from_quaternion(orn)[0]
 
 

@@ -125,11 +125,11 @@ def _progress_stack(objs: Sequence[ObjectState], n_cubes: int, crown: str | None
     return max(height - 1, 0)
 
 
-def progress_bs(objs):
+def progress_bs(objs: Sequence[ObjectState]) -> int:
     return _progress_stack(objs, 4, None)
 
 
-def progress_hb1(objs):
+def progress_hb1(objs: Sequence[ObjectState]) -> int:
     return _progress_stack(objs, 3, TRIANGLE)
 
 
@@ -170,7 +170,7 @@ def _ground_pairs(objs):
     return _pairs(objs, lambda a, b: on_ground(a) and on_ground(b))
 
 
-def progress_hb2(objs):
+def progress_hb2(objs: Sequence[ObjectState]) -> int:
     return _pair_stage(_ground_pairs(objs), _roof_stage(objs))
 
 
@@ -187,12 +187,12 @@ def _progress_on_brick(objs, brick) -> int:
     return 1 + _pair_stage(pairs, _roof_stage(objs))
 
 
-def progress_hb3(objs):
+def progress_hb3(objs: Sequence[ObjectState]) -> int:
     bricks = [b for b in _of(objs, BRICK) if on_ground(b)]
     return max([_progress_on_brick(objs, b) for b in bricks] or [0])
 
 
-def progress_hb4(objs):
+def progress_hb4(objs: Sequence[ObjectState]) -> int:
     def on_pair(a, b):
         return max([2 + _progress_on_brick(objs, k) for k in _of(objs, BRICK) if on_both(k, a, b)] or [0])
 
@@ -215,25 +215,25 @@ def _pair(z: float, kind: str = CUBE):
     return [(kind, -PAIR_GAP / 2, 0.0, z + h), (kind, PAIR_GAP / 2, 0.0, z + h)]
 
 
-def layout_bs():
+def layout_bs() -> list[tuple[str, float, float, float]]:
     return _stack_layout([CUBE] * 4)
 
 
-def layout_hb1():
+def layout_hb1() -> list[tuple[str, float, float, float]]:
     return _stack_layout([CUBE, CUBE, CUBE, TRIANGLE])
 
 
-def layout_hb2():
+def layout_hb2() -> list[tuple[str, float, float, float]]:
     return _pair(0.0) + [(ROOF, 0.0, 0.0, 2 * BLOCK / 2 + HALF_EXTENTS[ROOF][2])]
 
 
-def layout_hb3():
+def layout_hb3() -> list[tuple[str, float, float, float]]:
     b = HALF_EXTENTS[BRICK][2]
     return ([(BRICK, 0.0, 0.0, b)] + _pair(2 * b)
             + [(ROOF, 0.0, 0.0, 2 * b + BLOCK + HALF_EXTENTS[ROOF][2])])
 
 
-def layout_hb4():
+def layout_hb4() -> list[tuple[str, float, float, float]]:
     b = HALF_EXTENTS[BRICK][2]
     return (_pair(0.0) + [(BRICK, 0.0, 0.0, BLOCK + b)] + _pair(BLOCK + 2 * b)
             + [(ROOF, 0.0, 0.0, 2 * BLOCK + 2 * b + HALF_EXTENTS[ROOF][2])])
@@ -302,7 +302,7 @@ def get_task(name: str) -> TaskSpec:
     return TASKS[name.upper()]
 
 
-def yaw_tilt_from_quaternion(q) -> tuple[float, float]:
+def yaw_tilt_from_quaternion(q: Sequence[float]) -> tuple[float, float]:
     """(yaw about z of the object's x axis, tilt of its z axis from vertical) in radians."""
     x, y, z, w = q
     # rotation matrix columns: object x axis and z axis in the world

@@ -1,5 +1,7 @@
 """Q-networks of LEO's agents: equivariant ASR (Q_xy over D4, Q_theta over C_{2R}),
 their plain twins, presets, acting and target-network helpers."""
+from __future__ import annotations
+
 from leo_tutorial.networks.acting import copy_to_target, export_for_acting, greedy_action, make_target
 from leo_tutorial.networks.blocks import dynamic_conv3x3
 from leo_tutorial.networks.presets import DEFAULT_PRESET, PRESETS, Preset, build_q_networks, get_preset, pick_device

@@ -4,6 +4,7 @@ from __future__ import annotations
 import copy
 
 import torch
+from numpy.typing import ArrayLike
 from torch import nn
 
 from leo_tutorial.networks.blocks import EquivariantConv
@@ -22,7 +23,9 @@ def _copy_module(net: nn.Module) -> nn.Module:
 
 
 @torch.no_grad()
-def greedy_action(q_xy, q_theta, heightmap, in_hand, holding, goal=None, patch_size: int | None = None):
+def greedy_action(q_xy: nn.Module, q_theta: nn.Module, heightmap: torch.Tensor, in_hand: torch.Tensor,
+                  holding: torch.Tensor | ArrayLike, goal: torch.Tensor | None = None, patch_size: int | None = None
+                  ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """The greedy action of ASR for a batch of states.
 
     heightmap (B, 1, H, W) metres; in_hand (B, 1, h, h) metres; holding (B,) 0/1 (k, is the

@@ -293,7 +293,7 @@ class GoalEncoder(nn.Module):
         return self.body(goal)
 
 
-def check_image(name: str, x, channels: int) -> None:
+def check_image(name: str, x: object, channels: int) -> None:
     """Raise TypeError/ValueError unless ``x`` is a float tensor (B, channels, H, W)."""
     if not isinstance(x, torch.Tensor):
         raise TypeError(f"{name} must be a torch.Tensor (B, {channels}, H, W); got {type(x).__name__}")
@@ -303,7 +303,7 @@ def check_image(name: str, x, channels: int) -> None:
         raise TypeError(f"{name} must be floating point (metres); got {x.dtype}. Use .float()")
 
 
-def check_goal(goal, batch: int, n_classes: int, goal_conditioned: bool):
+def check_goal(goal: object, batch: int, n_classes: int, goal_conditioned: bool) -> torch.Tensor | None:
     """Validate the goal vector; returns it, or None for a network without goal input."""
     if not goal_conditioned:
         return None

@@ -2,7 +2,7 @@
 
 * ``paper``: the sizes of the LEO paper / equivariant ASR (128 x 128 heightmap, 24 x 24
   patch and in-hand image, R = 16, D4 widths 16-32-64-128 regular fields). Meant for a GPU;
-  on a 2-core CPU one training step takes many seconds (see ``leo bench models``).
+  on a 2-core CPU one training step takes many seconds (see ``benchmarks/models_speed.py``).
 * ``cpu``: chosen by measurement on a 2-core CPU (numbers in the docstring of ``PRESETS``
   and in ``benchmarks/models_speed.py``): 64 x 64 heightmap (patch and in-hand 12), few
   regular fields, bf16 autocast and channels_last inputs.
@@ -13,6 +13,7 @@ import contextlib
 import dataclasses
 import functools
 import os
+from collections.abc import Callable
 
 import torch
 
@@ -90,7 +91,7 @@ class Preset:
         """The device to train on: ``pick_device()`` when ``device == "auto"``."""
         return pick_device() if self.device == "auto" else torch.device(self.device)
 
-    def autocast(self, device=None):
+    def autocast(self, device: str | torch.device | None = None) -> contextlib.AbstractContextManager[None]:
         """Context manager for forward passes: bf16 autocast when the preset asks for it and
         the device runs bf16 natively (on a CPU without bf16 kernels: fp32, see the class doc)."""
         if self.autocast_dtype is None:
@@ -170,7 +171,8 @@ def pick_device() -> torch.device:
 
 
 def build_q_networks(preset: Preset | str, n_classes: int, goal_conditioned: bool = True, equivariant: bool = True,
-                     dynamic_filter=None):
+                     dynamic_filter: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None
+                     ) -> tuple[QXY, QTheta]:
     """Build ``(q_xy, q_theta)`` for a preset (or preset name), on the CPU, train mode.
 
     n_classes: number of abstract states (goal vectors have 2 * n_classes entries).

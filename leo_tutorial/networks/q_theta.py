@@ -110,12 +110,14 @@ class QTheta(nn.Module):
     def size_multiple(self) -> int:
         return 2 ** (len(self.widths) - 1)
 
-    def forward(self, patch: torch.Tensor, in_hand: torch.Tensor, xy_features: torch.Tensor, goal=None):
+    def forward(self, patch: torch.Tensor, in_hand: torch.Tensor, xy_features: torch.Tensor,
+                goal: torch.Tensor | None = None) -> torch.Tensor:
         """(B, R) values for gripper angles i * pi / R: the full circle folded by the mean."""
         values = self.full_circle_values(patch, in_hand, xy_features, goal)
         return values.reshape(values.shape[0], 2, self.n_rotations).mean(dim=1)
 
-    def full_circle_values(self, patch, in_hand, xy_features, goal=None) -> torch.Tensor:
+    def full_circle_values(self, patch: torch.Tensor, in_hand: torch.Tensor, xy_features: torch.Tensor,
+                           goal: torch.Tensor | None = None) -> torch.Tensor:
         """(B, 2R) values for angles j * pi / R, j = 0..2R-1, before folding theta + pi."""
         check_image("patch", patch, 1)
         check_image("in_hand", in_hand, 1)

@@ -154,7 +154,8 @@ class QXY(nn.Module):
         """H and W must be multiples of this (one 2x2 pooling per level below the top)."""
         return 2 ** (len(self.widths) - 1)
 
-    def forward(self, heightmap: torch.Tensor, in_hand: torch.Tensor, goal=None):
+    def forward(self, heightmap: torch.Tensor, in_hand: torch.Tensor,
+                goal: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         check_image("heightmap", heightmap, 1)
         check_image("in_hand", in_hand, 1)
         batch, _, height, width = heightmap.shape

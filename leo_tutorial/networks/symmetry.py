@@ -65,7 +65,7 @@ def d4_transform_pixel(pixels: torch.Tensor, g: int, height: int, width: int) ->
     return torch.stack([row, col], dim=-1)
 
 
-def rotate_rotation_index(index, k: int, n_rotations: int):
+def rotate_rotation_index(index: int | torch.Tensor, k: int, n_rotations: int) -> int | torch.Tensor:
     """The group action on gripper rotation indices: rotating the scene by ``k * pi / R``
     radians turns the best grasp at index ``i`` (angle ``i * pi / R``) into ``(i + k) mod R``.
 

@@ -15,8 +15,8 @@ import numpy as np
 import torch
 
 from leo_tutorial.agent.goals import TrueAbstractState
-from leo_tutorial.evaluate import evaluate, make_envs
-from leo_tutorial.train import load_agent
+from leo_tutorial.training.evaluate import evaluate, make_envs
+from leo_tutorial.training import load_agent
 
 HERE = Path(__file__).resolve().parents[2] / "results" / "runs" / "hb4-leo-sdqfd-25-inv-s0" / "diagnosis"  # its record
 RUN = HERE.parent / "run"

@@ -31,8 +31,9 @@ def main() -> None:
     args = p.parse_args()
     torch.set_num_threads(1)
     from leo_tutorial.abstractor import class_dataset, load_abstractor
-    from leo_tutorial.outliers import (MahalanobisDetector, near_miss_scenes, penultimate_features,
-                                       perturbed_scenes, predict_with_detector, save_detector)
+    from leo_tutorial.abstractor.detector import (MahalanobisDetector, penultimate_features, predict_with_detector,
+                                                  save_detector)
+    from leo_tutorial.abstractor.scenes import near_miss_scenes, perturbed_scenes
 
     model = load_abstractor(args.abstractor)
 

@@ -23,8 +23,8 @@ import torch
 
 from leo_tutorial.atomic import atomic_write_text
 from leo_tutorial.env import block_env, tasks
-from leo_tutorial.evaluate import evaluate
-from leo_tutorial.train import load_agent
+from leo_tutorial.training.evaluate import evaluate
+from leo_tutorial.training import load_agent
 
 _plain_info = block_env.BlockConstructionEnv._info
 

@@ -20,7 +20,7 @@ def main() -> None:
     args = p.parse_args()
     torch.set_num_threads(1)
     from leo_tutorial.abstractor import confusion_matrix, load_abstractor
-    from leo_tutorial.outliers import load_detector, predict_with_detector
+    from leo_tutorial.abstractor.detector import load_detector, predict_with_detector
 
     results = []
     for path in args.visited:

@@ -1,5 +1,5 @@
 """HB4 abstractor off the expert's path: agreement on perturbed scenes, with and without the
-Mahalanobis outlier detector (leo_tutorial.outliers).
+Mahalanobis outlier detector (leo_tutorial.abstractor.detector).
 
     .venv/bin/python studies/outliers/measure.py --task HB4 --out results/outliers/HB4.json \
         --detector-out results/abstractors/HB4_cpu_invariant_ood.npz
@@ -17,8 +17,9 @@ import torch
 
 from leo_tutorial import planner
 from leo_tutorial.abstractor import load_abstractor
+from leo_tutorial.abstractor.detector import MahalanobisDetector, agreement_report, penultimate_features, save_detector
+from leo_tutorial.abstractor.scenes import perturbed_scenes
 from leo_tutorial.atomic import atomic_write_text
-from leo_tutorial.outliers import MahalanobisDetector, agreement_report, penultimate_features, perturbed_scenes, save_detector
 
 parser = argparse.ArgumentParser()
 parser.add_argument("--task", default="HB4")

@@ -1,5 +1,5 @@
 """Scenes off the expert's path, made from expert episodes: what an abstractor is trained or tested on
-beyond the expert's own states (:mod:`leo_tutorial.outliers` grades abstractors on them).
+beyond the expert's own states (:mod:`leo_tutorial.abstractor.detector` grades abstractors on them).
 
 * :func:`perturbed_scenes`: from a random state of an expert episode, a few random pick / place
   actions of the kind a learning agent takes, each scene with the true abstract state of the
@@ -12,13 +12,14 @@ beyond the expert's own states (:mod:`leo_tutorial.outliers` grades abstractors 
   "nothing built" by construction: expert observations only, no task check (issue #21).
 
 Each returns a dict of arrays (``heightmaps``, ``in_hands``, ``labels``, ``episode``, ...) that
-``abstractor.train_abstractor`` joins to its data. They moved here from ``outliers`` (which
-still exports them) so that the abstractor's data and its outlier grading do not import each
-other.
+``abstractor.train_abstractor`` joins to its data (:func:`leo_tutorial.abstractor.data.prepare_training_data`).
+They import nothing of the abstractor, so its data and its outlier grading (``detector``) both use them.
 """
 from __future__ import annotations
 
 import numpy as np
+
+from leo_tutorial.planner import replay_to
 
 
 def perturbed_scenes(task: str, episodes: int = 100, seed: int = 0, actions_per_scene: int = 3,
@@ -44,9 +45,7 @@ def perturbed_scenes(task: str, episodes: int = 100, seed: int = 0, actions_per_
     try:
         for e, episode in enumerate(tqdm(expert, desc=f"perturbed {task}", disable=not progress)):
             t = int(rng.integers(0, len(episode.actions)))
-            obs, info = env.reset(options={"poses": episode.start_poses})
-            for action in episode.actions[:t]:
-                obs, _, _, _, info = env.step(np.asarray(action))
+            obs, info = replay_to(env, episode, t)
             for _ in range(actions_per_scene):
                 if int(obs["holding"]):
                     row, col = rng.integers(0, heightmap_size, 2)
@@ -66,7 +65,8 @@ def perturbed_scenes(task: str, episodes: int = 100, seed: int = 0, actions_per_
     return _scene_arrays(rows, np.float32)
 
 
-def _expert_and_env(task, episodes, seed, heightmap_size, in_hand_size, n_rotations, progress):
+def _expert_and_env(task: str, episodes: int, seed: int, heightmap_size: int, in_hand_size: int, n_rotations: int,
+                    progress: bool) -> tuple[list, object, dict]:
     """(expert episodes, an env of the same sizes, empty scene rows) for the scene makers."""
     from leo_tutorial import planner
     from leo_tutorial.env import make_env
@@ -86,7 +86,7 @@ def _record(rows: dict, obs: dict, info: dict, expert_state: int, episode: int) 
         rows[key].append(value)
 
 
-def _scene_arrays(rows: dict, image_dtype) -> dict:
+def _scene_arrays(rows: dict, image_dtype: type) -> dict:
     out = {k: np.asarray(v) for k, v in rows.items()}
     out["heightmaps"] = out["heightmaps"].astype(image_dtype)
     out["in_hands"] = out["in_hands"].astype(image_dtype)
@@ -126,9 +126,7 @@ def near_miss_scenes(task: str, episodes: int = 500, seed: int = 0, branches: in
     try:
         for e, episode in enumerate(tqdm(expert, desc=f"near misses {task}", disable=not progress)):
             for t in rng.choice(len(episode.actions), min(branches, len(episode.actions)), replace=False):
-                obs, info = env.reset(options={"poses": episode.start_poses})
-                for action in episode.actions[:t]:
-                    obs, _, _, _, info = env.step(np.asarray(action))
+                obs, info = replay_to(env, episode, int(t))
                 while True:
                     dr, dc = rng.integers(-max_offset_px, max_offset_px + 1, 2)
                     dk = int(rng.integers(-max_rotation_steps, max_rotation_steps + 1))
@@ -207,7 +205,7 @@ def wrong_stack_scenes(task: str, episodes: int = 500, seed: int = 0, stacks_per
     try:
         for e, episode in enumerate(tqdm(expert, desc=f"wrong stacks {task}", disable=not progress)):
             label = int(episode.abstract_states[0])
-            obs, _ = env.reset(options={"poses": episode.start_poses})
+            obs, _ = replay_to(env, episode, 0)
             for _ in range(stacks_per_scene):
                 objs = {o.index: o for o in env.scene.object_states()}
                 free = [o for o in objs.values() if not any(on_top(p, o) for p in objs.values() if p is not o)]

@@ -4,9 +4,9 @@ Everything ``leo grade`` does with a submission's bytes outside the sandbox -- p
 put the check cells back (:func:`prepare`), the static twin check
 (:func:`leo_tutorial.course.twins.library_uses`), the fingerprint of its answer cells for copy
 detection (:func:`answers_digest`) -- runs here, never in the grader process. Each grading
-thread keeps one *reading server* (this file run as a script, ``python -I _inspect.py``: the
+thread keeps one *reading server* (this file run as a script, ``python -I reading.py``: the
 standard library, nbformat and IPython's input transformer, not the heavy ``leo_tutorial``
-package), which forks a fresh child per submission. The child runs under ``RLIMIT_AS``
+package; :func:`server`), which forks a fresh child per submission. The child runs under ``RLIMIT_AS``
 (``memory_bytes`` above what it already maps) and ``RLIMIT_CPU``; the server kills it at
 ``timeout`` seconds of wall clock. The child writes the prepared notebook where the runner
 reads it and answers with a small JSON object (each check cell's index, the twin check's
@@ -32,6 +32,7 @@ import sys
 import threading
 import time
 from collections import namedtuple
+from typing import Any, Iterable
 
 import nbformat
 from nbformat import NotebookNode
@@ -46,7 +47,7 @@ else:  # run as the reading server script: twins.py next to this file, without t
     _spec.loader.exec_module(twins_mod)
 
 __all__ = ["MAX_NOTEBOOK_BYTES", "READ_MEMORY_BYTES", "READ_TIMEOUT", "answers_digest", "inspect_submission",
-           "prepare", "read_submission"]
+           "prepare", "read_submission", "server", "shutdown"]
 
 MAX_NOTEBOOK_BYTES = 50 << 20
 #: Memory (address space) one reading may add to the child it runs in.
@@ -55,7 +56,7 @@ READ_MEMORY_BYTES = 2 << 30
 READ_TIMEOUT = 60.0
 _MAX_ANSWER_BYTES = 1 << 20  # the child's JSON answer; it holds no notebook content beyond short reasons
 
-#: What :func:`prepare` needs of an exercise (grade.Exercise has the same fields).
+#: What :func:`prepare` needs of an exercise (:class:`leo_tutorial.course.score.Exercise` has the same fields).
 ExerciseSpec = namedtuple("ExerciseSpec", "notebook grade_id points source")
 
 
@@ -76,7 +77,7 @@ def _clean_strings(node):
     return node
 
 
-def read_submission(path) -> NotebookNode:
+def read_submission(path: str | os.PathLike) -> NotebookNode:
     """The notebook at ``path``, read without following links, size-capped; ValueError without its content."""
     fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
     try:
@@ -107,7 +108,7 @@ def read_submission(path) -> NotebookNode:
         raise ValueError(f"not a valid notebook ({type(exc).__name__})") from None
 
 
-def prepare(path, exercises) -> tuple[NotebookNode, dict[str, int]]:
+def prepare(path: str | os.PathLike, exercises: Iterable[Any]) -> tuple[NotebookNode, dict[str, int]]:
     """The submission with graded cells overwritten from the solutions; grade_id -> cell index."""
     nb = read_submission(path)
     by_id = {e.grade_id: e for e in exercises}
@@ -153,7 +154,7 @@ def answers_digest(nb: NotebookNode) -> str | None:
     return hashlib.sha256("\0".join(answers).encode("utf-8", "replace")).hexdigest()
 
 
-def _inspect(request: dict) -> dict:
+def _read(request: dict) -> dict:
     """Read, prepare and check one submission; write the prepared notebook to ``request["out"]``."""
     exercises = [ExerciseSpec(*e) for e in request["exercises"]]
     # the digest is of the file as submitted: prepare() rewrites the check cells, not the answers
@@ -179,14 +180,14 @@ def _vm_size() -> int:
 
 
 def _child(request: dict, fd: int) -> None:
-    """The forked child: limits first, then :func:`_inspect`; one JSON answer written to ``fd``."""
+    """The forked child: limits first, then :func:`_read`; one JSON answer written to ``fd``."""
     memory_bytes, timeout = int(request["memory_bytes"]), float(request["timeout"])
     limit = _vm_size() + memory_bytes
     resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
     resource.setrlimit(resource.RLIMIT_CPU, (math.ceil(timeout), math.ceil(timeout) + 1))
     resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
     try:
-        answer = {"ok": _inspect(request)}
+        answer = {"ok": _read(request)}
     except ValueError as exc:
         answer = {"error": str(exc)[:200]}
     except (RecursionError, SyntaxError):
@@ -274,8 +275,9 @@ _local = threading.local()
 _SERVER_START = 120.0  # seconds a fresh server may take to import nbformat and IPython on a busy machine
 
 
-def _server() -> subprocess.Popen:
-    """This thread's reading server (started on first use; again when the last one died)."""
+def server() -> subprocess.Popen:
+    """This thread's reading server, the long-lived ``python -I reading.py`` process that forks one
+    child per reading (started on first use, and again when the last one died or was killed)."""
     proc = getattr(_local, "server", None)
     if proc is None or proc.poll() is not None:
         proc = subprocess.Popen([sys.executable, "-I", os.path.abspath(__file__)], stdin=subprocess.PIPE,
@@ -313,14 +315,15 @@ def _positive(name: str, value) -> None:
         raise ValueError(f"{name}={value!r}: must be a number > 0")
 
 
-def inspect_submission(path, exercises, out, twins=None, *, timeout: float = READ_TIMEOUT,
+def inspect_submission(path: str | os.PathLike, exercises: Iterable[Any], out: str | os.PathLike | None,
+                       twins: tuple[dict, set, dict] | None = None, *, timeout: float = READ_TIMEOUT,
                        memory_bytes: int = READ_MEMORY_BYTES) -> dict:
     """Read ``path`` in a child process; ``{"where", "twin_uses", "digest"}`` or ``{"error": why}``.
 
     ``exercises``: the notebook's :class:`Exercise` list (anything with ``notebook``,
     ``grade_id``, ``points``, ``source``). ``out``: where the prepared notebook is written
     (None: nowhere). ``twins``: the notebook's static twin check, ``(twins, given cells,
-    aliases)`` as ``grade._twin_checks`` makes it. ``timeout`` seconds (wall clock) and
+    aliases)`` as :func:`leo_tutorial.course.score.twin_checks` makes it. ``timeout`` seconds (wall clock) and
     ``memory_bytes`` of address space over the child's start; past either the answer is an
     error saying which. Raises only for bad arguments.
     """
@@ -331,7 +334,7 @@ def inspect_submission(path, exercises, out, twins=None, *, timeout: float = REA
                "exercises": [[e.notebook, e.grade_id, e.points, e.source] for e in exercises],
                "twins": None if twins is None else [twins[0], sorted(twins[1]), twins[2]],
                "timeout": float(timeout), "memory_bytes": memory_bytes}
-    proc = _server()
+    proc = server()
     wait = timeout + 30 + (_SERVER_START if proc.fresh else 0)
     line = b""
     try:
@@ -354,5 +357,5 @@ def inspect_submission(path, exercises, out, twins=None, *, timeout: float = REA
     return answer["ok"] if "ok" in answer else {"error": answer["error"]}
 
 
-if __name__ == "__main__":  # the reading server: python -I .../_inspect.py
+if __name__ == "__main__":  # the reading server: python -I .../reading.py
     _serve()

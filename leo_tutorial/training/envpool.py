@@ -22,6 +22,7 @@ taken since its reset, which is what a checkpoint stores and what ``restore`` re
 from __future__ import annotations
 
 import multiprocessing as mp
+from collections.abc import Iterable
 
 import numpy as np
 
@@ -41,12 +42,12 @@ class EnvSlot:
         self.actions: list = []
         self.env_return = 0.0  # env reward collected in the running episode
 
-    def reset(self):
+    def reset(self) -> tuple[dict, dict]:
         self.episode += 1
         self.actions, self.env_return = [], 0.0
         return self.env.reset(seed=episode_seed(self.seed, self.index, self.episode))
 
-    def step(self, action):
+    def step(self, action: np.ndarray) -> tuple:
         self.actions.append([int(a) for a in action])
         result = self.env.step(np.asarray(action, dtype=np.int64))
         self.env_return += float(result[1])
@@ -55,7 +56,7 @@ class EnvSlot:
     def state(self) -> dict:
         return {"episode": self.episode, "actions": list(self.actions), "env_return": self.env_return}
 
-    def restore(self, state: dict):
+    def restore(self, state: dict) -> tuple[dict, dict]:
         """Reset to the saved episode's seed and replay its actions; returns (obs, info)."""
         self.episode = state["episode"]
         obs, info = self.env.reset(seed=episode_seed(self.seed, self.index, self.episode))
@@ -147,7 +148,7 @@ class EnvPool:
             raise RuntimeError(f"env worker: {value}")
         return value
 
-    def reset(self, indices) -> list:
+    def reset(self, indices: Iterable[int]) -> list:
         """Start the next episode of each env in ``indices``; returns, in that order,
         [(obs, info, env return of the episode that ended)]."""
         return self._call("reset", [int(k) for k in indices])
@@ -160,7 +161,7 @@ class EnvPool:
         """Per env: its running episode's index, actions so far and env return (for checkpoints)."""
         return self._call("states")
 
-    def step_async(self, actions) -> None:
+    def step_async(self, actions: np.ndarray) -> None:
         """Start stepping env k with ``actions[k]`` (B, 3); collect with :meth:`step_wait`."""
         actions = [np.asarray(a, dtype=np.int64) for a in actions]
         if len(actions) != self.n_envs:

@@ -63,10 +63,14 @@ import os
 import socket
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from leo_tutorial.atomic import atomic_write_text
-from leo_tutorial.train import TrainConfig, extend, is_finished, load_config, read_log, resume, train, updates_done
+from leo_tutorial.training.checkpoints import updates_done
+from leo_tutorial.training.config import TrainConfig, load_config
+from leo_tutorial.training.loop import is_finished, resume, train
+from leo_tutorial.training.runlog import read_log
 
 GRID_KEYS = {"tasks": "task", "agents": "agent", "seeds": "seed"}  # block key -> TrainConfig field
 NOT_OPTIONS = {"out", "progress"}  # set by the sweep itself
@@ -162,7 +166,7 @@ def expand(spec: dict, where: str = "sweep file") -> list[Trial]:
     return trials
 
 
-def load_spec(path) -> list[Trial]:
+def load_spec(path: str | Path) -> list[Trial]:
     """The trials of the sweep file at ``path``."""
     path = Path(path)
     if not path.is_file():
@@ -173,7 +177,7 @@ def load_spec(path) -> list[Trial]:
 TEST_FILE = "test_eval.json"
 
 
-def load_test_spec(path) -> dict | None:
+def load_test_spec(path: str | Path) -> dict | None:
     """The sweep file's ``[test]`` table as ``{"episodes": int, "seed": int}``, or None when it
     has none. Raises ValueError naming a bad value."""
     path = Path(path)
@@ -191,7 +195,7 @@ def load_test_spec(path) -> dict | None:
     return spec
 
 
-def trial_updates(run_dir) -> int:
+def trial_updates(run_dir: str | Path) -> int:
     """Updates the trial has behind it: its newest checkpoint's step, or, in a copy of the record
     without weights (checkpoints stay on the machine that trained: a clean clone holds only
     ``config.json``, the logs and ``test_eval.json``), the last logged update once that is the
@@ -206,14 +210,14 @@ def trial_updates(run_dir) -> int:
     return last if last >= load_config(run_dir).updates else 0
 
 
-def trial_finished(run_dir) -> bool:
+def trial_finished(run_dir: str | Path) -> bool:
     """True when the trial reached its planned ``updates`` (on its checkpoint, or on its record
     where the weights stayed elsewhere: ``trial_updates``)."""
     run_dir = Path(run_dir)
     return (run_dir / "config.json").exists() and trial_updates(run_dir) >= load_config(run_dir).updates
 
 
-def has_test_eval(run_dir, test: dict | None) -> bool:
+def has_test_eval(run_dir: str | Path, test: dict | None) -> bool:
     """True when ``test`` is None, or ``run_dir`` holds a test evaluation of its final update with
     that many episodes from that seed."""
     if test is None:
@@ -227,10 +231,10 @@ def has_test_eval(run_dir, test: dict | None) -> bool:
             and saved.get("update") == trial_updates(run_dir))
 
 
-def evaluate_on_test_seeds(run_dir, test: dict) -> dict:
+def evaluate_on_test_seeds(run_dir: str | Path, test: dict) -> dict:
     """Play ``test["episodes"]`` greedy episodes of the run's final checkpoint on the held-out
     seeds ``test["seed"] + i`` and write them to ``run_dir/test_eval.json`` (atomically)."""
-    from leo_tutorial.selection import play
+    from leo_tutorial.training.selection import play
 
     run_dir = Path(run_dir)
     result = play(run_dir, test["episodes"], test["seed"], n_envs=load_config(run_dir).n_envs)
@@ -267,9 +271,17 @@ def plan(trials: list[Trial], out: Path, test: dict | None = None) -> dict:
 
 # --------------------------------------------------------------------------- the trial (a Ray worker)
 def run_trial(params: dict) -> None:
+    """Tune's entry point of one trial (a Ray worker): :func:`train_trial`, reporting every log
+    row to Tune (``tune.report``)."""
+    train_trial(params, _tune_report)
+
+
+def train_trial(params: dict, report_metrics: Callable[[dict], None]) -> None:
     """Train one trial in its run directory: start it, or resume it from its newest readable
-    checkpoint (extending it to the sweep's ``updates``), or, if finished, only report. Reports
-    every log row to Tune (``tune.report``), so it runs inside a Tune trial (a Ray worker)."""
+    checkpoint (extending it to the sweep's ``updates``), or, if finished, only report; then, with
+    a ``test`` table, evaluate the finished trial on the test seeds. ``params``: ``run_dir``,
+    ``config`` (a TrainConfig's fields), ``cwd``, ``test``. ``report_metrics`` gets ``{update,
+    updates, eval_success, wall_time}`` for every log row (and the last row of a finished trial)."""
     run_dir = Path(params["run_dir"])
     config = TrainConfig(**params["config"])
     if Path(params.get("cwd", ".")).is_dir():  # relative paths of the sweep file (abstractor_path) mean
@@ -282,7 +294,7 @@ def run_trial(params: dict) -> None:
                             "from_update": start}) + "\n")
 
     def report(row):
-        _tune_report({"update": row["step"], "updates": row["updates"], "eval_success": row["eval_success"],
+        report_metrics({"update": row["step"], "updates": row["updates"], "eval_success": row["eval_success"],
                       "wall_time": row["wall_time"]})
 
     if not (run_dir / "config.json").exists():
@@ -367,8 +379,8 @@ def _progress_callback(trials: list[Trial], out: Path, show: bool):
 
 
 # --------------------------------------------------------------------------- the command
-def run_sweep(spec, out, max_concurrent: int | None = None, address: str | None = None, max_failures: int = 3,
-              progress: bool = True) -> dict:
+def run_sweep(spec: str | Path, out: str | Path, max_concurrent: int | None = None, address: str | None = None,
+              max_failures: int = 3, progress: bool = True) -> dict:
     """Run the sweep file ``spec`` into ``out``; returns ``{"finished": [...], "failed": [...],
     "skipped": [...], "unfinished": [...]}`` (trial names; unfinished: the sweep was stopped).
     See the module docstring."""
@@ -456,21 +468,5 @@ def _tune_trainable(config: dict) -> None:
     run_trial(config["trial"])
 
 
-def add_sweep_parser(sub) -> None:
-    """Add ``leo sweep`` to the CLI's subparsers."""
-    s = sub.add_parser("sweep", help="run a sweep file (TOML: tasks x agents x options x seeds) on Ray Tune; "
-                                     "run it again to resume")
-    s.add_argument("spec", help="sweep file (TOML), e.g. results/sweeps/paper_figure.toml")
-    s.add_argument("--out", required=True, help="folder of the trials' run directories (shared by re-runs)")
-    s.add_argument("--max-concurrent", type=int, default=None,
-                   help="trials at once (local Ray: also its CPUs; default: all cores)")
-    s.add_argument("--address", default=None, help="join this Ray cluster (e.g. 10.0.0.1:6379) instead of a local Ray")
-    s.add_argument("--max-failures", type=int, default=3, help="restarts of a trial whose worker died (default 3)")
-    s.add_argument("--no-progress", action="store_true", help="no overall bar (trial lines only)")
-    s.set_defaults(func=_cmd_sweep)
 
 
-def _cmd_sweep(args) -> int:
-    summary = run_sweep(args.spec, args.out, max_concurrent=args.max_concurrent, address=args.address,
-                        max_failures=args.max_failures, progress=not args.no_progress)
-    return 1 if summary["failed"] or summary["unfinished"] else 0

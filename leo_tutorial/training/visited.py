@@ -1,7 +1,7 @@
 """``leo visited CHECKPOINT``: the states a trained agent visits, with the env's true abstract states.
 
 Where does an abstractor go wrong on the scenes a *learning* agent builds, rather than on the
-expert's? This plays ``episodes`` greedy episodes of a checkpoint (:func:`~leo_tutorial.evaluate.evaluate`,
+expert's? This plays ``episodes`` greedy episodes of a checkpoint (:func:`~leo_tutorial.training.evaluate.evaluate`,
 through its ``on_step`` hook, env seeds ``seed + i``; 3,000,000 + i by default, neither the
 training, eval, test nor validation seeds), keeps every state the agent acted in with the
 env's true abstract state (the simulator's label: for measuring only) and the label the agent
@@ -17,7 +17,6 @@ agreement of the agent's labels, and for a learned abstractor its argmax agreeme
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -26,14 +25,15 @@ VISITED_SEED = 3_000_000
 FIELDS = ("heightmaps", "in_hands", "holding", "true_states", "agent_states", "episode", "t", "success")
 
 
-def record_visited(checkpoint, episodes: int = 40, seed: int = VISITED_SEED, abstractor_path=None,
+def record_visited(checkpoint: str | Path, episodes: int = 40, seed: int = VISITED_SEED,
+                   abstractor_path: str | None = None,
                    n_envs: int = 5) -> tuple[dict, dict]:
     """``(states, report)`` of ``episodes`` greedy episodes of ``checkpoint`` (a run directory, a
     checkpoint folder or a snapshot), acting with ``abstractor_path`` instead of the run's own
     abstractor when given; ``states`` holds the module docstring's arrays."""
     from leo_tutorial.abstractor import confusion_matrix
-    from leo_tutorial.evaluate import evaluate
-    from leo_tutorial.train import load_agent
+    from leo_tutorial.training.evaluate import evaluate
+    from leo_tutorial.training.checkpoints import load_agent
 
     for name, value in (("episodes", episodes), ("seed", seed), ("n_envs", n_envs)):
         if isinstance(value, bool) or not isinstance(value, int) or value < (0 if name == "seed" else 1):
@@ -69,28 +69,5 @@ def record_visited(checkpoint, episodes: int = 40, seed: int = VISITED_SEED, abs
     return states, report
 
 
-def add_visited_parser(sub) -> None:
-    """Add ``leo visited`` to the CLI's subparsers."""
-    s = sub.add_parser("visited", help="record the states a trained agent visits, with their true abstract states "
-                                       "(npz), and the abstractor's agreement on them (JSON beside it)")
-    s.add_argument("checkpoint", help="a run directory, a checkpoints/step_N folder or a snapshots/step_N.pt file")
-    s.add_argument("--episodes", type=int, default=40)
-    s.add_argument("--seed", type=int, default=VISITED_SEED, help="env seed of the first episode")
-    s.add_argument("--abstractor-path", default=None,
-                   help="act with this abstractor (comma-separated: a committee) instead of the run's own")
-    s.add_argument("--out", required=True, help="the states (.npz); the report goes beside it (.json)")
-    s.set_defaults(func=_cmd_visited)
 
 
-def _cmd_visited(args) -> int:
-    from leo_tutorial.atomic import atomic_write, atomic_write_text
-
-    out = Path(args.out)
-    if out.suffix != ".npz":
-        raise ValueError(f"--out {args.out!r}: give a .npz file (the report is written beside it as .json)")
-    states, report = record_visited(args.checkpoint, args.episodes, args.seed, args.abstractor_path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write(out, lambda tmp: np.savez_compressed(tmp, **states), suffix=".tmp.npz")
-    atomic_write_text(out.with_suffix(".json"), json.dumps(report, indent=1) + "\n")
-    print(json.dumps(report, indent=1))
-    return 0

@@ -17,25 +17,25 @@ same fields.
 """
 from __future__ import annotations
 
-import json
 import re
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 VALIDATION_SEED, TEST_SEED = 4_000_000, 2_000_000
 
 
-def snapshots_of(run_dir) -> dict[int, Path]:
+def snapshots_of(run_dir: str | Path) -> dict[int, Path]:
     """``{update: snapshots/step_<N>.pt}`` of a run directory."""
     return {int(re.findall(r"\d+", p.stem)[0]): p for p in sorted(Path(run_dir, "snapshots").glob("step_*.pt"))}
 
 
-def play(checkpoint, episodes: int, seed: int, abstractor_path=None, n_envs: int = 5) -> dict:
+def play(checkpoint: str | Path, episodes: int, seed: int, abstractor_path: str | None = None, n_envs: int = 5) -> dict:
     """``evaluate``'s record of ``episodes`` greedy episodes of a checkpoint (a run directory, a
     checkpoint folder or a snapshot) from env seed ``seed`` on ``n_envs`` envs (plus ``seconds``),
     acting with ``abstractor_path`` instead of the run's own when given."""
-    from leo_tutorial.evaluate import evaluate
-    from leo_tutorial.train import load_agent
+    from leo_tutorial.training.evaluate import evaluate
+    from leo_tutorial.training.checkpoints import load_agent
 
     agent, config = load_agent(checkpoint, abstractor_path)
     config.network_preset().apply_threads()
@@ -45,8 +45,8 @@ def play(checkpoint, episodes: int, seed: int, abstractor_path=None, n_envs: int
     return result
 
 
-def select_and_test(run_dir, start: int = 0, val_episodes: int = 50, test_episodes: int = 100,
-                    abstractor_path=None, log=print) -> dict:
+def select_and_test(run_dir: str | Path, start: int = 0, val_episodes: int = 50, test_episodes: int = 100,
+                    abstractor_path: str | None = None, log: Callable[[str], None] | None = print) -> dict:
     """The record of the module docstring's protocol for the run in ``run_dir``."""
     for name, value in (("start", start), ("val_episodes", val_episodes), ("test_episodes", test_episodes)):
         if isinstance(value, bool) or not isinstance(value, int) or value < (0 if name == "start" else 1):
@@ -74,26 +74,5 @@ def select_and_test(run_dir, start: int = 0, val_episodes: int = 50, test_episod
             "selected": {"step": chosen, **tests[chosen]}, "last": {"step": last, **tests[last]}}
 
 
-def add_select_parser(sub) -> None:
-    """Add ``leo select`` to the CLI's subparsers."""
-    s = sub.add_parser("select", help="choose a run's snapshot on validation episodes, then test it on the "
-                                      "held-out test episodes")
-    s.add_argument("run_dir")
-    s.add_argument("--from", dest="start", type=int, default=0, help="first update to consider")
-    s.add_argument("--val-episodes", type=int, default=50)
-    s.add_argument("--test-episodes", type=int, default=100)
-    s.add_argument("--abstractor-path", default=None,
-                   help="act with this abstractor (comma-separated: a committee) instead of the run's own, "
-                        "on validation and test alike (as `leo eval --abstractor-path`)")
-    s.add_argument("--out", required=True, help="the record (JSON)")
-    s.set_defaults(func=_cmd_select)
 
 
-def _cmd_select(args) -> int:
-    from leo_tutorial.atomic import atomic_write_text
-
-    record = select_and_test(args.run_dir, args.start, args.val_episodes, args.test_episodes, args.abstractor_path,
-                             log=lambda line: print(line, flush=True))
-    atomic_write_text(Path(args.out), json.dumps(record, indent=2) + "\n")
-    print(args.out)
-    return 0

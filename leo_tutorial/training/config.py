@@ -1,0 +1,148 @@
+"""A run's configuration: :class:`TrainConfig` (every hyperparameter, saved as ``config.json``),
+reading it back (:func:`load_config`) and building the agent it describes (:func:`agent_from_config`)."""
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from leo_tutorial.agent import Agent
+    from leo_tutorial.networks.presets import Preset
+
+FP32_WORDS = ("fp32", "none")  #: values of ``TrainConfig.autocast`` that mean no autocast (fp32)
+
+
+@dataclasses.dataclass
+class TrainConfig:
+    """Every hyperparameter of a run (defaults: the paper's, at the ``cpu`` network preset)."""
+
+    task: str = "HB1"
+    agent: str = "leo-sdqfd"  # dqn | sdqfd | leo-dqn | leo-sdqfd | hdqn | hsdqfd
+    demos: int | None = None  # expert episodes; None = paper (LEO 5/15/25, baselines 100)
+    abstractor: str = "true"  # invariant | cnn | true (perfect classifier)
+    abstractor_path: str | None = None  # checkpoint for invariant / cnn
+    outlier_detector: str | None = None  # detector file (abstractor/detector.py) for the learned abstractor, or None
+    hdqn_reward: str = "modified"  # original | modified (h-DQN top-level reward)
+    pretrain_updates: int = 1000  # h-DQN: updates of the bottom on random goals first
+    seed: int = 0
+    preset: str = "cpu-film"  # network preset (networks.DEFAULT_PRESET: sizes, lr, gamma 0.95, batch 16)
+    heightmap_size: int | None = None  # overrides of the preset's image sizes (pixels)
+    patch_size: int | None = None
+    in_hand_size: int | None = None
+    equivariant: bool = True
+    autocast: str | None = dataclasses.field(  # "bfloat16" | "fp32" (or "none"); None = the preset's
+        default=None, metadata={"flag_type": str})  # on the CLI "none" means fp32, not "the preset's"
+    threads: int | None = None  # torch threads; None = the preset's (cpu: 2). Use 1 per run when
+    #                             several runs share the cores: oversubscribed threads spin and crawl
+    updates: int = 10_000  # training steps as the paper counts them (one per vector step)
+    n_envs: int = 5
+    max_steps: int | None = None  # actions per episode; None = the task's (10 or 20)
+    target_update: int = 100
+    eval_every: int = 500
+    eval_episodes: int = 100
+    eval_seed: int = 1_000_000  # eval episode i uses env seed eval_seed + i
+    epsilon_start: float = 0.5  # exploration: linear from start to end ...
+    epsilon_end: float = 0.0
+    epsilon_decay_updates: int | None = None  # ... over this many updates (None: half the run)
+    lr_end: float | None = None  # Adam's lr falls linearly from the preset's lr to this ...
+    lr_decay_start: int | None = None  # ... from this update to the last one (None: half the run).
+    #                                    None = constant lr, the paper's and the authors' (1e-4 there)
+    buffer_size: int = 100_000
+    checkpoint_every: int = 500
+    snapshot_every: int | None = None  # also keep the agent's weights (no replay, no optimiser; about
+    #                                    a quarter of state.pt) every N updates in snapshots/step_<N>.pt,
+    #                                    never deleted: for evaluating several points of a run later
+    async_envs: bool = False  # step the envs in a worker process while the update runs (envpool.py);
+    #                           the update then learns from transitions up to the previous step
+    out: str = "runs/run"
+    progress: bool = True
+
+    def validate(self) -> None:
+        from leo_tutorial.agent import AGENT_NAMES, HDQN_REWARDS
+        from leo_tutorial.agent.goals import ABSTRACTOR_KINDS
+        from leo_tutorial.env import TASK_NAMES
+
+        if self.task.upper() not in TASK_NAMES:
+            raise ValueError(f"task={self.task!r}: choose one of {list(TASK_NAMES)}")
+        if self.agent not in AGENT_NAMES:
+            raise ValueError(f"unknown agent {self.agent!r}; choose one of {list(AGENT_NAMES)}")
+        if self.abstractor not in ABSTRACTOR_KINDS:
+            raise ValueError(f"abstractor={self.abstractor!r}: choose one of {list(ABSTRACTOR_KINDS)}")
+        if self.hdqn_reward not in HDQN_REWARDS:
+            raise ValueError(f"hdqn_reward={self.hdqn_reward!r}: choose one of {list(HDQN_REWARDS)}")
+        for name in ("updates", "n_envs", "target_update", "eval_every", "eval_episodes", "buffer_size",
+                     "checkpoint_every"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name}={value!r} must be a positive int")
+        if self.lr_end is not None and (isinstance(self.lr_end, bool) or not isinstance(self.lr_end, (int, float))
+                                        or not self.lr_end > 0):
+            raise ValueError(f"lr_end={self.lr_end!r} must be a positive float (Adam's final learning rate), "
+                             "or None for a constant one")
+        if self.lr_decay_start is not None and (isinstance(self.lr_decay_start, bool)
+                                                or not isinstance(self.lr_decay_start, int)
+                                                or not 0 <= self.lr_decay_start < self.updates):
+            raise ValueError(f"lr_decay_start={self.lr_decay_start!r} must be an int in [0, updates={self.updates})"
+                             " (the update where the lr starts to fall), or None for half the run")
+        if self.snapshot_every is not None and (isinstance(self.snapshot_every, bool)
+                                                or not isinstance(self.snapshot_every, int) or self.snapshot_every < 1):
+            raise ValueError(f"snapshot_every={self.snapshot_every!r} must be a positive int (updates), or None")
+        if not 0.0 <= self.epsilon_end <= self.epsilon_start <= 1.0:
+            raise ValueError(f"need 0 <= epsilon_end ({self.epsilon_end}) <= epsilon_start "
+                             f"({self.epsilon_start}) <= 1")
+
+    def network_preset(self) -> Preset:
+        """The network preset with this config's image-size overrides applied."""
+        from leo_tutorial.networks import get_preset
+
+        preset = get_preset(self.preset)
+        overrides = {k: getattr(self, k) for k in ("heightmap_size", "patch_size", "in_hand_size")
+                     if getattr(self, k) is not None}
+        if self.threads is not None:
+            overrides["torch_threads"] = self.threads
+        if self.autocast is not None:
+            if self.autocast not in ("bfloat16", *FP32_WORDS):
+                raise ValueError(f"autocast={self.autocast!r}: use 'bfloat16', or 'fp32' (also 'none': no "
+                                 "autocast), or leave it None for the preset's")
+            overrides["autocast_dtype"] = None if self.autocast in FP32_WORDS else self.autocast
+        return dataclasses.replace(preset, **overrides) if overrides else preset
+
+    def learning_rate(self, step: int) -> float:
+        """Adam's lr for update ``step``: the preset's lr, constant without ``lr_end``; with it,
+        constant until ``lr_decay_start`` (default: half the run), then linear to ``lr_end`` at
+        the last update. A course choice against the late wobble of HB4's success with our
+        lr 1e-3 (the authors keep 1e-4 constant, for networks ~250x larger)."""
+        lr = self.network_preset().lr
+        if self.lr_end is None:
+            return lr
+        start = self.updates // 2 if self.lr_decay_start is None else self.lr_decay_start
+        fraction = min(max(step - start, 0) / max(self.updates - start, 1), 1.0)
+        return lr + fraction * (self.lr_end - lr)
+
+    def epsilon(self, step: int, start_at: int = 0) -> float:
+        """Exploration rate at update ``step``: linear decay beginning at ``start_at``."""
+        decay = self.epsilon_decay_updates or max(self.updates // 2, 1)
+        fraction = min(max(step - start_at, 0) / decay, 1.0)
+        return self.epsilon_start + fraction * (self.epsilon_end - self.epsilon_start)
+
+
+DEMO_SEED_OFFSET = 777  # expert episodes use planner seed = seed + this (never an env seed)
+
+
+def load_config(run_dir: str | Path) -> TrainConfig:
+    """The :class:`TrainConfig` of the run in ``run_dir`` (its ``config.json``)."""
+    data = json.loads((Path(run_dir) / "config.json").read_text())
+    return TrainConfig(**data)
+
+
+def agent_from_config(config: TrainConfig, preset: Preset | None = None) -> Agent:
+    """The untrained agent a run of ``config`` trains (``agent.make_agent`` with the config's
+    agent, task, networks, demos, abstractor, h-DQN reward and outlier detector). ``preset``:
+    the network preset to build it with (default ``config.network_preset()``)."""
+    from leo_tutorial.agent import make_agent
+
+    return make_agent(config.agent, config.task, config.network_preset() if preset is None else preset,
+                      config.demos, config.abstractor, config.abstractor_path, config.hdqn_reward,
+                      config.equivariant, outlier_detector=config.outlier_detector)
