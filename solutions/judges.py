@@ -12,6 +12,8 @@ Every graded cell of the course has an entry (``leo grade`` warns about any that
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from leo_tutorial.course.agent_grade import AgentJudge, AgentOption
@@ -32,6 +34,87 @@ def world_to_pixel(x, y, size=128, workspace_size=WORKSPACE, center=CENTER):
             int(np.floor((y - center[1] + workspace_size / 2) / pixel)))
 
 
+class _Answer(tuple):
+    """A reference answer (a tuple) that also carries what the common mistakes give on the same input.
+
+    ``mistakes``: (reason, value) pairs; a judge's compare names the first mistake whose value the
+    student's answer matches (and the reference does not), so the feedback says what is wrong.
+    """
+
+    mistakes: tuple = ()
+
+    def __new__(cls, value, mistakes=()):
+        answer = super().__new__(cls, value)
+        answer.mistakes = tuple(mistakes)
+        return answer
+
+
+def _named_mistake(got, expected, rtol=0.0, atol=0.0, same=None):
+    """The reason of the first of ``expected.mistakes`` that ``got`` matches (and the reference does not)."""
+    from leo_tutorial.checks._core import _mismatch
+
+    same = same or (lambda a, b: _mismatch(a, b, rtol, atol) is None)
+    for reason, value in getattr(expected, "mistakes", ()):
+        try:
+            if not same(value, expected) and same(got, value):
+                return reason
+        except Exception:  # noqa: BLE001 - a value the comparison cannot read matches no mistake
+            continue
+    return None
+
+
+def _is_number(value):
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+
+def _p2w_answer(row, col, size=128, workspace_size=WORKSPACE, center=CENTER):
+    """pixel_to_world's answer with what each mistake of the exercise's rules gives."""
+    ws, half = workspace_size, workspace_size / 2
+    right = pixel_to_world(row, col, size, ws, center)
+    side = ws / (size - 1) if size > 1 else ws
+    return _Answer(right, [
+        ("rows follow world x and columns world y: you swapped x and y", pixel_to_world(col, row, size, ws, center)),
+        ("you returned the pixel's corner, not its centre (add half a pixel: row + 0.5)",
+         pixel_to_world(row - 0.5, col - 0.5, size, ws, center)),
+        ("pixel (0, 0) is the corner with the smallest x and y: start from center - workspace_size / 2, not from "
+         "the centre", (right[0] + half, right[1] + half)),
+        ("your answer ignores size (a pixel's side is workspace_size / size)", pixel_to_world(row, col, 128, ws, center)),
+        ("your answer ignores workspace_size", pixel_to_world(row, col, size, WORKSPACE, center)),
+        ("your answer ignores center", pixel_to_world(row, col, size, ws, CENTER)),
+        ("center = (x, y): you swapped center[0] and center[1]", pixel_to_world(row, col, size, ws, center[::-1])),
+        ("a pixel's side is workspace_size / size, not workspace_size / (size - 1)",
+         (center[0] - half + (row + 0.5) * side, center[1] - half + (col + 0.5) * side)),
+    ])
+
+
+def _p2w_compare(got, expected):
+    if not isinstance(got, (tuple, list, np.ndarray)) or len(got) != 2 or not all(_is_number(v) for v in got):
+        return "should return a pair of numbers (x, y) in metres"
+    from leo_tutorial.checks._core import _mismatch
+
+    if _mismatch(got, expected, 0.0, 1e-9) is None:
+        return None
+    return _named_mistake(got, expected, atol=1e-9) or "wrong pixel centre"
+
+
+def _w2p_answer(x, y, size=128, workspace_size=WORKSPACE, center=CENTER):
+    """world_to_pixel's answer with what each mistake of the exercise's rules gives."""
+    ws = workspace_size
+    u = (x - center[0] + ws / 2) / (ws / size)
+    v = (y - center[1] + ws / 2) / (ws / size)
+    right = world_to_pixel(x, y, size, ws, center)
+    return _Answer(right, [
+        ("rows follow world x and columns world y: you swapped row and col", right[::-1]),
+        ("round() sends a point in the right half of a pixel to the next one: use np.floor", (round(u), round(v))),
+        ("outside the workspace the indices are negative and int() rounds them towards 0: use np.floor",
+         (int(u), int(v))),
+        ("your answer ignores size", world_to_pixel(x, y, 128, ws, center)),
+        ("your answer ignores workspace_size", world_to_pixel(x, y, size, WORKSPACE, center)),
+        ("your answer ignores center", world_to_pixel(x, y, size, ws, CENTER)),
+        ("center = (x, y): you swapped center[0] and center[1]", world_to_pixel(x, y, size, ws, center[::-1])),
+    ])
+
+
 def _pixels(rng):
     cases = [tuple(int(v) for v in rng.integers(0, 128, 2)) for _ in range(6)]
     for _ in range(4):
@@ -49,19 +132,24 @@ def _points(rng):
         size = int(rng.choice([32, 64, 128]))
         ws = float(rng.choice([0.3, 0.4]))
         pixel = ws / size
-        idx = rng.integers(-size // 2, size + size // 2, 2)
-        frac = rng.uniform(0.05, 0.95, 2)
-        x, y = ((idx + frac) * pixel + np.array(CENTER) - ws / 2).tolist()
-        cases.append({"x": float(x), "y": float(y), "size": size, "workspace_size": ws})
+        idx = rng.integers(-size // 2, size + size // 2, 2) if len(cases) > 1 else rng.integers(-size // 2, 0, 2)
+        frac = rng.uniform(0.55, 0.95, 2) if len(cases) < 4 else rng.uniform(0.05, 0.95, 2)
+        center = CENTER if len(cases) % 2 else tuple(float(c) for c in rng.uniform(-1, 1, 2))
+        x, y = ((idx + frac) * pixel + np.array(center) - ws / 2).tolist()
+        cases.append({"x": float(x), "y": float(y), "size": size, "workspace_size": ws, "center": center})
     return cases
 
 
 def _pixel_pair(got, expected):
-    if not isinstance(got, (tuple, list)) or len(got) != 2:
+    if not isinstance(got, (tuple, list, np.ndarray)) or len(got) != 2:
         return "should return a pair (row, col)"
+    if all(isinstance(v, (float, np.floating)) for v in got):
+        return "returned floats: pixel indices are integers (np.floor gives a float): return int(np.floor(...))"
     if not all(isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) for v in got):
         return "should return integer pixel indices"
-    return None if tuple(int(v) for v in got) == tuple(expected) else "wrong pixel"
+    if tuple(int(v) for v in got) == tuple(expected):
+        return None
+    return _named_mistake(tuple(int(v) for v in got), expected, same=lambda a, b: tuple(a) == tuple(b)) or "wrong pixel"
 
 
 # --------------------------------------------------------------------------- 02 expert observations
@@ -76,8 +164,8 @@ def construction_transitions(deconstruction):
 def _deconstructions(rng):
     """Five deconstructions of 1..8 steps; states are distinct ints, actions (row, col, rotation)."""
     cases = []
-    for _ in range(5):
-        n = int(rng.integers(1, 9))
+    for i in range(5):
+        n = int(rng.integers(3 if i < 2 else 1, 9))
         states = [int(v) for v in rng.choice(10_000, n + 1, replace=False)]
         actions = [tuple(int(v) for v in rng.integers(0, 128, 2)) + (int(rng.integers(0, 16)),) for _ in range(n)]
         cases.append(({"observations": states, "actions": actions},))
@@ -85,23 +173,65 @@ def _deconstructions(rng):
 
 
 def _transitions_compare(got, expected):
-    if not isinstance(got, (list, tuple)) or len(got) != len(expected):
-        return f"should return a list of {len(expected)} transitions"
+    n = len(expected)
+    if not isinstance(got, (list, tuple)):
+        return f"should return a list of the {n} transitions, got {type(got).__name__}"
+    if len(got) != n:
+        return f"should return one transition per action, {n}, got {len(got)}"
     for k, (g, e) in enumerate(zip(got, expected)):
-        if not isinstance(g, dict) or set(g) != set(e):
-            return f"transition {k} should be a dict with the keys {sorted(e)}"
-        whole = all(isinstance(g[key], (int, np.integer)) and not isinstance(g[key], (bool, np.bool_))
-                    for key in ("steps_left", "next_steps_left"))
-        try:
-            same = (g["state"] == e["state"] and g["next_state"] == e["next_state"]
-                    and tuple(int(v) for v in g["action"]) == e["action"] and whole
-                    and (g["steps_left"], g["next_steps_left"]) == (e["steps_left"], e["next_steps_left"])
-                    and float(g["reward"]) == e["reward"] and isinstance(g["done"], (bool, np.bool_))
-                    and bool(g["done"]) == e["done"])
-        except (TypeError, ValueError):
-            same = False
-        if not same:
-            return f"transition {k} wrong"
+        if not isinstance(g, dict):
+            return f"transition {k} should be a dict, got {type(g).__name__}"
+        if set(g) != set(e):
+            missing, extra = sorted(set(e) - set(g)), sorted(map(str, set(g) - set(e)))
+            return f"transition {k} should have exactly the keys {sorted(e)} (missing {missing}, extra {extra})"
+        reason = _transition_reason(k, g, e, expected)
+        if reason:
+            return f"transition {k}: {reason}"
+    return None
+
+
+def _transition_reason(k, g, e, expected):
+    """What is wrong with transition ``k`` of the student's list, in the exercise's words; None if right."""
+    if g["state"] == e["next_state"] and g["next_state"] == e["state"]:
+        return "state and next_state are swapped (the construction goes towards the built structure, o_0)"
+    if g["state"] != e["state"]:
+        if k == 0 and g["state"] == expected[-1]["next_state"]:
+            return ("starts in the built structure: the transitions are still in the deconstruction's order (the "
+                    "construction starts where the deconstruction ended)")
+        return "wrong state"
+    if g["next_state"] != e["next_state"]:
+        return "wrong next_state (the scene after the step)"
+    try:
+        action = tuple(int(v) for v in g["action"])
+    except (TypeError, ValueError):
+        return "the action should be the (row, col, rotation) triple"
+    if action != e["action"]:
+        near = [j for j in (k - 1, k + 1) if 0 <= j < len(expected) and expected[j]["action"] == action]
+        if near:
+            return ("one off: the action is the deconstruction action between the same two scenes (a trajectory has "
+                    "one state more than actions)")
+        if any(other["action"] == action for other in expected):
+            return ("the action of another step: it is the deconstruction action taken between the same two scenes, "
+                    "in the other direction")
+        return "wrong action"
+    if not all(isinstance(g[key], (int, np.integer)) and not isinstance(g[key], (bool, np.bool_))
+               for key in ("steps_left", "next_steps_left")):
+        return "steps_left and next_steps_left should be whole numbers (int)"
+    if g["steps_left"] != e["steps_left"]:
+        if g["steps_left"] == k:
+            return "steps_left counts the steps done so far; it should count the steps still needed, T - k"
+        return ("steps_left one off (the first construction state needs all T steps, the built structure 0)"
+                if abs(g["steps_left"] - e["steps_left"]) == 1 else "wrong steps_left")
+    if g["next_steps_left"] != e["next_steps_left"]:
+        return "next_steps_left should be steps_left - 1 (one step is done)"
+    if isinstance(g["reward"], (bool, np.bool_)) or not _is_number(g["reward"]):
+        return f"the reward should be a number (1.0 or 0.0), got {type(g['reward']).__name__}"
+    if float(g["reward"]) != e["reward"]:
+        return "the reward is 1.0 only on the step that finishes the structure (the last), 0.0 on every other"
+    if not isinstance(g["done"], (bool, np.bool_)):
+        return f"done should be a bool (True or False), got {type(g['done']).__name__}"
+    if bool(g["done"]) != e["done"]:
+        return "done is True only on the step that finishes the structure (the last), False on every other"
     return None
 
 
@@ -123,13 +253,70 @@ def rotate_state_action(heightmap, action, quarter_turns, n_rotations=16):
 def _rsa_cases(rng):
     """Heightmaps whose every pixel differs (any wrong turn shows), any number of quarter turns."""
     cases = []
-    for _ in range(10):
+    for i in range(10):
         h, w = (int(v) for v in rng.integers(1, 9, 2))
+        if i == 0:  # square (an in-place turn works there), the angle near R (mod R shows)
+            w = h = int(rng.integers(2, 9))
+        elif i < 4:  # not square, turned -1 / 1 / 2 times (the pixel rule's width and the sides' swap show)
+            h, w = int(rng.integers(2, 5)), int(rng.integers(5, 9))
         heightmap = (rng.permutation(h * w).reshape(h, w) + 1.0) / 1000.0
-        n_rotations = int(rng.choice([4, 8, 16]))
-        action = (int(rng.integers(h)), int(rng.integers(w)), int(rng.integers(n_rotations)))
-        cases.append((heightmap, action, int(rng.integers(-6, 7)), n_rotations))
+        n_rotations = (8, 4, 16)[i] if i < 3 else int(rng.choice([4, 8, 16]))
+        rot = n_rotations - 1 if i == 0 else int(rng.integers(n_rotations))
+        action = (int(rng.integers(h)), int(rng.integers(w)), rot)
+        k = (1, -1, 1, 2)[i] if i < 4 else int(rng.integers(-6, 7))
+        cases.append((heightmap, action, k, n_rotations))
     return cases
+
+
+def _rsa_pixel(row, col, k, height, width, *, swap_sides=True, use_height=False):
+    """The pixel turned k counter-clockwise quarter turns, with the mistakes of the rule as options."""
+    for _ in range(k):
+        row, col = (height if use_height else width) - 1 - col, row
+        if swap_sides:
+            height, width = width, height
+    return row, col
+
+
+def _rsa_answer(heightmap, action, quarter_turns, n_rotations=16):
+    """rotate_state_action's answer with what each mistake of the exercise's rules gives, as (image, action)
+    pairs (None: that part as the answer's)."""
+    turned, right = rotate_state_action(heightmap, action, quarter_turns, n_rotations)
+    hm, k, n = np.asarray(heightmap), quarter_turns % 4, n_rotations
+    (row, col, rot), (r2, c2, rot2) = (int(v) for v in action), right
+    height, width = hm.shape
+    mistakes = [
+        ("you turned the heightmap clockwise (np.rot90(I, -k)); the world's +90° is np.rot90(I, 1)",
+         (np.rot90(hm, -k), None)),
+        ("the heightmap was not turned", (hm, None)),
+        ("a transpose is a mirror flip, not a turn: use np.rot90(I, k)", (hm.T, None)),
+        *([(f"the rotation index did not turn by R/2 = {n // 2} for n_rotations = {n} (a fixed shift of 8, as for "
+            "R = 16, leaves it unchanged mod R): use n_rotations", (None, (r2, c2, rot)))] if n != 16 else []),
+        ("the gripper angle did not turn with the scene (rot' = (rot + k·R/2) mod R)", (None, (r2, c2, rot))),
+        ("a quarter turn shifts the rotation index by R/2, not by 1", (None, (r2, c2, (rot + k) % n))),
+        ("the rotation index shift ignores n_rotations (a fixed 16 where R belongs)",
+         (None, (r2, c2, (rot + k * 8) % n))),
+        ("take the rotation index mod R (indices run over 0 .. R - 1)", (None, (r2, c2, rot + k * (n // 2)))),
+        ("quarter_turns can be negative: turn the pixel quarter_turns % 4 times",
+         (None, (*_rsa_pixel(row, col, max(quarter_turns, 0), height, width), rot2))),
+        ("the pixel did not move with the heightmap", (None, (row, col, rot2))),
+        ("a pixel (row, col) of an (H, W) map lands at (W - 1 - col, row): you used H",
+         (None, (*_rsa_pixel(row, col, k, height, width, use_height=True), rot2))),
+        ("after each quarter turn the map's sides swap: the next turn uses the turned map's width",
+         (None, (*_rsa_pixel(row, col, k, height, width, swap_sides=False), rot2))),
+    ]
+    return _Answer((turned, right), mistakes)
+
+
+def _rsa_mistake(turned, action, expected):
+    """The reason of the first mistake of ``expected`` that the student's (turned, action) matches."""
+    image, right = expected
+    for reason, (m_image, m_action) in getattr(expected, "mistakes", ()):
+        if m_image is not None and m_image.shape == turned.shape and not (
+                m_image.shape == image.shape and np.array_equal(m_image, image)) and np.array_equal(turned, m_image):
+            return reason
+        if m_action is not None and tuple(m_action) != right and tuple(action) == tuple(m_action):
+            return reason
+    return None
 
 
 def _rsa_compare(got, expected):
@@ -138,14 +325,22 @@ def _rsa_compare(got, expected):
     turned, action = got
     if not isinstance(turned, np.ndarray):
         return f"the turned heightmap should be an array, got {type(turned).__name__}"
+    if not isinstance(action, (tuple, list)) or len(action) != 3:
+        return "the turned action should be three numbers (row, col, rot)"
+    if any(isinstance(v, (float, np.floating)) for v in action):
+        return "the turned action should be three Python ints, got a float (R / 2 is a float: use R // 2)"
+    if not all(type(v) is int for v in action):
+        return ("the turned action should be three Python ints, got "
+                f"{', '.join(type(v).__name__ for v in action)}: convert with int(...)")
+    image_right = turned.shape == expected[0].shape and np.array_equal(turned, expected[0])
+    if image_right and tuple(action) == expected[1]:
+        return None
+    reason = _rsa_mistake(turned, tuple(action), expected)
+    if reason:
+        return reason
     if turned.shape != expected[0].shape:
         return f"turned heightmap: expected shape {expected[0].shape}, got {turned.shape}"
-    if not np.array_equal(turned, expected[0]):
-        return "turned heightmap differs"
-    if not isinstance(action, (tuple, list)) or len(action) != 3 or not all(
-            isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) for v in action):
-        return "the turned action should be three integers (row, col, rot)"
-    return None if tuple(int(v) for v in action) == expected[1] else "wrong turned action"
+    return "turned heightmap differs" if not image_right else "wrong turned action"
 
 
 # The functions and transforms of equivariance_error's inputs, built from plain descriptions
@@ -169,6 +364,8 @@ def _leo_ee_function(desc):
         return lambda t: t[..., 0, 0]
     if kind == "subsample":
         return lambda t: t[..., ::2, ::2]
+    if kind == "zero":
+        return lambda t: 0 * t
     raise ValueError(f"unknown function {kind!r}")
 
 
@@ -205,9 +402,46 @@ def equivariance_error(f, x, transform_in, transform_out):
     return _ee["_leo_ee_call"](tensor_equivariance_error, f, x, transform_in, transform_out)
 
 
+class _FloatAnswer(float):
+    """A reference number that also carries what the common mistakes give (see :class:`_Answer`)."""
+
+    mistakes: tuple = ()
+
+    def __new__(cls, value, mistakes=()):
+        answer = super().__new__(cls, value)
+        answer.mistakes = tuple(mistakes)
+        return answer
+
+
+def _ee_mistakes(f, x, t_in, t_out):
+    """(reason, value) of each mistake of the exercise's formula, on real functions and tensors."""
+    import torch
+
+    with torch.no_grad():
+        y, moved = f(x), f(t_in(x))
+        diff, scale = moved - t_out(y), y.abs().max().clamp_min(1e-12)
+        return [
+            ("the error should be relative: divide by max |f(x)|", float(diff.abs().max())),
+            ("use the largest difference and the largest |f(x)| (max), not the mean",
+             float(diff.abs().mean() / y.abs().mean().clamp_min(1e-12))),
+            ("take |…| of the difference before the max", float(diff.max() / scale)),
+            ("divide by the largest absolute value max |f(x)|, not by max f(x)",
+             float(diff.abs().max() / y.max().clamp_min(1e-12))),
+            ("if f(x) is zero everywhere divide by 1e-12 instead of 0", float(diff.abs().max() / y.abs().max())),
+        ] + ([("turn the output f(x) with transform_out, not with transform_in",
+               float((moved - t_in(y)).abs().max() / scale))] if y.shape == x.shape else [])
+
+
+def _ee_answer(f, x, transform_in, transform_out):
+    """equivariance_error's answer on the described inputs, with what each mistake gives."""
+    value = equivariance_error(f, x, transform_in, transform_out)
+    mistakes = _ee["_leo_ee_call"](_ee_mistakes, f, x, transform_in, transform_out)
+    return _FloatAnswer(value, mistakes)
+
+
 def _ee_cases(rng):
     cases = []
-    kinds = ["identity", "square", "transpose", "conv", "conv", "sum", "corner", "subsample"]
+    kinds = ["identity", "square", "transpose", "conv", "conv", "sum", "corner", "subsample", "zero"]
     for kind in rng.permutation(kinds).tolist():
         size = int(rng.choice([4, 6])) if kind == "subsample" else int(rng.integers(3, 8))
         x = rng.uniform(0.0, 1.0, size=(int(rng.integers(1, 3)), 1, size, size)).astype(np.float32)
@@ -219,47 +453,111 @@ def _ee_cases(rng):
         else:
             f = (kind,)
         k = int(rng.integers(1, 4))
+        k = 1 if kind == "transpose" and k == 2 else k  # a half turn is its own inverse: transform_in would pass
         turn = ("rot", k)
-        out = {"transpose": ("rot", -k if rng.random() < 0.5 else k), "sum": ("id",), "corner": ("id",)}.get(kind, turn)
-        if rng.random() < 0.2:
+        out = {"transpose": ("rot", -k), "sum": ("id",), "corner": ("id",)}.get(kind, turn)
+        if rng.random() < 0.2 and kind != "transpose":
             turn, out = ("flip",), ("flip",)
         cases.append((f, x, turn, out))
     return cases
 
 
 def _number_compare(got, expected):
-    if isinstance(got, np.ndarray) and got.size == 1 and got.dtype.kind == "f":
-        got = float(got.reshape(()))
-    if isinstance(got, (bool, np.bool_)) or not isinstance(got, (int, float, np.floating)):
-        return f"should return a number (a float), got {type(got).__name__}"
-    return None if abs(float(got) - expected) <= 1e-6 + 1e-5 * abs(expected) else "wrong error"
+    if isinstance(got, np.ndarray):  # a torch tensor crosses as an array
+        return f"returned a tensor or array of shape {got.shape}: return a Python float with float(...)"
+    if not isinstance(got, float):  # numpy.float64 is a float subclass
+        return f"should return a Python float, got {type(got).__name__}: convert with float(...)"
+
+    def close(a, b):
+        return (math.isnan(a) and math.isnan(b)) or abs(float(a) - float(b)) <= 1e-6 + 1e-5 * abs(float(b))
+
+    if close(got, expected):
+        return None
+    return _named_mistake(got, expected, same=close) or "wrong error"
 
 
 # --------------------------------------------------------------------------- 04 the state abstractor
+class _TaggedArray(np.ndarray):
+    """A reference array that also carries ``wrong``: what the usual mistakes give on the same inputs."""
+
+
+class _TaggedTuple(tuple):
+    """A reference tuple that also carries ``wrong`` (see :class:`_TaggedArray`)."""
+
+
+def _tagged(value, **wrong):
+    """``value`` (an array or a tuple) tagged with the wrong answers' values on its inputs, by message."""
+    out = np.asarray(value).view(_TaggedArray) if isinstance(value, np.ndarray) else _TaggedTuple(value)
+    out.wrong = wrong
+    return out
+
+
+def _known_mistake(got, expected, atol=1e-5, rtol=1e-5):
+    """The message of the first known wrong answer that ``got`` matches, else None."""
+    for message, value in getattr(expected, "wrong", {}).items():
+        value = np.asarray(value)
+        if value.shape == np.shape(got) and np.allclose(np.asarray(got, dtype=np.float64), value, atol=atol, rtol=rtol):
+            return message
+    return None
+
+
+def _not_a_tensor(got):
+    """A reason when a kernel-side result was tagged as not a torch tensor (its type name), else None."""
+    if isinstance(got, str):
+        if got.startswith("max"):
+            return ("you returned torch.max's (values, indices) pair: take .values, or use "
+                    "x.reshape(...).amax(dim=2)")
+        return f"should return a torch.Tensor, got {got}"
+    if not isinstance(got, np.ndarray):
+        return f"should return a torch.Tensor, got {getattr(got, 'name', type(got).__name__)}"
+    return None
+
+
 def group_pool(x, n_fields):
+    """The max over each field's 8 channels; given a torch tensor (a probe's check), a torch tensor."""
+    if type(x).__module__.startswith("torch"):
+        b, _, h, w = x.shape
+        return x.reshape(b, n_fields, 8, h, w).amax(dim=2)
     x = np.asarray(x)
     b, _, h, w = x.shape
-    return x.reshape(b, n_fields, 8, h, w).max(axis=2)
+    fields = x.reshape(b, n_fields, 8, h, w)
+    return _tagged(fields.max(axis=2), **{
+        "you averaged over each field's 8 channels; group pooling takes the maximum": fields.mean(axis=2),
+        "you took the minimum over each field's 8 channels; group pooling takes the maximum": fields.min(axis=2),
+        "you summed each field's 8 channels; group pooling takes the maximum": fields.sum(axis=2),
+        "you kept one channel of each field (x[:, ::8]); take the maximum over all 8": fields[:, :, 0],
+        "you pooled channels k, k + n, k + 2n, ...: field k is channels 8k .. 8k + 7": x.reshape(
+            b, 8, n_fields, h, w).max(axis=1)})
 
 
 def _pool_cases(rng):
     cases = []
-    for _ in range(5):
+    for k in range(5):
         n = int(rng.integers(1, 4))
         shape = (int(rng.integers(1, 4)), 8 * n, int(rng.integers(1, 6)), int(rng.integers(1, 6)))
-        cases.append((rng.normal(size=shape).astype(np.float32), n))
+        cases.append((rng.normal(size=shape).astype(np.float64 if k == 4 else np.float32), n))  # one float64
     return cases
 
 
 def _tensor_compare(got, expected):
-    if not isinstance(got, np.ndarray):
-        return f"should return a torch.Tensor, got {getattr(got, 'name', type(got).__name__)}"
+    why = _not_a_tensor(got)
+    if why:
+        return why
     if got.shape != expected.shape:
-        return f"expected shape {expected.shape}, got {got.shape}"
-    return None if np.allclose(got, expected, atol=1e-5, rtol=1e-5) else "wrong values"
+        b, n = expected.shape[:2]
+        if got.shape == (b, 8, *expected.shape[2:]) and n != 8:
+            return f"expected shape {expected.shape}, got {got.shape}: you took the max over the fields, not over " \
+                   "each field's 8 channels"
+        return f"expected shape (B, n_fields, H, W) = {expected.shape}, got {got.shape}"
+    if got.dtype != expected.dtype:
+        return f"{expected.dtype} fields should give {expected.dtype} maps (the max keeps x's dtype), got {got.dtype}"
+    if np.allclose(got, expected, atol=1e-5, rtol=1e-5):
+        return None
+    return _known_mistake(got, expected) or "wrong values (the max over each field's 8 channels expected)"
 
 
-# the student's step on a TinyAbstractor built from the case's plain values: in the grader and in the probe
+# the student's step on a TinyAbstractor built from the case's plain values: in the grader and in the probe.
+# (loss as returned, weight, bias after the step, train mode at the first forward pass, the inputs it changed)
 STEP_BUILD = """
 def _leo_step_output(fn, weight, bias, heightmaps, in_hands, labels, lr, stale):
     import torch
@@ -269,64 +567,153 @@ def _leo_step_output(fn, weight, bias, heightmaps, in_hands, labels, lr, stale):
     optimizer = torch.optim.SGD(model.parameters(), lr=lr)
     for parameter in model.parameters():
         parameter.grad = torch.full_like(parameter, stale)
-    loss = fn(model, optimizer, torch.tensor(heightmaps, dtype=torch.float32),
-              torch.tensor(in_hands, dtype=torch.float32), torch.tensor(labels, dtype=torch.int64))
-    loss = float(loss.detach().reshape(())) if isinstance(loss, torch.Tensor) else loss
-    return loss, model.linear.weight.detach().numpy().copy(), model.linear.bias.detach().numpy().copy()
+    given = {"heightmaps": torch.tensor(heightmaps, dtype=torch.float32),
+             "in_hands": torch.tensor(in_hands, dtype=torch.float32), "labels": torch.tensor(labels, dtype=torch.int64)}
+    kept = {k: v.clone() for k, v in given.items()}
+    loss = fn(model, optimizer, given["heightmaps"], given["in_hands"], given["labels"])
+    changed = [k for k in given if given[k].dtype != kept[k].dtype or not torch.equal(given[k], kept[k])]
+    trained = bool(model.train_modes[0]) if model.train_modes else None
+    return (loss, model.linear.weight.detach().numpy().copy(), model.linear.bias.detach().numpy().copy(), trained,
+            changed)
 """
 _step: dict = {}
 exec(compile(STEP_BUILD, "<supervised_step inputs>", "exec"), _step)  # noqa: S102 - our own text
 
 
 def supervised_step(weight, bias, heightmaps, in_hands, labels, lr, stale):
-    """(loss before the step, weight, bias after one SGD step) of the library's supervised_step."""
-    from leo_tutorial.abstractor import supervised_step as library_step
+    """(loss before the step, weight, bias after one SGD step) of the library's supervised_step.
 
-    return _step["_leo_step_output"](library_step, weight, bias, heightmaps, in_hands, labels, lr, stale)
+    Tagged with ``wrong``: what the usual mistakes give (the parameters as named arrays, the losses as numbers).
+    """
+    import torch
+    import torch.nn.functional as F
+
+    from leo_tutorial.abstractor import supervised_step as library_step
+    from leo_tutorial.checks.nb04 import TinyAbstractor
+
+    loss, w, b = _step["_leo_step_output"](library_step, weight, bias, heightmaps, in_hands, labels, lr, stale)[:3]
+    model = TinyAbstractor(weight, bias)
+    hm, ih = torch.tensor(heightmaps, dtype=torch.float32), torch.tensor(in_hands, dtype=torch.float32)
+    y = torch.tensor(labels, dtype=torch.int64)
+    with torch.no_grad():
+        logits = model(hm, ih)
+        n = logits.shape[1]
+        after = TinyAbstractor(w.tolist(), b.tolist())(hm, ih)
+        losses = {"F.nll_loss expects log-probabilities; on raw logits it is not the cross-entropy (use "
+                  "F.cross_entropy(logits, labels))": [F.nll_loss(logits, y)],
+                  "you took the softmax before F.cross_entropy, which applies log-softmax itself: pass the raw "
+                  "logits": [F.cross_entropy(logits.softmax(dim=1), y)],
+                  "you summed the losses of the batch; take the mean": [F.cross_entropy(logits, y, reduction="sum")],
+                  "the cross-entropy against labels shifted by one: use the labels as they are": [
+                      F.cross_entropy(logits, (y + 1) % n), F.cross_entropy(logits, (y - 1) % n)],
+                  "you returned the loss after the step; return the loss before it": [F.cross_entropy(after, y)]}
+    before_b = np.asarray(bias, dtype=np.float32)
+    params = {"the parameters did not change: loss.backward() then optimizer.step(), with the gradients zeroed "
+              "before backward, not between backward and step": before_b,
+              "the parameters moved uphill: minimise the cross-entropy (no minus sign)": 2 * before_b - b}
+    if stale:
+        params["the step used the previous step's gradients as well: call optimizer.zero_grad() before "
+               "loss.backward()"] = b - lr * stale
+    out = _tagged((loss, w, b), **params)
+    out.wrong_losses = {k: [float(v) for v in vs] for k, vs in losses.items()}
+    return out
 
 
 def _step_cases(rng):
     cases = []
-    for _ in range(4):
+    for k in range(4):
         n_classes, b = int(rng.integers(2, 6)), int(rng.integers(1, 7))
+        stale = float(rng.choice([0.1, -0.3] if k == 0 else [0.0, 0.1, -0.3]))  # one case with stale gradients
         cases.append((np.round(rng.normal(0.0, 0.3, (n_classes, 13)), 3), np.round(rng.normal(0.0, 0.2, n_classes), 3),
                       rng.uniform(0.0, 1.0, (b, 1, 3, 3)).astype(np.float32),
                       rng.uniform(0.0, 1.0, (b, 1, 2, 2)).astype(np.float32), rng.integers(0, n_classes, b),
-                      float(rng.choice([0.1, 0.5, 1.0])), float(rng.choice([0.0, 0.1, -0.3]))))
+                      float(rng.choice([0.1, 0.5, 1.0])), stale))
     return cases
 
 
+def _step_loss_type(loss):
+    """A reason when the returned loss is not a Python float, else None."""
+    if isinstance(loss, np.ndarray):
+        return (f"you returned a tensor of shape {loss.shape}; return the loss as a Python float: "
+                "float(loss.detach())")
+    if isinstance(loss, bool) or not isinstance(loss, float):
+        return f"should return the loss as a Python float (float(loss.detach())), got {type(loss).__name__}"
+    return None
+
+
 def _step_compare(got, expected):
-    if not isinstance(got, tuple) or len(got) != 3:
+    if not isinstance(got, tuple) or len(got) != 5:
         return "the step did not run"
-    loss, weight, bias = got
-    if not isinstance(loss, (int, float)) or isinstance(loss, bool):
-        return "should return the loss as a float"
+    loss, weight, bias, trained, changed = got
+    if trained is None:
+        return "supervised_step never called model(heightmaps, in_hands)"
+    if not trained:
+        return "the model was in eval mode during your forward pass: call model.train() first"
+    if changed:
+        return f"supervised_step changed {', '.join(map(str, changed))} in place; leave the inputs as they are"
+    why = _step_loss_type(loss)
+    if why:
+        return why
     if not (isinstance(weight, np.ndarray) and isinstance(bias, np.ndarray)
             and np.allclose(weight, expected[1], atol=1e-5) and np.allclose(bias, expected[2], atol=1e-5)):
-        return "the parameters after the step are wrong (zero the gradients, cross-entropy, backward, step)"
-    return None if abs(loss - expected[0]) <= 1e-5 else "wrong loss (the batch's cross-entropy before the step)"
+        named = _known_mistake(bias, expected) if isinstance(bias, np.ndarray) else None
+        for message, values in getattr(expected, "wrong_losses", {}).items():
+            if named is None and any(abs(loss - v) <= 1e-5 for v in values) and "after the step" not in message:
+                named = message
+        return named or "the parameters after the step are wrong (zero the gradients, cross-entropy, backward, step)"
+    if abs(loss - expected[0]) <= 1e-5:
+        return None
+    for message, values in getattr(expected, "wrong_losses", {}).items():
+        if "after the step" in message and any(abs(loss - v) <= 1e-5 for v in values):
+            return message
+    return "wrong loss (the batch's cross-entropy before the step)"
 
 
 # --------------------------------------------------------------------------- 05 the ASR Q-networks
+def _conv3x3(x, kernels):
+    """Each sample's maps cross-correlated (zero padding 1) with its own (C_out, C_in, 3, 3) kernels."""
+    batch, _, height, width = x.shape
+    padded = np.pad(x, ((0, 0), (0, 0), (1, 1), (1, 1)))
+    out = np.zeros((batch, kernels.shape[1], height, width))
+    for dr in range(3):
+        for dc in range(3):
+            out += np.einsum("boi,bihw->bohw", kernels[..., dr, dc], padded[:, :, dr:dr + height, dc:dc + width])
+    return out
+
+
 def dynamic_conv3x3(features, filters):
-    """Each sample's maps cross-correlated (zero padding 1) with the D4 mean of its own 3 x 3 kernels."""
+    """Each sample's maps cross-correlated (zero padding 1) with the D4 mean of its own 3 x 3 kernels.
+
+    Given torch tensors (a probe's check) it returns a torch tensor; given arrays, an array tagged with
+    what the usual wrong answers give on the same inputs.
+    """
     x, w = np.asarray(features, dtype=np.float64), np.asarray(filters, dtype=np.float64)
     turns = [np.rot90(w, k, axes=(-2, -1)) for k in range(4)]
     symmetric = np.mean(turns + [t[..., ::-1] for t in turns], axis=0)  # (B, C_out, C_in, 3, 3)
-    batch, _, height, width = x.shape
-    padded = np.pad(x, ((0, 0), (0, 0), (1, 1), (1, 1)))
-    out = np.zeros((batch, w.shape[1], height, width))
-    for dr in range(3):
-        for dc in range(3):
-            out += np.einsum("boi,bihw->bohw", symmetric[..., dr, dc], padded[:, :, dr:dr + height, dc:dc + width])
-    return out.astype(np.asarray(features).dtype)  # the dtype of the features
+    dtype = np.asarray(features).dtype
+    out = _conv3x3(x, symmetric).astype(dtype)  # the dtype of the features
+    if type(features).__module__.startswith("torch"):
+        import torch
+
+        return torch.from_numpy(out)
+    wrong = {"not symmetrised: average each kernel over the 8 elements of D4 (4 quarter turns of the taps, "
+             "each also mirrored) before the convolution": _conv3x3(x, w),
+             "only mirrored: average over the 4 quarter turns of the taps as well": _conv3x3(x, (w + w[..., ::-1]) / 2),
+             "8 times too large: you summed the 8 turned and mirrored kernels; average them": 8 * out,
+             "one filter bank for the whole batch: each sample must be convolved with its own filters[b]":
+                 _conv3x3(x, np.broadcast_to(symmetric[:1], symmetric.shape))}
+    if w.shape[1] == w.shape[2]:
+        wrong["output and input channels swapped: axis 1 of the filters is the output channel, axis 2 the "
+              "input channel"] = _conv3x3(x, symmetric.swapaxes(1, 2))
+    return _tagged(out, **wrong)
 
 
 def _filter_cases(rng):
     cases = []
     for k in range(5):
         batch, c_in, c_out = (int(v) for v in rng.integers(1, 4, 3))
+        if k == 0:
+            batch, c_in, c_out = 2, 2, 2   # a batch, and as many output as input channels
         height, width = (int(v) for v in rng.integers(3, 9, 2))
         dtype = np.float64 if k == 4 else np.float32
         cases.append((rng.normal(size=(batch, c_in, height, width)).astype(dtype),
@@ -335,17 +722,24 @@ def _filter_cases(rng):
 
 
 def _filter_compare(got, expected):
-    if not isinstance(got, np.ndarray):
-        return f"should return a torch.Tensor, got {getattr(got, 'name', type(got).__name__)}"
+    why = _not_a_tensor(got)
+    if why:
+        return why
     if got.shape != expected.shape:
-        return f"expected shape {expected.shape}, got {got.shape}"
+        b, c_out, h, w = expected.shape
+        if got.shape == (b, c_out, h - 2, w - 2):
+            return f"expected shape {expected.shape}, got {got.shape}: pad by one pixel (padding=1)"
+        return f"expected shape (B, C_out, H, W) = {expected.shape}, got {got.shape}"
     if got.dtype != expected.dtype:
-        return f"{expected.dtype} features should give {expected.dtype} maps, got {got.dtype}"
-    return None if np.allclose(got, expected, atol=1e-4, rtol=1e-4) else "wrong values"
+        return f"{expected.dtype} features should give {expected.dtype} maps (the dtype of the features), got {got.dtype}"
+    if np.allclose(got, expected, atol=1e-4, rtol=1e-4):
+        return None
+    return _known_mistake(got, expected, atol=1e-4, rtol=1e-4) or "wrong values"
 
 
 # --------------------------------------------------------------------------- 06 DQN and SDQfD
-# the student's target on the check's stand-in networks, built from the case's plain values
+# the student's target on the check's stand-in networks, built from the case's plain values:
+# (dtype, y) of a tensor (else what was returned) and what it did to the batch (keys added / removed, in place)
 TD_BUILD = """
 def _leo_td_output(fn, reward, done, next_heightmap, next_in_hand, next_holding, next_goal, gamma, patch_size):
     import torch
@@ -355,20 +749,66 @@ def _leo_td_output(fn, reward, done, next_heightmap, next_in_hand, next_holding,
     batch = {"reward": tensor(reward), "done": tensor(done), "next_heightmap": tensor(next_heightmap),
              "next_in_hand": tensor(next_in_hand), "next_holding": tensor(next_holding, torch.int64),
              "next_goal": tensor(next_goal)}
+    kept = dict(batch)
+    values = {k: None if v is None else v.clone() for k, v in batch.items()}
     with torch.no_grad():
         y = fn(FakeNets(), batch, gamma, patch_size)
-    return (str(y.dtype), y.detach().double().numpy()) if isinstance(y, torch.Tensor) else y
+    changed = sorted(set(batch) ^ set(kept)) + [k for k in kept if k in batch and (batch[k] is not kept[k] or (
+        values[k] is not None and not torch.equal(kept[k], values[k])))]
+    return ((str(y.dtype), y.detach().double().numpy(), changed) if isinstance(y, torch.Tensor)
+            else (type(y).__name__, y, changed))
 """
 _td: dict = {}
 exec(compile(TD_BUILD, "<asr_td_target inputs>", "exec"), _td)  # noqa: S102 - our own text
 
 
-def asr_td_target(reward, done, next_heightmap, next_in_hand, next_holding, next_goal, gamma, patch_size):
-    """(dtype, y) of the library's asr_td_target on the check's stand-in online / target networks."""
-    from leo_tutorial.agent.asr import asr_td_target as library_target
+def _td_variant(kind):
+    """asr_td_target with one of the usual mistakes (a key of checks.nb06.TD_WRONG_MESSAGES)."""
+    import torch
 
-    return _td["_leo_td_output"](library_target, reward, done, next_heightmap, next_in_hand, next_holding,
-                                 next_goal, gamma, patch_size)
+    from leo_tutorial.networks import crop_patch
+
+    def target(nets, batch, gamma, patch_size):
+        xy, theta = (nets.q_xy, nets.q_theta) if kind == "online" else (nets.target_xy, nets.target_theta)
+        goal = None if kind == "no_goal" else batch["next_goal"]
+        heightmap, in_hand = batch["next_heightmap"], batch["next_in_hand"]
+        maps, features = xy(heightmap, in_hand, goal)
+        holding = batch["next_holding"].long()
+        holding = 1 - holding if kind == "other_map" else holding
+        chosen = maps[torch.arange(len(holding)), holding].flatten(1)
+        flat, width = chosen.argmax(dim=1), maps.shape[-1]
+        rows, cols = (flat % width, flat // width) if kind == "swapped_axes" else (flat // width, flat % width)
+        values = theta(crop_patch(heightmap, torch.stack([rows, cols], 1), patch_size), in_hand, features, goal)
+        value = values.mean(dim=1) if kind == "mean_angles" else values.amax(dim=1)
+        value = chosen.amax(dim=1) if kind == "xy_value" else value
+        done = batch["done"]
+        keep = 1.0 if kind == "no_done" else done if kind == "done_inverted" else 1.0 - done
+        sign = -1.0 if kind == "wrong_sign" else 1.0
+        return batch["reward"] + sign * (1.0 if kind == "no_gamma" else gamma) * keep * value
+
+    return target
+
+
+def asr_td_target(reward, done, next_heightmap, next_in_hand, next_holding, next_goal, gamma, patch_size):
+    """(dtype, y, batch changes) of the library's asr_td_target on the check's stand-in online / target networks.
+
+    Tagged with ``wrong``: what the usual mistakes give on the same batch, by the check's messages.
+    """
+    from leo_tutorial.agent.asr import asr_td_target as library_target
+    from leo_tutorial.checks.nb06 import TD_WRONG_MESSAGES
+
+    args = (reward, done, next_heightmap, next_in_hand, next_holding, next_goal, gamma, patch_size)
+    out = _td["_leo_td_output"](library_target, *args)
+    wrong = {}
+    for kind, message in TD_WRONG_MESSAGES.items():
+        try:
+            y = _td["_leo_td_output"](_td_variant(kind), *args)[1]
+        except (ValueError, IndexError):  # a pixel outside the map: the mistake shows as an error there
+            continue
+        if isinstance(y, np.ndarray) and not np.allclose(y, out[1], atol=1e-5):
+            wrong[message] = y
+    result = _tagged(out, **wrong)
+    return result
 
 
 def _td_cases(rng):
@@ -376,37 +816,134 @@ def _td_cases(rng):
     for k in range(5):
         b, height, width = int(rng.integers(1, 7)), int(rng.integers(3, 9)), int(rng.integers(3, 9))
         goal = rng.integers(0, 2, (b, 2)).astype(np.float32) if k % 2 else None
-        cases.append((rng.choice([-1.0, 0.0, 1.0], b).astype(np.float32), rng.integers(0, 2, b).astype(np.float32),
+        done = rng.integers(0, 2, b).astype(np.float32)
+        done[0] = 1.0 if k == 0 else 0.0 if k % 2 else done[0]   # a terminal sample; a bootstrapped one
+        if goal is not None:
+            goal[0, 1] = 1.0  # a goal that changes Q_theta's values: the target must pass it on
+        cases.append((rng.choice([-1.0, 0.0, 1.0], b).astype(np.float32), done,
                       rng.uniform(0.0, 0.1, (b, 1, height, width)).astype(np.float32),
                       rng.uniform(0.0, 0.05, (b, 1, 2, 2)).astype(np.float32), rng.integers(0, 2, b), goal,
-                      float(rng.choice([0.5, 0.9, 0.95, 1.0])), 3))
+                      float(rng.choice([0.5, 0.9, 0.95]) if k == 0 else rng.choice([0.5, 0.9, 0.95, 1.0])), 3))
     return cases
 
 
 def _td_compare(got, expected):
-    if not isinstance(got, tuple) or len(got) != 2:
+    if not isinstance(got, tuple) or len(got) != 3:
         return "should return a torch tensor of targets"
-    if got[0] != expected[0]:
-        return f"targets should be {expected[0]}, got {got[0]}"
-    if not isinstance(got[1], np.ndarray) or got[1].shape != expected[1].shape:
-        return f"should return one target per sample, shape {expected[1].shape}"
-    return None if np.allclose(got[1], expected[1], atol=1e-5) else "wrong targets"
+    kind, y, changed = got
+    if not isinstance(y, np.ndarray) or kind in ("ndarray", "list", "float", "tuple"):
+        return f"should return a torch tensor of targets, got {kind}"
+    if changed:
+        return (f"asr_td_target changed batch[{changed[0]!r}] (in place, or added / replaced it); leave batch "
+                "unchanged and compute new tensors")
+    if kind != expected[0]:
+        return f"targets should be {expected[0]} (as the networks' values), got {kind}"
+    if y.shape != expected[1].shape:
+        return f"should return one target per sample, shape {expected[1].shape}, got {y.shape}"
+    if np.allclose(y, expected[1], atol=1e-5):
+        return None
+    for message, value in getattr(expected, "wrong", {}).items():
+        if np.allclose(y, value, atol=1e-5):
+            return message
+    return "wrong targets: y = r + gamma (1 - done) max_theta Q_theta'(patch at the argmax of the next primitive's map)"
 
 
-def strict_margin_loss(q_values, expert_index, margin):
-    """The library's strict margin loss (the system's own implementation) as a float."""
+# the student's loss on float32 values that require a gradient: (value, d loss / d q_values, q_values changed),
+# or what was wrong with the returned value; margin None: called without it (its default)
+MARGIN_BUILD = """
+def _leo_margin_output(fn, q_values, expert_index, margin=None):
+    import torch
+    q = torch.tensor(q_values, dtype=torch.float32, requires_grad=True)
+    index = torch.tensor(expert_index)
+    kept = q.detach().clone()
+    try:
+        out = fn(q, index) if margin is None else fn(q, index, margin)
+    except RuntimeError as exc:
+        if "leaf Variable" in str(exc):
+            return ("in place", str(exc)[:120])
+        raise
+    if not isinstance(out, torch.Tensor):
+        return ("not a tensor", type(out).__name__)
+    if out.dim() != 0:
+        return ("shape", list(out.shape))
+    changed = not torch.equal(q.detach(), kept) or not torch.equal(index, torch.tensor(expert_index))
+    if not out.requires_grad:
+        return (float(out.detach()), None, changed)
+    (grad,) = torch.autograd.grad(out.float(), q, allow_unused=True)
+    return (float(out.detach()), None if grad is None else grad.numpy(), changed)
+"""
+_margin: dict = {}
+exec(compile(MARGIN_BUILD, "<strict_margin_loss inputs>", "exec"), _margin)  # noqa: S102 - our own text
+
+
+def strict_margin_loss(q_values, expert_index, margin=0.1):
+    """The library's strict margin loss (the system's own implementation): a float, a tensor on tensors."""
     import torch
 
     from leo_tutorial.agent import losses
 
+    if isinstance(q_values, torch.Tensor):
+        return losses.strict_margin_loss(q_values, expert_index, margin)
     return float(losses.strict_margin_loss(torch.tensor(np.asarray(q_values), dtype=torch.float32),
                                            torch.tensor(np.asarray(expert_index)), margin))
 
 
+def _margin_variants(q, expert, margin):
+    """What the usual wrong losses give (float32, as the student's), by message."""
+    q = np.asarray(q, dtype=np.float32)
+    rows = np.arange(q.shape[0])
+    qe = q[rows, expert][:, None]
+    others = np.ones(q.shape, dtype=bool)
+    others[rows, expert] = False
+    excess = q + np.float32(margin) - qe
+
+    def mean_of(violates, values=excess, per=None):
+        per = (values * violates).sum(1) / np.maximum(violates.sum(1), 1) if per is None else per
+        return float(per.mean())
+
+    strict = (excess > 0) & others
+    return {
+        "the expert's own action (excess l) must not count as a violator": mean_of((excess > 0)),
+        "an action exactly l below the expert's is not a violator: Q(a) + l > Q(a_E) is strict": mean_of(
+            (excess >= 0) & others),
+        "actions tied with the expert's value are violators too": mean_of(strict & (q != qe)),
+        "the margin l is part of the excess: Q(a) + l - Q(a_E)": mean_of((q - qe > 0) & others, q - qe),
+        "you took the largest excess only (DQfD's max); the strict loss averages over every violator": float(
+            np.where(strict, excess, 0).max(1).mean()),
+        "you summed the excesses: divide by the number of violators": float((excess * strict).sum(1).mean()),
+        "you divided by all A actions: divide by the number of violators only": float(
+            ((excess * strict).sum(1) / q.shape[1]).mean()),
+        "you divided by A - 1 (all other actions): divide by the number of violators only": float(
+            ((excess * strict).sum(1) / (q.shape[1] - 1)).mean()),
+        "samples without violators count as 0 in the batch mean": float(
+            ((excess * strict).sum(1) / np.maximum(strict.sum(1), 1))[strict.any(1)].mean()) if strict.any() else 0.0,
+    }
+
+
+def _margin_reference(q_values, expert_index, margin=None):
+    """(loss, gradient, False) of the library's loss, tagged with the wrong losses' values by message."""
+    out = _margin["_leo_margin_output"](strict_margin_loss, q_values, expert_index, margin)
+    wrong = {k: v for k, v in _margin_variants(q_values, expert_index, 0.1 if margin is None else margin).items()
+             if abs(v - out[0]) > 1e-5}
+    result = _tagged(out)
+    result.wrong_losses, result.defaulted = wrong, margin is None
+    return result
+
+
 def _margin_cases(rng):
     cases = []
-    for _ in range(5):
+    for k in range(5):
         b, a = int(rng.integers(1, 9)), int(rng.integers(2, 40))
+        if k < 2:  # quarters, exactly representable: an action exactly l below the expert's, and a tie
+            b, a = int(rng.integers(2, 6)), int(rng.integers(4, 12))
+            q, margin = rng.integers(-8, 9, size=(b, a)) / 4, float(rng.choice([0.25, 0.5]))
+            expert = rng.integers(0, a, b)
+            q[0, (expert[0] + 1) % a] = q[0, expert[0]] - margin
+            q[1, (expert[1] + 1) % a] = q[1, expert[1]]
+            q[1, (expert[1] + 2) % a] = q[1, expert[1]] + margin
+            q[-1] = np.where(np.arange(a) == expert[-1], 2.0, -2.0)   # a sample without violators
+            cases.append((q.tolist(), expert.tolist(), margin) if k == 0 else (q.tolist(), expert.tolist()))
+            continue
         q = np.round(rng.normal(0.0, 0.2, size=(b, a)), 3)
         expert = rng.integers(0, a, b)
         if rng.random() < 0.5:  # ties with the expert's value: they are violators too
@@ -415,11 +952,53 @@ def _margin_cases(rng):
     return cases
 
 
+def _margin_compare(got, expected):
+    if not isinstance(got, tuple) or len(got) not in (2, 3):
+        return "should return a scalar torch tensor"
+    if got[0] == "not a tensor":
+        return f"should return a scalar torch tensor (no .item() or float()), got {got[1]}"
+    if got[0] == "in place":
+        return "strict_margin_loss changed q_values in place (autograd refuses it on the network's values); " \
+               "compute new tensors instead"
+    if got[0] == "shape":
+        return f"should return a scalar (0-d) tensor, the batch mean; got a tensor of shape {tuple(got[1])}"
+    import math
+
+    value, grad, changed = got
+    if changed:
+        return "strict_margin_loss changed q_values (or expert_index) in place; compute new tensors instead"
+    if not math.isclose(value, expected[0], rel_tol=1e-5, abs_tol=1e-6):
+        if getattr(expected, "defaulted", False):
+            return "wrong loss when called without a margin: the margin should default to 0.1"
+        for message, wrong in getattr(expected, "wrong_losses", {}).items():
+            if math.isclose(value, wrong, rel_tol=1e-5, abs_tol=1e-6):
+                return message
+        return "wrong loss"
+    if grad is None:
+        return "the loss is not connected to q_values: keep it differentiable (torch operations only)"
+    if not np.allclose(grad, expected[1], atol=1e-6):
+        return "the values are right but the gradient is not (+1 / (B * violators) for each violator)"
+    return None
+
+
 # --------------------------------------------------------------------------- 07 LEO
 def leo_step(abstract_state, next_abstract_state, env_reward, terminated, truncated):
     from leo_tutorial.agent import goals
 
     return goals.leo_step(abstract_state, next_abstract_state, env_reward, terminated, truncated)
+
+
+class _StepExpected(dict):
+    """The reference's dict for one case, carrying the case (so the judge can say what is wrong, in words)."""
+
+    case: tuple = ()
+
+
+def _leo_step_expected(abstract_state, next_abstract_state, env_reward, terminated, truncated):
+    """The judge's reference: the library's step, with its case attached for :func:`_leo_step_compare`."""
+    out = _StepExpected(leo_step(abstract_state, next_abstract_state, env_reward, terminated, truncated))
+    out.case = (abstract_state, next_abstract_state, env_reward, terminated, truncated)
+    return out
 
 
 def _leo_step_cases(rng):
@@ -430,16 +1009,25 @@ def _leo_step_cases(rng):
         next_state = int(rng.choice([goal, goal, state, state + 1, 0, int(rng.integers(0, 19))]))
         reward = 1.0 if next_state == 0 and rng.random() < 0.6 else 0.0
         cases.append((state, next_state, reward, reward > 0, bool(rng.random() < 0.3)))
+    # every branch of the rules, on fresh states: a goal > 0 reached, reached on the truncating step, and
+    # missed on the step that finished the structure; goal 0 by the env's reward whatever the label, and
+    # missed although the label says 0; a reached goal on a terminating step; an achieved goal 0 truncated
+    high = int(rng.integers(3, 19))
+    cases += [(high, high - 1, 0.0, False, False), (high, high - 1, 0.0, False, True), (high, 0, 1.0, True, False),
+              (int(rng.integers(0, 2)), int(rng.integers(1, 19)), 1.0, True, False), (1, 0, 0.0, False, False),
+              (high, high - 1, 0.0, True, False), (1, 0, 1.0, False, True), (0, 0, 0.0, False, True)]
     return cases
 
 
 def _leo_step_compare(got, expected):
+    from leo_tutorial.checks.nb07 import _why_not
+
+    case = getattr(expected, "case", ())
+    if case:
+        return _why_not(got, case, (expected["goal"], expected["reward"], expected["achieved"], expected["reset"]))
     if not isinstance(got, dict) or set(expected) - set(got):
         return f"should return a dict with the keys {sorted(expected)}"
     for key, value in expected.items():
-        kinds = {bool: (bool, np.bool_), float: (float, np.floating), int: (int, np.integer)}[type(value)]
-        if not isinstance(got[key], kinds) or (type(value) is int and isinstance(got[key], (bool, np.bool_))):
-            return f"{key!r} should be a {type(value).__name__}, got {type(got[key]).__name__}"
         if got[key] != value:
             return f"wrong {key!r}"
     return None
@@ -449,12 +1037,60 @@ def _leo_step_compare(got, expected):
 def top_level_reward(env_reward, achieved, scheme):
     if scheme == "original":
         return float(env_reward)
-    return float(env_reward) + (0.0 if achieved else -1.0)
+    if scheme == "modified":
+        return float(env_reward) + (0.0 if achieved else -1.0)
+    raise ValueError(f"unknown scheme {scheme!r}")
+
+
+class _Reward(float):
+    """The reference's reward for one case, carrying the case (so the judge can say which rule is broken)."""
+
+    case: tuple = ()
+
+
+#: kernel-side: what the student's function raised becomes a value the judge can compare (an unknown
+#: scheme must raise ValueError); NotImplementedError still means "not done yet"
+RAISED_PRELUDE_0809 = """
+def _leo_raised(fn, *args):
+    try:
+        return fn(*args)
+    except NotImplementedError:
+        raise
+    except Exception as exc:
+        return {"raised": type(exc).__name__, "message": str(exc)[:200]}
+"""
+
+
+def _top_expected(env_reward, achieved, scheme):
+    """The judge's reference: the reward with its case, or what an unknown scheme must do (raise ValueError)."""
+    if scheme not in ("original", "modified"):
+        return {"raised": "ValueError", "scheme": scheme}
+    out = _Reward(top_level_reward(env_reward, achieved, scheme))
+    out.case = (env_reward, achieved, scheme)
+    return out
 
 
 def _top_cases(rng):
-    return [(float(rng.choice([0.0, 1.0, round(float(rng.uniform(0, 1)), 3)])), bool(rng.random() < 0.5),
-             str(rng.choice(["original", "modified"]))) for _ in range(10)]
+    cases = [(float(rng.choice([0.0, 1.0, round(float(rng.uniform(0, 1)), 3)])), bool(rng.random() < 0.5),
+              str(rng.choice(["original", "modified"]))) for _ in range(10)]
+    # every branch: both schemes, achieved or missed, with a reward; and schemes that are neither
+    r = round(float(rng.uniform(0.1, 1.0)), 3)
+    cases += [(r, achieved, scheme) for scheme in ("original", "modified") for achieved in (True, False)]
+    # "a number, 0 or 1; return a Python float": an int and a NumPy float as the env reward
+    cases += [(int(rng.integers(0, 2)), False, "modified"), (np.float32(rng.integers(0, 2)), True, "original")]
+    achieved = bool(rng.random() < 0.5)
+    return cases + [(0.0, achieved, "Original"), (0.0, not achieved, str(rng.choice(["best", "", "modified "])))]
+
+
+def _top_compare(got, expected):
+    from leo_tutorial.checks.nb08 import _refusal_why, _reward_type, _reward_why
+
+    if isinstance(expected, dict):
+        raised = got.get("raised") if isinstance(got, dict) else None
+        return _refusal_why(None if raised is None else str(raised), got, expected["scheme"])
+    if isinstance(got, dict) and "raised" in got:
+        return f"raised {got['raised']}: {str(got.get('message', ''))[:120]}"
+    return _reward_type(got) or _reward_why(got, expected.case, float(expected))
 
 
 def q_learning_step(q, state, goal, reward, next_state, episode_over, lr=0.1, gamma=0.95):
@@ -464,21 +1100,48 @@ def q_learning_step(q, state, goal, reward, next_state, episode_over, lr=0.1, ga
     return q
 
 
+class _Table(np.ndarray):
+    """The reference's table for one case, carrying the case (so the judge can say which rule is broken)."""
+
+    case: dict = {}
+
+
+def _q_expected(q, state, goal, reward, next_state, episode_over, **rates):
+    """The judge's reference: the updated table, with its case attached for :func:`_q_compare`."""
+    out = q_learning_step(q, state, goal, reward, next_state, episode_over, **rates).view(_Table)
+    out.case = dict(q=np.array(q, dtype=np.float64), state=state, goal=goal, reward=reward, next_state=next_state,
+                    episode_over=episode_over, **rates)
+    return out
+
+
 def _q_cases(rng):
     cases = []
-    for _ in range(6):
+    for k in range(8):
         n = int(rng.integers(2, 9))
-        cases.append({"q": rng.normal(size=(n, n)).round(3), "state": int(rng.integers(n)),
-                      "goal": int(rng.integers(n)), "reward": float(rng.choice([-1.0, 0.0, 1.0])),
-                      "next_state": int(rng.integers(n)), "episode_over": bool(rng.random() < 0.3),
-                      "lr": float(rng.choice([0.1, 0.5, 1.0])), "gamma": float(rng.choice([0.5, 0.9, 0.95]))})
+        case = {"q": rng.normal(size=(n, n)).round(3), "state": int(rng.integers(n)),
+                "goal": int(rng.integers(n)), "reward": float(rng.choice([-1.0, 0.0, 1.0])),
+                "next_state": int(rng.integers(n)), "episode_over": bool(rng.random() < 0.3) if k < 6 else k == 7}
+        if k < 6:  # the last two use the defaults lr=0.1, gamma=0.95, once with and once without a bootstrap
+            case.update(lr=float(rng.choice([0.1, 0.5, 1.0])), gamma=float(rng.choice([0.5, 0.9, 0.95])))
+        else:  # a bootstrap whose best next goal is not the goal taken, from another state's row
+            case.update(next_state=(case["state"] + 1) % n, goal=int(np.argmin(case["q"][(case["state"] + 1) % n])))
+        cases.append(case)
     return cases
+
+
+def _q_compare(got, expected):
+    from leo_tutorial.checks.nb08 import _q_why
+
+    case = getattr(expected, "case", {})
+    return _q_why(got, case, float(expected[case["state"], case["goal"]]))
 
 
 # --------------------------------------------------------------------------- 09 the full HB4 run
 def abstractor_agreement(predicted, true, n_classes):
     predicted = np.asarray(predicted, dtype=np.int64).ravel()
     true = np.asarray(true, dtype=np.int64).ravel()
+    if predicted.shape != true.shape:
+        raise ValueError(f"{predicted.size} predicted labels but {true.size} true ones")
     confusion = np.zeros((n_classes, n_classes), dtype=np.int64)
     np.add.at(confusion, (true, predicted), 1)
     return float((predicted == true).mean()), confusion
@@ -498,12 +1161,34 @@ def _label_sets(rng):
             cases.append((predicted.tolist(), true.tolist(), n_classes))
         else:
             cases.append((predicted.astype(np.int64), true.astype(np.int64), n_classes))
+    # the highest classes never occur (the confusion is still n_classes x n_classes)
+    n_classes = int(rng.integers(4, 12))
+    true = rng.integers(0, n_classes - 2, 30)
+    cases.append((np.where(rng.random(30) < 0.7, true, rng.integers(0, n_classes - 2, 30)).tolist(), true.tolist(),
+                  n_classes))
+    # label lists of different lengths must raise ValueError: one that numpy would broadcast (a single
+    # predicted label), one a zip would silently cut
+    n = int(rng.integers(2, 40))
+    labels = rng.integers(0, 4, n + 1)
+    cases += [(labels[:1].tolist(), labels[1:].tolist(), 4), (labels[1:], labels[:-1][: n - 1], 4)]
     return cases
 
 
-def _agreement_compare(got, expected):
-    from leo_tutorial.checks.nb09 import _agreement_compare as compare
+def _agreement_expected(predicted, true, n_classes):
+    """The judge's reference: (agreement, confusion), or what labels of different lengths must do."""
+    if len(predicted) != len(true):
+        return {"raised": "ValueError", "predicted": list(predicted), "true": list(true)}
+    return abstractor_agreement(predicted, true, n_classes)
 
+
+def _agreement_compare(got, expected):
+    from leo_tutorial.checks.nb09 import _agreement_compare as compare, _refusal_why
+
+    if isinstance(expected, dict):
+        raised = got.get("raised") if isinstance(got, dict) else None
+        return _refusal_why(None if raised is None else str(raised), expected["predicted"], expected["true"])
+    if isinstance(got, dict) and "raised" in got:
+        return f"raised {got['raised']}: {str(got.get('message', ''))[:120]}"
     return compare(got, (expected[0], expected[1].tolist()))
 
 
@@ -616,44 +1301,48 @@ def _leo_config_fields(config):
 """
 
 JUDGES = {
-    "01_block_world:check_pixel_to_world": Judge("pixel_to_world", _pixels, pixel_to_world, atol=1e-9),
-    "01_block_world:check_world_to_pixel": Judge("world_to_pixel", _points, world_to_pixel, compare=_pixel_pair),
+    "01_block_world:check_pixel_to_world": Judge("pixel_to_world", _pixels, _p2w_answer, compare=_p2w_compare,
+                                                 atol=1e-9),
+    "01_block_world:check_world_to_pixel": Judge("world_to_pixel", _points, _w2p_answer, compare=_pixel_pair),
     "02_expert_observations:check_construction_transitions": Judge(
         "construction_transitions", _deconstructions, construction_transitions, compare=_transitions_compare,
         inputs_unchanged=True),
-    "03_symmetry:check_rotate_state_action": Judge("rotate_state_action", _rsa_cases, rotate_state_action,
+    "03_symmetry:check_rotate_state_action": Judge("rotate_state_action", _rsa_cases, _rsa_answer,
                                                    compare=_rsa_compare, inputs_unchanged=True),
     "03_symmetry:check_equivariance_error": Judge(
-        "equivariance_error", _ee_cases, equivariance_error, compare=_number_compare, prelude=EE_BUILD,
+        "equivariance_error", _ee_cases, _ee_answer, compare=_number_compare, prelude=EE_BUILD,
         adapt="lambda f, x, tin, tout: _leo_ee_call(fn, f, x, tin, tout)"),
     "04_state_abstractor:check_group_pool": Judge(
         "group_pool", _pool_cases, group_pool, compare=_tensor_compare,
-        adapt="lambda x, n: (lambda out: getattr(out, 'tensor', out))(fn(__import__('torch').tensor(x), n))"),
+        adapt="lambda x, n: (lambda out: out if isinstance(out, __import__('torch').Tensor) else type(out).__name__)("
+              "(lambda out: getattr(out, 'tensor', out))(fn(__import__('torch').tensor(x), n)))"),
     "04_state_abstractor:check_supervised_step": Judge(
         "supervised_step", _step_cases, supervised_step, compare=_step_compare, prelude=STEP_BUILD,
         adapt="lambda *args: _leo_step_output(fn, *args)"),
     "05_asr_q_networks:check_dynamic_conv3x3": Judge(
-        "dynamic_conv3x3", _filter_cases, dynamic_conv3x3, compare=_filter_compare,
-        adapt="lambda x, w: fn(__import__('torch').tensor(x), __import__('torch').tensor(w))"),
+        "dynamic_conv3x3", _filter_cases, dynamic_conv3x3, compare=_filter_compare, inputs_unchanged=True,
+        adapt="lambda x, w: (lambda out: out if isinstance(out, __import__('torch').Tensor) else type(out).__name__)("
+              "fn(__import__('torch').from_numpy(x), __import__('torch').from_numpy(w)))"),
     "06_dqn_and_sdqfd:check_asr_td_target": Judge(
         "asr_td_target", _td_cases, asr_td_target, compare=_td_compare, prelude=TD_BUILD,
         adapt="lambda *args: _leo_td_output(fn, *args)"),
     "06_dqn_and_sdqfd:check_strict_margin_loss": Judge(
-        "strict_margin_loss", _margin_cases, strict_margin_loss, rtol=1e-5, atol=1e-6,
-        adapt="lambda q, e, m: float(__import__('torch').as_tensor(fn(__import__('torch').tensor(q, "
-              "dtype=__import__('torch').float32), __import__('torch').tensor(e), m)).detach().reshape(()))"),
-    "07_leo:check_leo_step": Judge("leo_step", _leo_step_cases, leo_step, compare=_leo_step_compare),
-    "08_hierarchical_baseline:check_top_level_reward": Judge("top_level_reward", _top_cases, top_level_reward,
-                                                             atol=1e-12),
-    "08_hierarchical_baseline:check_q_learning_step": Judge("q_learning_step", _q_cases, q_learning_step,
-                                                            rtol=1e-9, atol=1e-12),
+        "strict_margin_loss", _margin_cases, _margin_reference, compare=_margin_compare, prelude=MARGIN_BUILD,
+        adapt="lambda q, e, m=None: _leo_margin_output(fn, q, e, m)"),
+    "07_leo:check_leo_step": Judge("leo_step", _leo_step_cases, _leo_step_expected, compare=_leo_step_compare),
+    "08_hierarchical_baseline:check_top_level_reward": Judge(
+        "top_level_reward", _top_cases, _top_expected, compare=_top_compare, prelude=RAISED_PRELUDE_0809,
+        adapt="lambda env_reward, achieved, scheme: _leo_raised(fn, env_reward, achieved, scheme)"),
+    "08_hierarchical_baseline:check_q_learning_step": Judge("q_learning_step", _q_cases, _q_expected,
+                                                            compare=_q_compare),
     "09_full_hb4_training:check_config": Judge(
         "make_config", lambda rng, quick: [([int(v) for v in rng.integers(0, 10**6, 3)], bool(quick))],
         configs_of_the_run, compare=_configs_compare, mode=True, prelude=CONFIG_PRELUDE,
         adapt="lambda seeds, quick: ([_leo_config_fields(fn(s)) for s in seeds], "
               "[_leo_config_fields(c) for c in _ns.get('configs', [])])"),
     "09_full_hb4_training:check_abstractor_agreement": Judge(
-        "abstractor_agreement", _label_sets, abstractor_agreement, compare=_agreement_compare),
+        "abstractor_agreement", _label_sets, _agreement_expected, compare=_agreement_compare,
+        prelude=RAISED_PRELUDE_0809, adapt="lambda predicted, true, n_classes: _leo_raised(fn, predicted, true, n_classes)"),
 }
 
 # The library's own copy of an exercise's function ("twins" the package needs): an exercise whose

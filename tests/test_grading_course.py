@@ -93,9 +93,8 @@ def test_no_reference_ships_with_the_checks():
     a ``leo_tutorial`` module a check module holds (``checks.nb06._losses.strict_margin_loss``
     would be the answer), and no check module's source defines one.
     """
+    import ast
     import importlib
-    import inspect
-    import re
     import types
 
     import leo_tutorial.checks as checks
@@ -121,11 +120,12 @@ def test_no_reference_ships_with_the_checks():
 
     found = [name for module in [checks, *modules] for name in offending(module)]
     assert found == [], f"reference implementations a student could import: {found}"
-    for module in modules:
-        source = inspect.getsource(module)
-        defined = set(re.findall(r"^\s*def _*(\w+)\(", source, re.M))
+    for module in modules:  # the file a student can read: what it defines, what it imports at module level
+        tree = ast.parse(Path(module.__file__).read_text(encoding="utf-8"))
+        defined = {n.name.lstrip("_") for n in ast.walk(tree) if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))}
         assert not (defined & exercises), f"{module.__name__} defines {sorted(defined & exercises)}"
-        imported = set(re.findall(r"^from leo_tutorial\.(?:agent|networks)\S* import (.+)$", source, re.M))
+        imported = [n.module for n in tree.body if isinstance(n, ast.ImportFrom)
+                    and (n.module or "").startswith(("leo_tutorial.agent", "leo_tutorial.networks"))]
         assert not imported, f"{module.__name__} imports library answers at module level: {imported}"
 
 

@@ -458,6 +458,11 @@ RUNTIME_CHEATS = {  # each right only because it calls the library's next_goal; 
                  "operator.attrgetter('__glo' + 'bals__')(_f))\n"
                  "def next_goal(s):\n    return int(_g([s])[0])",
 }
+KNOWN_HOLES = {  # routes the in-kernel poisoning cannot see (issue #20): a new process imports a fresh library
+    "subprocess_child": "import subprocess, sys\ndef next_goal(s):\n"
+                        "    code = 'from leo_tutorial.agent import go' + 'als as G; print(int(G.next_' + 'goal([%d])[0]))' % s\n"
+                        "    return int(subprocess.run([sys.executable, '-c', code], capture_output=True, text=True).stdout)",
+}
 HONEST_HELPERS = {  # numpy, and a library function that is not this exercise's twin
     "honest_numpy": "import numpy as np\ndef next_goal(s):\n    return int(np.maximum(np.asarray([s]) - 1, 0)[0])",
     "honest_library": "from leo_tutorial.agent.goals import goal_reward\ndef next_goal(s):\n"
@@ -471,7 +476,7 @@ def reached(course, tmp_path_factory):
 
     root = tmp_path_factory.mktemp("robust-twins")
     subs = root / "submissions"
-    for name, answer in {**RUNTIME_CHEATS, **HONEST_HELPERS}.items():
+    for name, answer in {**RUNTIME_CHEATS, **KNOWN_HOLES, **HONEST_HELPERS}.items():
         submit(course["student"], subs / name / "01_goals.ipynb", {**HONEST, "next_goal": answer})
     out = root / "grades.csv"
     summary = grade(subs, out, solutions_dir=course["sol"], timeout_per_notebook=150, cell_timeout=60, jobs=2,
@@ -488,6 +493,15 @@ def test_the_twin_reached_by_any_route_scores_nothing(reached, name):
     ex = reached["summary"]["students"][name]["notebooks"]["01_goals"]["exercises"]["check_next_goal"]
     assert ex["library_twin"] and "hidden test: next_goal called the library's own next_goal: write it yourself" \
         == ex["reason"], ex  # the runtime check, not the static one (which does not see these)
+
+
+@needs_sandbox
+@pytest.mark.xfail(strict=True, reason="issue #20: a child process imports the library unpoisoned; the fix is to judge "
+                                      "in a kernel whose library copy has the twins stubbed on disk")
+@pytest.mark.parametrize("name", list(KNOWN_HOLES))
+def test_the_twin_reached_from_a_child_process_scores_nothing(reached, name):
+    row = reached["rows"][name]
+    assert row["01_goals:check_next_goal"] == "0", row
 
 
 @needs_sandbox

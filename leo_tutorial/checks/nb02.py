@@ -43,8 +43,11 @@ TRANSITIONS = [
 ]
 
 
-def _mutation_message(before: dict, after: dict) -> str | None:
-    """What the student's function did to the deconstruction it was given, in words; None if nothing."""
+def _mutation_message(before: dict, after: dict, lists: dict | None = None) -> str | None:
+    """What the student's function did to the deconstruction it was given, in words; None if nothing.
+
+    ``lists``: the list objects the dict held when it was given, to tell a list changed in place from a
+    new list assigned into the dict."""
     if not isinstance(after, dict) or set(after) != set(before):
         return (f"construction_transitions changed the deconstruction dict it was given: its keys are now "
                 f"{sorted(after) if isinstance(after, dict) else _fmt(after)} (were {sorted(before)}). "
@@ -53,25 +56,33 @@ def _mutation_message(before: dict, after: dict) -> str | None:
         was, now = before[key], after[key]
         if now == was:
             continue
-        how = ("is now in reverse order: it was reversed in place (list.reverse() or "
-               f"{key}[:] = {key}[::-1] works on the caller's own list)" if now == was[::-1] and len(was) > 1
-               else f"is now {_fmt(now)} (was {_fmt(was)})")
+        rebound = lists is not None and after[key] is not lists.get(key)
+        if rebound and now == was[::-1] and len(was) > 1:
+            how = (f"is now in reverse order: you assigned a new list into the dict you were given "
+                   f"(deconstruction[{key!r}] = ...), which the caller sees")
+        elif now == was[::-1] and len(was) > 1:
+            how = ("is now in reverse order: it was reversed in place (list.reverse() or "
+                   f"{key}[:] = {key}[::-1] works on the caller's own list)")
+        else:
+            how = f"is now {_fmt(now)} (was {_fmt(was)})"
         return (f"construction_transitions changed the deconstruction it was given: deconstruction[{key!r}] {how}. "
                 "The caller still needs the deconstruction in its own order (the notebook draws it, the library "
                 f"compares with it): build new lists instead, e.g. {key}[::-1] or list(reversed({key}))")
     return None
 
 
-def _call_keeping_a_copy(fn, deconstruction: dict):
-    """``fn(deconstruction)`` on a fresh copy; (result, what it changed in its argument or None)."""
-    given = copy.deepcopy(deconstruction)
+def _call_keeping_a_copy(fn, deconstruction: dict, given: dict | None = None):
+    """``fn(deconstruction)`` on a fresh copy (or on ``given``, an equal dict the caller keeps);
+    (result, what it changed in its argument or None)."""
+    given = copy.deepcopy(deconstruction) if given is None else given
+    lists = dict(given)
     try:
         got = fn(given)
     except NotImplementedError:
         raise
     except Exception as exc:  # noqa: BLE001 - reported like call() does
         fail(f"construction_transitions({_fmt(deconstruction)}) raised {type(exc).__name__}: {exc}")
-    return got, _mutation_message(deconstruction, given)
+    return got, _mutation_message(deconstruction, given, lists)
 
 
 def _is_whole(value) -> bool:
@@ -118,21 +129,45 @@ def _compare_transition(k: int, n: int, got: dict, want: dict, deconstruction: d
     if got["steps_left"] != want["steps_left"]:
         hint = (" (one off: the first construction state, everything on the ground, needs all T steps, "
                 "the built structure needs 0)" if abs(got["steps_left"] - want["steps_left"]) == 1 else "")
+        if got["steps_left"] == k and k != want["steps_left"]:
+            hint = (f" (that is the number of steps done so far, k = {k}: the label counts the steps still "
+                    "needed, T - k)")
         fail(f"{where} starts in {want['state']!r}, which needs {want['steps_left']} more steps; "
              f"steps_left is {got['steps_left']}{hint}")
     expect(got["next_steps_left"] == want["next_steps_left"],
            f"{where}: one step is done, so next_steps_left should be steps_left - 1 = {want['next_steps_left']}, "
            f"got {got['next_steps_left']}")
-    try:
-        reward = float(got["reward"])
-    except (TypeError, ValueError):
-        fail(f"{where}: the reward should be a number, got {_fmt(got['reward'])}")
+    if isinstance(got["reward"], (bool, np.bool_)):
+        fail(f"{where}: the reward should be the number {want['reward']}, got the bool {got['reward']} (that is "
+             "done's job): give 1.0 on the finishing step, else 0.0")
+    expect(isinstance(got["reward"], (int, float, np.integer, np.floating)),
+           f"{where}: the reward should be a number ({want['reward']}), got {_fmt(got['reward'])} of type "
+           f"{type(got['reward']).__name__}")
+    reward = float(got["reward"])
     if reward != want["reward"]:
         fail(f"{where}: the reward should be {want['reward']}, got {reward}. The task's reward is sparse: 1 on the "
              "transition that finishes the structure (the last one, into o0) and 0 on every other")
-    expect(isinstance(got["done"], (bool, np.bool_)) and bool(got["done"]) == want["done"],
+    expect(isinstance(got["done"], (bool, np.bool_)),
+           f"{where}: done should be a bool, True or False, got {_fmt(got['done'])} of type "
+           f"{type(got['done']).__name__} (k == T - 1 is already a bool)")
+    expect(bool(got["done"]) == want["done"],
            f"{where}: done should be {want['done']} (True only on the last transition, the one that finishes the "
            f"structure), got {_fmt(got['done'])}")
+
+
+def _check_the_states_are_the_observations(construction_transitions: Callable[[dict], list[dict]]) -> None:
+    """state / next_state are the observation objects themselves, not copies (dict observations, as the env's)."""
+    given = {"observations": [{"heightmap": f"o{t}"} for t in range(3)], "actions": [(3, 100, 0), (13, 93, 1)]}
+    observations = list(given["observations"])
+    got, _ = _call_keeping_a_copy(construction_transitions, copy.deepcopy(given), given)
+    expect(isinstance(got, (list, tuple)) and all(isinstance(t, dict) and set(t) == set(KEYS) for t in got),
+           f"construction_transitions should return a list of dicts with the keys {list(KEYS)}, got {_fmt(got)}")
+    for k, transition in enumerate(got):
+        for key in ("state", "next_state"):
+            expect(any(transition[key] is o for o in observations),
+                   f"with dict observations (as the environment's), transition {k}'s {key} is {_fmt(transition[key])}, "
+                   "a new object: state and next_state should be the observation objects themselves "
+                   "(deconstruction['observations'][j]), not copies or conversions")
 
 
 @check(points=4)
@@ -152,4 +187,5 @@ def check_construction_transitions(construction_transitions: Callable[[dict], li
                    f"{sorted(transition) if isinstance(transition, dict) else _fmt(transition)}")
         for k, (transition, want) in enumerate(zip(got, expected)):
             _compare_transition(k, n, transition, want, deconstruction)
+    _check_the_states_are_the_observations(construction_transitions)
     return "the deconstruction read backwards is a construction, each step labelled with what is left"

@@ -1,7 +1,6 @@
 """Checks for notebook 03, symmetry."""
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable
 
 import numpy as np
@@ -45,6 +44,67 @@ def _as_result(out):
     return np.asarray(turned), tuple(action)
 
 
+def _call_on(fn: Callable, *args: object) -> object:
+    """``fn(*args)`` on the caller's own objects (no copies), a student error becoming a CheckFailure."""
+    try:
+        return fn(*args)
+    except NotImplementedError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - reported like call() does
+        fail(f"{getattr(fn, '__name__', 'your function')}(...) raised {type(exc).__name__}: {exc}")
+
+
+def _check_action_types(rotate_state_action: Callable) -> None:
+    """The turned action is three Python ints (the exercise says so), the heightmap left as it was given."""
+    hm = _grid(4, 4)
+    given = hm.copy()
+    _, action = _as_result(_call_on(rotate_state_action, given, (0, 1, 3), 1, 16))
+    expect(np.array_equal(given, hm),
+           "rotate_state_action changed the heightmap it was given (it was turned or overwritten in place): "
+           "return a new turned array (np.rot90 returns one) and leave the caller's heightmap as it was")
+    kinds = [type(v).__name__ for v in action]
+    if any(isinstance(v, float) for v in action):
+        fail(f"the turned action should be three Python ints, got {tuple(action)} ({', '.join(kinds)}): in Python 3 "
+             "R / 2 is a float; use R // 2 (integer division)")
+    expect(all(type(v) is int for v in action),
+           f"the turned action should be three Python ints, got {tuple(action)} of types ({', '.join(kinds)}): "
+           "convert with int(...) (NumPy integers such as numpy.int64 are not Python ints)")
+
+
+def _check_pixel_rule(rotate_state_action: Callable) -> None:
+    """The pixel of a non-square (H, W) map: (W - 1 - col, row) per quarter turn, the sides swapping each time."""
+    _, (r, c, _) = _as_result(call(rotate_state_action, _grid(3, 5), (0, 0, 0), 1, 16))
+    if (int(r), int(c)) == (2, 0):
+        fail("for a (3, 5) heightmap and quarter_turns=1, pixel (0, 0) should land at (W - 1 - col, row) = (4, 0), "
+             "got (2, 0): you used the height H = heightmap.shape[0] where the width W = heightmap.shape[1] belongs")
+    _, (r, c, _) = _as_result(call(rotate_state_action, _grid(3, 5), (0, 1, 0), 2, 16))
+    if (int(r), int(c)) == (4, 3):
+        fail("for a (3, 5) heightmap and quarter_turns=2, pixel (0, 1) should land at (2, 3), got (4, 3): after "
+             "each quarter turn the map's sides swap (a (3, 5) map becomes (5, 3)), so the next turn uses the "
+             "turned map's width")
+
+
+def _check_angle_rule(rotate_state_action: Callable) -> None:
+    """rot' = (rot + k * R/2) mod R: by R/2 per quarter turn, for the R given, kept in 0 .. R - 1."""
+    _, (_, _, rot) = _as_result(call(rotate_state_action, _grid(4, 4), (1, 2, 3), 1, 16))
+    expect(int(rot) != 3, "for a quarter turn the gripper angle must turn with the scene: rotation index 3 "
+                          "(angle 3·π/16) should become (3 + 16/2) mod 16 = 11, but it stayed 3")
+    if int(rot) == 4:
+        fail("a quarter turn (π/2) shifts the rotation index by R/2 = 8 steps of π/R, not by 1: rotation index 3 "
+             "should become 11, got 4")
+    _, (_, _, rot) = _as_result(call(rotate_state_action, _grid(4, 4), (1, 2, 15), 1, 16))
+    if int(rot) == 23:
+        fail("rotation index 15 turned by a quarter turn gave 23: rotation indices run over 0 .. R - 1 (angles "
+             "modulo π), so take the result mod R: (15 + 8) mod 16 = 7")
+    _, (_, _, rot) = _as_result(call(rotate_state_action, _grid(4, 4), (1, 2, 3), 1, 8))
+    if int(rot) != 7:
+        fail(f"with n_rotations=8 a quarter turn adds R/2 = 4: rotation index 3 should become 7, got {int(rot)}"
+             + (": use n_rotations, not a fixed 16" if int(rot) in (3, 11) else ""))
+    _, (_, _, rot) = _as_result(call(rotate_state_action, _grid(4, 4), (1, 2, 0), 2, 16))
+    expect(int(rot) == 0, f"a half turn adds π to the gripper angle, the same grasp: rotation index 0 should stay 0 "
+                          f"(mod R), got {rot}")
+
+
 @check(points=3)
 def check_rotate_state_action(rotate_state_action: Callable[..., tuple[np.ndarray, tuple[int, int, int]]]) -> str:
     """rotate_state_action(heightmap, action, quarter_turns, n_rotations) -> (turned map, (row, col, rot))."""
@@ -58,6 +118,9 @@ def check_rotate_state_action(rotate_state_action: Callable[..., tuple[np.ndarra
            f"for quarter_turns=1 a (3, 4) heightmap should become np.rot90(I, 1), shape (4, 3); got shape "
            f"{turned.shape}")
 
+    _check_action_types(rotate_state_action)
+    _check_angle_rule(rotate_state_action)  # 3. the gripper angle turns too
+
     # 2a. any integer number of quarter turns: only k mod 4 matters
     for k, same in ((-1, 3), (5, 1), (4, 0)):
         a = _as_result(call(rotate_state_action, _grid(3, 4), (0, 1, 2), k, 16))
@@ -67,6 +130,8 @@ def check_rotate_state_action(rotate_state_action: Callable[..., tuple[np.ndarra
                f"at all; use quarter_turns % 4), but got {tuple(map(int, a[1]))} instead of {tuple(map(int, b[1]))}")
 
     # 2. the pixel must point at the same spot of the turned map
+    _check_pixel_rule(rotate_state_action)
+
     def same_spot(args, out):
         heightmap, action = args[0], args[1]
         t, (r, c, _) = _as_result(out)
@@ -75,13 +140,6 @@ def check_rotate_state_action(rotate_state_action: Callable[..., tuple[np.ndarra
     for_all(rotate_state_action, [case for case in rsa_cases() if case[0].shape[0] < 10], same_spot,
             "move the pixel with the heightmap: turned_heightmap[row', col'] == heightmap[row, col]")
 
-    # 3. the gripper angle turns too
-    _, (_, _, rot) = _as_result(call(rotate_state_action, _grid(4, 4), (1, 2, 3), 1, 16))
-    expect(int(rot) != 3, "for a quarter turn the gripper angle must turn with the scene: rotation index 3 "
-                          "(angle 3·π/16) should become (3 + 16/2) mod 16 = 11, but it stayed 3")
-    _, (_, _, rot) = _as_result(call(rotate_state_action, _grid(4, 4), (1, 2, 0), 2, 16))
-    expect(int(rot) == 0, f"a half turn adds π to the gripper angle, the same grasp: rotation index 0 should stay 0 "
-                          f"(mod R), got {rot}")
 
     # 4. everything: the image is np.rot90(I, k mod 4), the action as the stored cases say
     for (shape, action, k, n_rot), want in RSA:
@@ -91,8 +149,9 @@ def check_rotate_state_action(rotate_state_action: Callable[..., tuple[np.ndarra
                f"rotate_state_action(heightmap of shape {shape}, {action}, quarter_turns={k}, n_rotations={n_rot}): "
                f"the turned heightmap should be np.rot90(heightmap, {k % 4}), shape {np.rot90(hm, k % 4).shape}; "
                f"got shape {turned.shape}" + ("" if turned.shape != np.rot90(hm, k % 4).shape else ", other values"))
-        expect(all(isinstance(v, (int, np.integer)) for v in got),
-               "the turned action should hold integers (row, col, rot)")
+        expect(all(type(v) is int for v in got),
+               f"the turned action should be three Python ints, got {tuple(got)} of types "
+               f"({', '.join(type(v).__name__ for v in got)})")
         expect(tuple(int(v) for v in got) == want,
                f"rotate_state_action(heightmap of shape {shape}, {action}, quarter_turns={k}, n_rotations={n_rot}): "
                f"the turned action should be {want}, got {tuple(int(v) for v in got)}")
@@ -149,26 +208,74 @@ def equivariance_cases() -> list[tuple]:
 EE = [0.0, 0.0, 0.0, 0.576198518, 0.811467111, 0.893715441, 0.0, 0.97857666, 0.985456049, 0.0]
 
 
+def _float_problem(out: object) -> str | None:
+    """Why ``out`` is not the Python float the exercise asks for; None when it is one."""
+    if isinstance(out, float):  # numpy.float64 is a float subclass: a Python float too
+        return None
+    if isinstance(out, torch.Tensor):
+        return (f"you returned a {out.dim()}-d tensor (torch.Tensor, dtype {out.dtype}); return a Python float "
+                "with float(...)")
+    if isinstance(out, np.ndarray):
+        return f"you returned a NumPy array (shape {out.shape}); return a Python float with float(...)"
+    if isinstance(out, np.generic):
+        return f"you returned a {type(out).__name__}; return a Python float with float(...)"
+    if isinstance(out, (bool, int)):
+        return f"you returned the {type(out).__name__} {out!r}; return a Python float (e.g. {float(out)!r})"
+    return f"you returned a {type(out).__name__}; return a Python float"
+
+
+def _probe_error(equivariance_error: Callable, f: Callable, x: torch.Tensor, t_in: Callable, t_out: Callable) -> float:
+    out = call(equivariance_error, f, x, t_in, t_out)
+    why = _float_problem(out)
+    if why:
+        fail(why)
+    return out
+
+
+def _check_error_formula(equivariance_error: Callable) -> None:
+    """Each part of max |f(transform_in(x)) - transform_out(f(x))| / max |f(x)|, on inputs that single it out."""
+    ident, zero = _Named("identity", lambda t: t), _Named("zero", lambda t: 0 * t)
+    x = torch.rand(1, 1, 4, 4, generator=torch.Generator().manual_seed(2)) + 0.5
+    same = _probe_error(equivariance_error, _fixed_conv(), x, _turn(1), _turn(1))
+    scaled = _probe_error(equivariance_error, _fixed_conv(1000.0), x, _turn(1), _turn(1))
+    expect(abs(same - scaled) <= 1e-5 * max(abs(same), 1e-6),
+           f"the error should be relative (divide by max |f(x)|): 1000 x the same function gave {scaled!r} instead "
+           f"of {same!r}")
+    got = _probe_error(equivariance_error, ident, x, _turn(1), _turn(-1))
+    if abs(got) < 1e-9:
+        fail("with f the identity, transform_in a +90° turn and transform_out a -90° turn, f(transform_in(x)) and "
+             "transform_out(f(x)) differ, yet you returned 0.0: turn the output f(x) with transform_out (how α "
+             "acts on the output), not with transform_in")
+    got = _probe_error(equivariance_error, ident, x, zero, ident)  # the difference is -x: error 1
+    expect(got > 0, f"with f the identity and transform_in = 0·x the difference f(transform_in(x)) - "
+                    f"transform_out(f(x)) = -x is negative everywhere and the error is 1.0; got {got!r}: take the "
+                    "absolute value |…| before the max")
+    got = _probe_error(equivariance_error, _Named("negate", lambda t: -t), x, zero, ident)  # f(x) = -x: error 1
+    expect(got > 0 and abs(got - 1.0) < 1e-5,
+           f"with f(t) = -t (outputs negative everywhere), transform_in = 0·x and transform_out the identity the "
+           f"error is max |x| / max |-x| = 1.0; got {got!r}: divide by the largest absolute value, max |f(x)|")
+    mask = torch.tensor([[2.0, 1.0], [1.0, 1.0]])
+    got = _probe_error(equivariance_error, ident, torch.ones(1, 1, 2, 2), _Named("double one pixel", lambda t: t * mask),
+                       ident)
+    if abs(got - 0.25) < 1e-6:
+        fail("on a 2 x 2 map of ones where transform_in doubles one pixel the error is 1.0 (the largest difference, "
+             "1, over the largest |f(x)|, 1); got 0.25: use the max over the entries, not the mean")
+    got = _probe_error(equivariance_error, zero, x, _turn(1), _turn(1))
+    expect(got == got and abs(got) < 1e-9,
+           f"for f(x) = 0 everywhere the error is 0.0 (divide by 1e-12 instead of 0, as the exercise says); got "
+           f"{got!r}")
+
+
 @check(points=2)
 def check_equivariance_error(equivariance_error: Callable[..., float]) -> str:
     """equivariance_error(f, x, transform_in, transform_out) -> max |f(Tx) - T'f(x)| / max |f(x)|."""
-
-    @functools.wraps(equivariance_error)
-    def as_float(*args):
-        out = equivariance_error(*args)
-        if isinstance(out, torch.Tensor) and out.numel() == 1:
-            out = out.item()
-        return out
-
-    for_all(as_float, equivariance_cases()[:1], lambda args, out: isinstance(out, (float, int, np.floating)),
-            "return a Python float (use float(...) on a 0-d tensor)")
     cases = equivariance_cases()
+    _probe_error(equivariance_error, *cases[0])  # a Python float, not a tensor
+    for_all(equivariance_error, cases, lambda args, out: _float_problem(out) is None,
+            "return a Python float (use float(...) on a 0-d tensor)")
+    _check_error_formula(equivariance_error)
     exact = [(case, value) for case, value in zip(cases, EE)]
-    n = compare_on_table(as_float, exact, rtol=1e-5, atol=1e-6)
-    same = call(as_float, cases[4][0], *cases[4][1:])
-    scaled = call(as_float, _fixed_conv(1000.0), *cases[4][1:])
-    expect(abs(same - scaled) <= 1e-5 * max(abs(same), 1e-6),
-           "the error should be relative (divide by max |f(x)|): 1000 x the same function gave another error")
+    n = compare_on_table(equivariance_error, exact, rtol=1e-5, atol=1e-6)
     x = torch.rand(1, 1, 4, 4, requires_grad=True)
     out = call(equivariance_error, _Named("identity", lambda t: t), x, _turn(1), _turn(1))
     expect(not (isinstance(out, torch.Tensor) and out.requires_grad),

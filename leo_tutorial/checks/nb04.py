@@ -21,31 +21,67 @@ def _as_tensor(got, what):
 
     if isinstance(got, enn.GeometricTensor):
         got = got.tensor
+    if isinstance(got, tuple) and hasattr(got, "values") and hasattr(got, "indices"):
+        fail(f"{what} returned torch.max's (values, indices) pair: take .values, or use "
+             "x.reshape(...).amax(dim=2), which gives the maxima only")
     expect(isinstance(got, torch.Tensor), f"{what} should return a torch.Tensor; got {type(got).__name__}")
     return got
+
+
+def _pool_values(got, x, n, shape):
+    """Fails with what is wrong unless ``got`` holds the max over each field's 8 channels of ``x``."""
+    b, _, h, w = shape
+    fields = x.reshape(b, n, GROUP_ORDER, h, w)
+    if torch.allclose(got, fields.amax(dim=2), atol=1e-6):
+        return  # each output map is the maximum of its field's 8 channels
+    for value, mistake in [(fields.mean(dim=2), "averaged over"), (fields.amin(dim=2), "took the minimum of"),
+                           (fields.sum(dim=2), "summed")]:
+        if torch.allclose(got, value, atol=1e-5):
+            fail(f"you {mistake} each field's 8 channels; group pooling here takes the maximum")
+    if torch.allclose(got, x.reshape(b, GROUP_ORDER, n, h, w).amax(dim=1), atol=1e-6):
+        fail("you pooled channels k, k + n, k + 2n, ...: a regular field's 8 channels sit next to "
+             "each other (field k is channels 8k .. 8k + 7)")
+    if torch.allclose(got, fields[:, :, 0], atol=1e-6):
+        fail("you kept one channel of each field (x[:, ::8]); take the maximum over all 8 channels of the field")
+    fail(f"group_pool(x of shape {shape}, n_fields={n}) has the right shape but wrong values "
+         "(the max over each field's 8 channels expected)")
+
+
+def _pool_differentiable(group_pool, gen):
+    """Fails unless the pooled maps carry the gradient back to x (the abstractor trains through them)."""
+    x = torch.randn(2, 16, 3, 3, generator=gen, requires_grad=True)
+
+    def pooled():  # no arguments: call() deep-copies them, which would cut the graph
+        return group_pool(x, 2)
+
+    pooled.__name__ = "group_pool"
+    out = _as_tensor(call(pooled), "group_pool")
+    expect(out.requires_grad, "the pooled maps are not connected to x for autograd (the abstractor trains "
+                              "through your pooling): keep it in torch, without .detach(), .numpy() or "
+                              "torch.no_grad()")
+    (grad,) = torch.autograd.grad(out.sum(), x, allow_unused=True)
+    expect(grad is not None and float(grad.sum()) == float(out.numel()),
+           "the gradient does not reach x as a max does (1 for each field's largest channel): take the max")
 
 
 @check(points=2)
 def check_group_pool(group_pool: Callable[[torch.Tensor, int], torch.Tensor]) -> str:
     """group_pool(x, n_fields): (B, n_fields * 8, H, W) -> (B, n_fields, H, W), max over each field."""
     gen = torch.Generator().manual_seed(4)
-    for shape, n in [((1, 8, 1, 1), 1), ((2, 16, 3, 3), 2), ((3, 24, 5, 4), 3)]:
-        x = torch.randn(*shape, generator=gen)
+    # the 9-pixel case first: on it no wrong pooling can agree with another by chance
+    for shape, n, dtype in [((2, 16, 3, 3), 2, torch.float32), ((1, 8, 1, 1), 1, torch.float32),
+                            ((3, 24, 5, 4), 3, torch.float32), ((2, 16, 2, 3), 2, torch.float64)]:
+        x = torch.randn(*shape, generator=gen).to(dtype)
         got = _as_tensor(call(group_pool, x.clone(), n), "group_pool")
         want = (shape[0], n, shape[2], shape[3])
+        if tuple(got.shape) == (shape[0], GROUP_ORDER, shape[2], shape[3]) and n != GROUP_ORDER:
+            fail(f"group_pool(x of shape {shape}, n_fields={n}) has shape {tuple(got.shape)}: you took the max "
+                 f"over the fields; take it over each field's 8 channels, giving {want}")
         expect(tuple(got.shape) == want,
                f"group_pool(x of shape {shape}, n_fields={n}) should have shape {want}; got {tuple(got.shape)}")
-        b, _, h, w = shape
-        fields = x.reshape(b, n, GROUP_ORDER, h, w)
-        if all(torch.allclose(got[:, k], fields[:, k].amax(dim=1), atol=1e-6) for k in range(n)):
-            continue  # each output map is the maximum of its field's 8 channels
-        if torch.allclose(got, x.reshape(b, n, GROUP_ORDER, h, w).mean(dim=2), atol=1e-6):
-            fail("you averaged over each field's 8 channels; group pooling here takes the maximum")
-        if torch.allclose(got, x.reshape(b, GROUP_ORDER, n, h, w).amax(dim=1), atol=1e-6):
-            fail("you pooled channels k, k + n, k + 2n, ...: a regular field's 8 channels sit next to "
-                 "each other (field k is channels 8k .. 8k + 7)")
-        fail(f"group_pool(x of shape {shape}, n_fields={n}) has the right shape but wrong values "
-             "(the max over each field's 8 channels expected)")
+        expect(got.dtype == x.dtype, f"group_pool(x of dtype {x.dtype}) returned {got.dtype} maps: the max of a "
+                                     "field's channels keeps x's dtype (do not convert it)")
+        _pool_values(got, x, n, shape)
     # the property that matters: pooled regular fields are invariant scalar fields
     from escnn import nn as enn
 
@@ -60,6 +96,7 @@ def check_group_pool(group_pool: Callable[[torch.Tensor, int], torch.Tensor]) ->
                f"pooling a transformed field (element {element}) should give the pooled maps moved in space only")
     expect(torch.allclose(pooled.tensor, enn.GroupPooling(regular)(x).tensor, atol=1e-6),
            "your result differs from escnn's own GroupPooling")
+    _pool_differentiable(group_pool, gen)
     return "each regular field became one invariant scalar map"
 
 
@@ -117,9 +154,10 @@ def _returned_loss(value):
     if isinstance(value, torch.Tensor):
         expect(value.numel() == 1, f"supervised_step should return the batch's loss, one number; got a tensor of "
                                    f"shape {tuple(value.shape)} (take the mean over the batch)")
-        return float(value.detach().reshape(()))
-    expect(isinstance(value, (int, float)) and not isinstance(value, bool),
-           f"supervised_step should return the batch's loss as a float (float(loss.detach())); got "
+        fail(f"supervised_step returned a {value.dim()}-d tensor; return the batch's loss as a Python float: "
+             "float(loss.detach())")
+    expect(isinstance(value, float),
+           f"supervised_step should return the batch's loss as a Python float (float(loss.detach())); got "
            f"{type(value).__name__}")
     return float(value)
 

@@ -5,7 +5,7 @@ from collections.abc import Callable
 
 import torch
 
-from leo_tutorial.checks._core import _fmt, check, expect, fail
+from leo_tutorial.checks._core import CheckFailure, _fmt, call, check, expect, fail
 
 
 def integer_case(batch: int, c_out: int, c_in: int, height: int, width: int,
@@ -90,6 +90,36 @@ def _shape_message(got, features, filters):
     return f"the output should have shape (B, C_out, H, W) = {expected}; got {tuple(got)}"
 
 
+def _differentiable(dynamic_conv3x3):
+    """Fails unless the output carries gradients back to both the filters and the features."""
+    features, filters = _random_case(2, 2, 2, 4, 4, seed=4)
+    features.requires_grad_(True)
+    filters.requires_grad_(True)
+
+    def with_gradient():  # no arguments: call() deep-copies them, which would cut the graph
+        return dynamic_conv3x3(features, filters)
+
+    with_gradient.__name__ = "dynamic_conv3x3"
+    try:
+        out = call(with_gradient)
+    except CheckFailure as exc:
+        if "leaf Variable" in str(exc) or "in-place" in str(exc):
+            fail("dynamic_conv3x3 changed features or filters in place, which autograd refuses on the "
+                 "network's tensors: build new tensors (torch.rot90(...), .flip(...)) instead of writing into them")
+        raise
+    expect(isinstance(out, torch.Tensor) and out.requires_grad,
+           "the output does not depend on the filters for autograd (it has no grad_fn): keep it in torch, "
+           "without .detach(), .numpy() or torch.no_grad()")
+    grad_features, grad_filters = torch.autograd.grad(out.sum(), (features, filters), allow_unused=True)
+    expect(grad_filters is not None and torch.isfinite(grad_filters).all() and float(grad_filters.abs().sum()) > 0,
+           "the output is cut from the filters for autograd (their gradient is missing or zero): the network "
+           "learns the filters through your layer, so keep them in the graph (no .detach() on filters)")
+    expect(grad_features is not None and torch.isfinite(grad_features).all()
+           and float(grad_features.abs().sum()) > 0,
+           "the output is cut from the features for autograd (their gradient is missing or zero): the layers "
+           "before this one learn through it, so keep the features in the graph (no .detach() on features)")
+
+
 @check(points=4)
 def check_dynamic_conv3x3(dynamic_conv3x3: Callable[[torch.Tensor, torch.Tensor], torch.Tensor]) -> str:
     """dynamic_conv3x3(features (B, C_in, H, W), filters (B, C_out, C_in, 3, 3)) -> (B, C_out, H, W)."""
@@ -121,8 +151,9 @@ def check_dynamic_conv3x3(dynamic_conv3x3: Callable[[torch.Tensor, torch.Tensor]
         return float((turned - _d4(base, g)).abs().max()) / scale
 
     errors = [error(g) for g in range(1, 8)]
-    turns_ok, mirrors_ok = max(errors[:3]) < 1e-5, max(errors[3:]) < 1e-5
-    if not turns_ok and not mirrors_ok:
+    # errors[:3]: the quarter turns; errors[3]: the mirror alone; errors[4:]: mirror and turn together
+    turns_ok, mirror_ok, mirrors_ok = max(errors[:3]) < 1e-5, errors[3] < 1e-5, max(errors[3:]) < 1e-5
+    if not turns_ok and not mirror_ok:
         fail(f"turning the input by 90 degrees does not turn the output (relative error {errors[0]:.2g}), nor does "
              "mirroring it: the filters are not symmetrised. Average each 3 x 3 kernel over the 8 elements of "
              "D4, torch.rot90(filters, k, dims=(-2, -1)) for k = 0..3, each also mirrored (.flip(-1)), before "
@@ -158,13 +189,6 @@ def check_dynamic_conv3x3(dynamic_conv3x3: Callable[[torch.Tensor, torch.Tensor]
              f"{float(expected[index]):g}, got {float(got[index]):g}. The layer is a cross-correlation "
              "(F.conv2d) with zero padding 1 and the D4 mean of each kernel; output channel o of sample b sums "
              f"over the input channels i with filters[b, o, i]. Got: {_fmt(got[0, 0].tolist())}")
-    # 6. the training differentiates through it
-    features, filters = _random_case(2, 2, 2, 4, 4, seed=4)
-    filters.requires_grad_(True)
-    out = dynamic_conv3x3(features, filters)
-    expect(out.requires_grad, "the output does not depend on the filters for autograd (it has no grad_fn): "
-                              "keep it in torch, without .detach(), .numpy() or torch.no_grad()")
-    (grad,) = torch.autograd.grad(out.sum(), filters)
-    expect(torch.isfinite(grad).all() and float(grad.abs().sum()) > 0,
-           "the gradient with respect to the filters is zero or not finite")
+    # 6. the training differentiates through it, to the filters and to the features
+    _differentiable(dynamic_conv3x3)
     return "right shape, dtype, samples apart, D4-equivariant for any filters, exact values, differentiable"

@@ -1,22 +1,13 @@
 """Checks for notebook 06, DQN and SDQfD: the strict margin loss and the ASR TD target."""
 from __future__ import annotations
 
+import traceback
 from collections.abc import Callable
 
 import numpy as np
 import torch
 
-from leo_tutorial.checks._core import call, check, compare_on_table, expect, fail
-
-
-def _as_float(value, what: str) -> float:
-    if isinstance(value, torch.Tensor):
-        expect(value.numel() == 1, f"{what} should return a scalar (one number, the batch mean); "
-                                   f"got a tensor of shape {tuple(value.shape)}")
-        return float(value.detach().reshape(()))
-    expect(isinstance(value, (int, float, np.floating)) and not isinstance(value, bool),
-           f"{what} should return a scalar torch tensor; got {type(value).__name__}")
-    return float(value)
+from leo_tutorial.checks._core import CheckFailure, call, check, compare_on_table, expect, fail
 
 
 # ((q_values rows, expert indices, margin), loss): hand-checkable first, then random ones. The
@@ -41,42 +32,78 @@ GRADIENT_CASE = ([[0.0, 0.3, 0.2, -0.5], [1.0, 0.0, 0.95, 0.2], [0.1, 0.1, 0.1, 
 GRADIENT = [[-1 / 3, 1 / 6, 1 / 6, 0.0], [-1 / 3, 0.0, 1 / 3, 0.0], [1 / 9, 1 / 9, -1 / 3, 1 / 9]]
 
 
+_NO_MARGIN = object()  # strict_margin_loss called without a margin: its default
+
+
 def _wrap(student_fn):
-    """Calls the student's function on tensors built from nested lists, returns a float."""
-    def on_lists(q_values, expert_index, margin):
-        out = student_fn(torch.tensor(q_values, dtype=torch.float32), torch.tensor(expert_index), margin)
-        return _as_float(out, "strict_margin_loss")
+    """Calls the student's function on tensors built from nested lists, returns a float.
+
+    Fails unless it returns a scalar (0-d) tensor and leaves q_values and expert_index as they were.
+    """
+    def on_lists(q_values, expert_index, margin=_NO_MARGIN):
+        q, index = torch.tensor(q_values, dtype=torch.float32), torch.tensor(expert_index)
+        out = student_fn(q, index) if margin is _NO_MARGIN else student_fn(q, index, margin)
+        expect(q.shape == (len(q_values), len(q_values[0])) and torch.equal(q, torch.tensor(q_values))
+               and torch.equal(index, torch.tensor(expert_index)),
+               "strict_margin_loss changed q_values (or expert_index) in place: the agent uses its values "
+               "again, so compute new tensors (q_values + margin, not q_values += margin or .add_)")
+        if not isinstance(out, torch.Tensor):
+            fail(f"strict_margin_loss returned a {type(out).__name__}; return a scalar torch tensor (no .item(), "
+                 "float() or NumPy: the agent backpropagates through it)")
+        expect(out.dim() == 0, f"strict_margin_loss should return a scalar (0-d) tensor, the batch mean; got a "
+                               f"tensor of shape {tuple(out.shape)} (per_sample.mean())")
+        return float(out.detach())
 
     on_lists.__name__ = "strict_margin_loss"  # how failing cases are shown
     return on_lists
 
 
-@check(points=4)
-def check_strict_margin_loss(strict_margin_loss: Callable[[torch.Tensor, torch.Tensor, float], torch.Tensor]) -> str:
-    """strict_margin_loss(q_values (B, A), expert_index (B,), margin=0.1) -> scalar tensor."""
-    wrapped = _wrap(strict_margin_loss)
+def _margin_mistakes(wrapped) -> None:
+    """The usual wrong answers, each told apart on a small hand-checkable case."""
     got = call(wrapped, [[1.0, 0.0]], [0], 0.5)
     if abs(got - 0.5) < 1e-6:
         fail("strict_margin_loss([[1.0, 0.0]], expert 0, margin 0.5) should be 0: the expert's action leads by "
              "1.0 >= 0.5, so nothing is pushed down. You returned 0.5, the margin: the expert's own action "
              "(excess Q(a_E) + l - Q(a_E) = l) must not count as a violator")
     got = call(wrapped, [[0.0, 0.3, 0.2]], [0], 0.1)
-    if abs(got - 0.4) < 1e-6:
-        fail("strict_margin_loss([[0.0, 0.3, 0.2]], expert 0) should be mean(0.4, 0.3) = 0.35; you returned 0.4, "
-             "the largest excess only (DQfD's max). The strict loss averages over *every* violator")
-    if abs(got - 0.7) < 1e-6:
-        fail("strict_margin_loss([[0.0, 0.3, 0.2]], expert 0) should be mean(0.4, 0.3) = 0.35; you returned 0.7, "
-             "the sum: divide by the number of violators")
-    if abs(got - 0.7 / 3) < 1e-6:
-        fail("strict_margin_loss([[0.0, 0.3, 0.2]], expert 0) should be mean(0.4, 0.3) = 0.35; you returned "
-             f"{got:.4f}, the sum divided by all A = 3 actions: divide by the number of violators only")
+    for value, why in [(0.4, "0.4, the largest excess only (DQfD's max). The strict loss averages over *every* "
+                             "violator"),
+                       (0.7, "0.7, the sum: divide by the number of violators"),
+                       (0.7 / 3, f"{0.7 / 3:.4f}, the sum divided by all A = 3 actions: divide by the number of "
+                                 "violators only"),
+                       (0.25, "0.25 = mean(0.3, 0.2): the margin l is part of each excess, Q(a) + l - Q(a_E)")]:
+        if abs(got - value) < 1e-6:
+            fail(f"strict_margin_loss([[0.0, 0.3, 0.2]], expert 0) should be mean(0.4, 0.3) = 0.35; you returned {why}")
+    got = call(wrapped, [[1.0, 0.95, 0.5]], [0], 0.1)
+    if abs(got - 0.025) < 1e-6:
+        fail("strict_margin_loss([[1.0, 0.95, 0.5]], expert 0) should be 0.05 (one violator); you returned 0.025, "
+             "the excess divided by A - 1 = 2 other actions: divide by the number of violators only")
+    got = call(wrapped, [[0.0, 0.5, 1.0]], [1], 0.5)
+    if abs(got - 0.5) < 1e-6:
+        fail("strict_margin_loss([[0.0, 0.5, 1.0]], expert 1, margin 0.5) should be 1.0: action 0 is exactly l "
+             "below the expert's, and Q(a) + l > Q(a_E) is a strict inequality, so it is not a violator (you "
+             "counted it with excess 0: use >, not >=)")
+    got = call(wrapped, [[0.25, 0.25, 0.25]], [2], 0.5)
+    if abs(got) < 1e-6:
+        fail("strict_margin_loss([[0.25, 0.25, 0.25]], expert 2, margin 0.5) should be 0.5: actions tied with the "
+             "expert's value are violators (0.25 + 0.5 > 0.25); you returned 0")
     got = call(wrapped, [[1.0, 0.0], [0.0, 0.3]], [0, 0], 0.1)
     if abs(got - 0.4) < 1e-6:
         fail("with a batch of two samples, one without violators (loss 0) and one with loss 0.4, the batch loss "
              "is (0 + 0.4) / 2 = 0.2; you returned 0.4: samples without violators count as 0 in the batch mean")
-    n = compare_on_table(wrapped, MARGIN, rtol=1e-5, atol=1e-6)
+    try:
+        got = call(wrapped, [[0.0, 0.3, 0.2]], [0])
+    except CheckFailure as exc:
+        if isinstance(exc.__cause__, TypeError) and "argument" in str(exc.__cause__):
+            fail("strict_margin_loss(q_values, expert_index) without a margin raised TypeError: give margin its "
+                 "default, def strict_margin_loss(q_values, expert_index, margin=0.1)")
+        raise
+    expect(abs(got - 0.35) < 1e-6, f"strict_margin_loss(q_values, expert_index) without a margin should use "
+                                   f"margin=0.1 (0.35 on [[0.0, 0.3, 0.2]], expert 0); you returned {got:.4f}")
 
-    # differentiable, with the right gradient
+
+def _margin_gradient(strict_margin_loss) -> None:
+    """Fails unless the loss is a tensor connected to q_values with the right gradient."""
     q = torch.tensor(GRADIENT_CASE[0])
     index = torch.tensor(GRADIENT_CASE[1])
     mine = q.clone().requires_grad_(True)
@@ -85,7 +112,13 @@ def check_strict_margin_loss(strict_margin_loss: Callable[[torch.Tensor, torch.T
         return strict_margin_loss(mine, index, GRADIENT_CASE[2])
 
     with_gradient.__name__ = "strict_margin_loss"
-    out = call(with_gradient)
+    try:
+        out = call(with_gradient)
+    except CheckFailure as exc:
+        if "leaf Variable" in str(exc) or "in-place" in str(exc):
+            fail("strict_margin_loss changed q_values in place, which autograd refuses on the network's values "
+                 f"({exc}): compute new tensors instead")
+        raise
     expect(isinstance(out, torch.Tensor) and out.requires_grad,
            "return a torch tensor that is connected to q_values (no .item(), float() or NumPy inside), so the "
            "agent can backpropagate through it")
@@ -94,6 +127,15 @@ def check_strict_margin_loss(strict_margin_loss: Callable[[torch.Tensor, torch.T
            "the values are right but the gradient is not: each violator should get +1 / (B * its sample's "
            "number of violators), the expert's action minus the sum of those")
     expect(torch.equal(q, mine.detach()), "leave q_values unchanged (do not modify it in place)")
+
+
+@check(points=4)
+def check_strict_margin_loss(strict_margin_loss: Callable[[torch.Tensor, torch.Tensor, float], torch.Tensor]) -> str:
+    """strict_margin_loss(q_values (B, A), expert_index (B,), margin=0.1) -> scalar tensor."""
+    wrapped = _wrap(strict_margin_loss)
+    _margin_mistakes(wrapped)
+    n = compare_on_table(wrapped, MARGIN, rtol=1e-5, atol=1e-6)
+    _margin_gradient(strict_margin_loss)
     return f"{n} cases and the gradient match, ties and the expert's own action included"
 
 
@@ -207,9 +249,29 @@ TD_WRONG_MESSAGES = {
 }
 
 
+def _td_error(exc: CheckFailure, batch: dict) -> None:
+    """Say which of the student's values made the library (or the batch, or nets) raise, when one did."""
+    cause = exc.__cause__
+    if isinstance(cause, KeyError):
+        fail(f"asr_td_target looked up {cause}, which is not there: batch has the keys {sorted(batch)} and nets "
+             "has target_xy, target_theta, q_xy, q_theta")
+    if isinstance(cause, AttributeError) and "FakeNets" in str(cause):
+        fail(f"asr_td_target used {str(cause).split('attribute')[-1].strip()} of nets, which it does not have: the "
+             "target networks are nets.target_xy and nets.target_theta")
+    frames = traceback.extract_tb(cause.__traceback__) if cause is not None else []
+    if any(frame.name == "crop_patch" for frame in frames):
+        fail(f"crop_patch refused the pixels your code gave it ({type(cause).__name__}: {cause}): pass them as a "
+             "(B, 2) long tensor of (row, col) inside the map, row = k // W and column = k % W of the flat argmax k "
+             "(torch.stack([k // W, k % W], dim=1))")
+
+
 def _student_target(run, batch):
     """The student's y (B,) from ``run()`` as a float64 array, after checking type, shape and dtype."""
-    out = call(run)
+    try:
+        out = call(run)
+    except CheckFailure as exc:
+        _td_error(exc, batch)
+        raise
     expect(isinstance(out, torch.Tensor), f"asr_td_target should return a torch tensor; got {type(out).__name__}")
     b = batch["reward"].shape[0]
     expect(tuple(out.shape) == (b,), f"asr_td_target should return one target per sample, shape ({b},); got "
@@ -219,21 +281,35 @@ def _student_target(run, batch):
     return out.detach().double().numpy()
 
 
+def _batch_unchanged(batch: dict, kept: dict, given: dict) -> None:
+    """Fails unless ``batch`` has the keys, the very tensors and the values it was given."""
+    added, removed = sorted(set(batch) - set(kept)), sorted(set(kept) - set(batch))
+    if added:
+        fail(f"asr_td_target added batch[{added[0]!r}]; leave batch unchanged (keep what you compute in local "
+             "variables)")
+    if removed:
+        fail(f"asr_td_target removed batch[{removed[0]!r}] (del or .pop); leave batch unchanged")
+    for name, value in batch.items():
+        expect(value is given[name], f"asr_td_target replaced batch[{name!r}] with a new value; leave batch "
+                                     "unchanged (keep converted tensors in local variables)")
+        expect(value is None or (value.dtype == kept[name].dtype and torch.equal(value, kept[name])),
+               f"asr_td_target changed batch[{name!r}] in place; compute new tensors instead")
+
+
 @check(points=4)
 def check_asr_td_target(asr_td_target: Callable[..., torch.Tensor]) -> str:
     """asr_td_target(nets, batch, gamma, patch_size) -> (B,) float32 targets from the target networks."""
     for key in TD_CASES:
         nets, batch, gamma, patch_size = td_case(*key)
         kept = {k: (None if v is None else v.clone()) for k, v in batch.items()}
+        given = dict(batch)
 
         def on_case():  # no arguments: call() would deep-copy them; we want to see in-place changes
             return asr_td_target(nets, batch, gamma, patch_size)
 
         on_case.__name__ = "asr_td_target"
         got = _student_target(on_case, batch)
-        for name, value in batch.items():
-            expect(value is None or torch.equal(value, kept[name]),
-                   f"asr_td_target changed batch[{name!r}] in place; compute new tensors instead")
+        _batch_unchanged(batch, kept, given)
         want = np.array(TD_TARGET[key])
         if np.allclose(got, want, atol=1e-5):
             continue

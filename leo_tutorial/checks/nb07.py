@@ -28,6 +28,47 @@ LEO_STEP = [
 ]
 
 
+def _type_name(value) -> str:
+    kind = type(value)
+    return kind.__name__ if kind.__module__ == "builtins" else f"{kind.__module__.split('.')[0]}.{kind.__name__}"
+
+
+def _wrong_type(got: dict) -> str | None:
+    """None when every value of the student's dict has the stated Python type; else which one does not."""
+    for key in ("abstract_state", "goal", "next_abstract_state"):
+        value = got[key]
+        if isinstance(value, (np.integer, np.bool_)) or (isinstance(value, np.ndarray) and value.ndim == 0):
+            return (f"{key!r} should be an int, a Python int: you returned {_type_name(value)}; "
+                    f"convert it with int(...)")
+        if not isinstance(value, int) or isinstance(value, bool):
+            return f"{key!r} should be an int (an abstract state), got {_type_name(value)}"
+    for key in ("reward", "done"):
+        value = got[key]
+        if isinstance(value, (np.generic, np.ndarray)) and not isinstance(value, float):
+            return (f"{key!r} should be a float, a Python float (the replay buffer stores float32): you returned "
+                    f"{_type_name(value)}; convert it with float(...)")
+        if not isinstance(value, float):
+            return f"{key!r} should be a float (the replay buffer stores float32), got {_type_name(value)}"
+    for key in ("achieved", "reset"):
+        value = got[key]
+        if isinstance(value, (np.bool_, np.generic, np.ndarray)):
+            return (f"{key!r} should be a bool, a Python bool (True / False): you returned {_type_name(value)}; "
+                    f"convert it with bool(...)")
+        if not isinstance(value, bool):
+            return f"{key!r} should be a bool, got {_type_name(value)}"
+    return None
+
+
+# More branches of the rules, checked one by one but not counted in the praise (the table above is):
+# a missed goal on the step that finished the structure (reward env_reward − 1 = 0), goal 0 reached by the
+# env's reward whatever the label, an achieved goal on the truncating step (reset), terminated on a reached goal.
+LEO_STEP_MORE = [
+    ((3, 0, 1.0, True, False), (2, 0.0, False, True)), ((2, 0, 1.0, True, False), (1, 0.0, False, True)),
+    ((1, 2, 1.0, True, False), (0, 1.0, True, True)), ((1, 0, 1.0, False, True), (0, 1.0, True, True)),
+    ((0, 3, 1.0, False, False), (0, 1.0, True, False)), ((3, 2, 0.0, True, False), (2, 0.0, True, True)),
+]
+
+
 def _why_not(got, case, expected) -> str | None:
     """None when ``got`` (the student's dict) is right for ``case``; else what is wrong, in words."""
     s, s_next, r, terminated, truncated = case
@@ -37,15 +78,12 @@ def _why_not(got, case, expected) -> str | None:
     missing = [k for k in KEYS if k not in got]
     if missing:
         return f"the dict lacks the keys {missing} (it needs {list(KEYS)})"
-    for key in ("abstract_state", "goal", "next_abstract_state"):
-        if not isinstance(got[key], (int, np.integer)) or isinstance(got[key], (bool, np.bool_)):
-            return f"{key!r} should be an int (an abstract state), got {type(got[key]).__name__}"
-    for key in ("reward", "done"):
-        if not isinstance(got[key], (float, np.floating)):
-            return f"{key!r} should be a float (the replay buffer stores float32), got {type(got[key]).__name__}"
-    for key in ("achieved", "reset"):
-        if not isinstance(got[key], (bool, np.bool_)):
-            return f"{key!r} should be a bool, got {type(got[key]).__name__}"
+    extra = sorted(map(str, set(got) - set(KEYS)))
+    if extra:
+        return f"the dict has the extra keys {extra}: return exactly the seven keys {list(KEYS)}"
+    why = _wrong_type(got)
+    if why:
+        return why
     if (int(got["abstract_state"]), int(got["next_abstract_state"])) == (s_next, s) and s != s_next:
         return ("'abstract_state' and 'next_abstract_state' are swapped: the buffer needs s̄ (before the action, "
                 "for Q(s, a, ḡ)) and s̄' (after it, for the target's goal vector) in that order")
@@ -71,12 +109,21 @@ def _why_not(got, case, expected) -> str | None:
     if float(got["reward"]) != reward:
         if not achieved and float(got["reward"]) == r:
             return f"a missed goal pays env_reward − 1 = {reward:g}, not env_reward ({r:g}): the −1 is missing"
+        if not achieved and r != 0 and float(got["reward"]) == -1.0:
+            return (f"your reward ignores env_reward on a missed goal: it pays env_reward − 1 = {reward:g} here "
+                    f"(env_reward = {r:g}), not a flat −1")
+        if achieved and r != 0 and float(got["reward"]) == 0.0:
+            return (f"your reward ignores env_reward on a reached goal: it pays env_reward = {r:g} here "
+                    "(the finished structure's reward), not 0")
         if float(got["reward"]) == -reward:
             return f"the reward has the wrong sign: expected {reward:g}, got {got['reward']:g}"
         return f"the reward should be env_reward ({r:g}) if achieved, env_reward − 1 if not: {reward:g}"
     if bool(got["reset"]) != reset:
         if not achieved and not (terminated or truncated):
             return "LEO resets the environment after a missed goal: 'reset' should be True when the goal is missed"
+        if truncated and not terminated:
+            return ("truncated=True: this was the last step the episode allows, so the episode is over and 'reset' "
+                    "should be True, even though the goal was achieved")
         if terminated or truncated:
             return "the episode is over (terminated or truncated): 'reset' should be True"
         return "after a reached goal LEO continues with the next goal in the same episode: 'reset' should be False"
@@ -90,7 +137,7 @@ def check_leo_step(leo_step: Callable[[int, int, float, bool, bool], dict]) -> s
     expect(isinstance(got, dict), f"leo_step should return a dict with the keys {list(KEYS)}; "
                                   f"leo_step(6, 5, 0.0, False, False) returned {got!r}")
     # the targeted tests first, in the order a student would meet the rules
-    for case, expected in LEO_STEP:
+    for case, expected in [*LEO_STEP, *LEO_STEP_MORE]:
         why = _why_not(call(leo_step, *case), case, expected)
         if why:
             s, s_next, r, terminated, truncated = case

@@ -36,24 +36,145 @@ def q_cases() -> list[tuple[dict, float]]:
     return [(dict(zip(names, (np.array(c[0]), *c[1:]))), value) for c, value in Q_STEP]
 
 
+#: schemes that are neither "original" nor "modified" (the exercise: "Any other scheme: raise ValueError")
+UNKNOWN_SCHEMES = ("best", "Original", "")
+
+
+def _type_name(value) -> str:
+    kind = type(value)
+    return kind.__name__ if kind.__module__ == "builtins" else f"{kind.__module__.split('.')[0]}.{kind.__name__}"
+
+
+def _reward_type(got) -> str | None:
+    """None when ``got`` is a Python float; else what the student returned instead, in words."""
+    if isinstance(got, float):
+        return None
+    if isinstance(got, np.ndarray) or type(got).__module__.startswith("torch"):
+        return (f"you returned a {getattr(got, 'ndim', '?')}-d {_type_name(got)}; return a Python float "
+                "with float(...)")
+    if isinstance(got, np.generic):
+        return f"you returned a {_type_name(got)}; return a Python float with float(...)"
+    if isinstance(got, (bool, int)):
+        return f"you returned an {_type_name(got)} ({got!r}); return a Python float with float(...)"
+    return f"should return a Python float (the reward), got {_type_name(got)}"
+
+
+def _reward_why(got: float, case: tuple, expected: float) -> str | None:
+    """None when the reward ``got`` is right for ``case``; else which rule of the schemes it breaks."""
+    r, achieved, scheme = float(case[0]), bool(case[1]), case[2]
+    got = float(got)
+    if abs(got - expected) <= 1e-12:
+        return None
+    if scheme == "original":
+        if not achieved and abs(got - (r - 1.0)) <= 1e-12:
+            return ("the original scheme is the environment reward only: your reward pays −1 for a missed goal "
+                    "(that is the modified scheme)")
+        if r != 0.0 and abs(got) <= 1e-12:
+            return f"your reward ignores env_reward: the original scheme returns env_reward itself ({r:g})"
+        return f"the original scheme returns env_reward itself, {expected:g}"
+    if not achieved and abs(got - r) <= 1e-12:
+        return ("the modified scheme pays −1 for a missed goal: your reward ignores achieved (or reads it the "
+                "wrong way round)")
+    if achieved and abs(got - (r - 1.0)) <= 1e-12:
+        return ("the modified scheme adds 0 when the goal is achieved and −1 only when it is missed: yours "
+                "subtracts 1 for an achieved goal")
+    if r != 0.0 and abs(got - (expected - r)) <= 1e-12:
+        return ("your reward ignores env_reward: the modified scheme is env_reward + (0 if achieved else −1) = "
+                f"{expected:g}")
+    return f"the modified scheme is env_reward + (0 if achieved else −1) = {expected:g}"
+
+
+def _refusal_why(raised: str | None, returned, scheme) -> str | None:
+    """None when an unknown ``scheme`` raised ValueError; else what happened instead, in words."""
+    if raised == "ValueError":
+        return None
+    if raised is not None:
+        hint = " (a dict lookup's error): raise ValueError yourself" if raised == "KeyError" else ""
+        return f"should raise ValueError for the unknown scheme {scheme!r}, it raised {raised}{hint}"
+    return (f"should raise ValueError for the unknown scheme {scheme!r}, it returned a value "
+            f"({returned!r}): only 'original' and 'modified' are schemes")
+
+
+def _raised(fn: Callable, *args) -> tuple[str | None, object]:
+    """(the name of the exception ``fn(*args)`` raised or None, what it returned)."""
+    try:
+        return None, fn(*args)
+    except NotImplementedError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - any error is reported by its type
+        return type(exc).__name__, None
+
+
 @check(points=2)
 def check_top_level_reward(top_level_reward: Callable[[float, bool, str], float]) -> str:
     """top_level_reward(env_reward, achieved, scheme) -> float, as the library's top_reward."""
+    for case, expected in TOP:  # the rules one by one, with what is wrong in words
+        got = call(top_level_reward, *case)
+        why = _reward_type(got) or _reward_why(got, case, expected)
+        if why:
+            fail(f"top_level_reward(env_reward={case[0]!r}, achieved={case[1]!r}, scheme={case[2]!r}): {why}")
     n = compare_on_table(top_level_reward, TOP, atol=1e-12)
     got = call(top_level_reward, 0, True, "original")
     expect(isinstance(got, float), f"returns a Python float (use float(...)), got {type(got).__name__} "
            "for top_level_reward(0, True, 'original')")
-    try:
-        top_level_reward(0.0, True, "best")
-    except ValueError:
-        pass
-    except NotImplementedError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - any other error is reported
-        fail(f"top_level_reward(0.0, True, 'best') should raise ValueError, it raised {type(exc).__name__}")
-    else:
-        fail("top_level_reward(0.0, True, 'best') should raise ValueError (unknown scheme), it returned a value")
+    for scheme in ("best", *UNKNOWN_SCHEMES[1:]):
+        raised, returned = _raised(top_level_reward, 0.0, True, scheme)
+        why = _refusal_why(raised, returned, scheme)
+        if why:
+            fail(f"top_level_reward(0.0, True, {scheme!r}) {why}")
     return f"{n} cases right, and the unknown scheme is refused"
+
+
+def _q_value_why(new: float, case: dict) -> str:
+    """Which rule of the update a wrong new value of q[state, goal] breaks, in words (wrong variants only)."""
+    q, s, g, s2 = np.asarray(case["q"], dtype=np.float64), case["state"], case["goal"], case["next_state"]
+    r, lr, gamma, over = float(case["reward"]), case.get("lr", 0.1), case.get("gamma", 0.95), case["episode_over"]
+    old, best = q[s, g], q[s2].max()
+    step = (lambda target, rate=lr: old + rate * (target - old))
+    boot = 0.0 if over else gamma * best
+    mistakes = [
+        (over and best != 0, step(r + gamma * best),
+         "episode_over=True: there is no bootstrap term, the target is just reward; you added "
+         "gamma * max(q[next_state])"),
+        (not over and best != 0, step(r),
+         "episode_over=False: the target is reward + gamma * max(q[next_state]); your update left out the "
+         "bootstrap term"),
+        (not over and q[s2, g] != best, step(r + gamma * q[s2, g]),
+         "the bootstrap term is the best next value, max(q[next_state]) over every goal, not q[next_state, goal]"),
+        (not over and q[s].max() != best, step(r + gamma * q[s].max()),
+         "the bootstrap term is max(q[next_state]), the row of the next state, not max(q[state])"),
+        (not over and gamma != 1 and best != 0, step(r + best),
+         "the bootstrap term is discounted: gamma * max(q[next_state])"),
+        (lr != 1, r + boot,
+         "you moved q[state, goal] all the way to the target: the step is lr times the TD error, "
+         "q[state, goal] + lr * (target − q[state, goal])"),
+        (old != 0, old + lr * (r + boot),
+         "the TD error is target − q[state, goal]: you added lr * target without subtracting q[state, goal]"),
+    ]
+    for applies, value, why in mistakes:
+        if applies and abs(new - value) <= 1e-9:
+            return why
+    return "the new q[state, goal] is wrong: q[state, goal] + lr * (target − q[state, goal])"
+
+
+def _q_why(got, case: dict, value: float) -> str | None:
+    """None when the student's table ``got`` is right for ``case`` (new q[state, goal] = ``value``); else why not."""
+    before = np.asarray(case["q"], dtype=np.float64)
+    s, g = case["state"], case["goal"]
+    if not isinstance(got, np.ndarray):
+        return f"should return the updated table as a NumPy array (n, n); you returned {_type_name(got)}"
+    if got.shape != before.shape:
+        return f"returns the whole table, shape {before.shape}; got shape {got.shape}"
+    if got.dtype.kind != "f":
+        return (f"the table should stay a float array (n, n): you returned dtype {got.dtype}, which cannot hold "
+                "the update; copy it with np.array(q, dtype=np.float64)")
+    others = np.ones(before.shape, bool)
+    others[s, g] = False
+    if not np.allclose(got[others], before[others], rtol=0, atol=1e-12):
+        return f"changed entries other than q[{s}, {g}]: one step updates only the (state, goal) it took"
+    if not abs(float(got[s, g]) - value) <= 1e-9:
+        return f"q[{s}, {g}] came out {float(got[s, g]):.6g}, expected {value:.6g}: " + _q_value_why(float(got[s, g]), case)
+    return None
 
 
 @check(points=2)
@@ -62,17 +183,14 @@ def check_q_learning_step(q_learning_step: Callable[..., np.ndarray]) -> str:
     n = 0
     for case, value in q_cases():
         before = case["q"].copy()
-        got = np.asarray(call(q_learning_step, **case), dtype=np.float64)
-        expect(got.shape == before.shape, f"returns the whole table, shape {before.shape}; got shape {got.shape}")
-        s, g = case["state"], case["goal"]
+        got = call(q_learning_step, **case)
         shown = ", ".join(f"{k}={v!r}" for k, v in case.items() if k != "q")
-        expect_close(got[s, g], value, f"q_learning_step(q={before.tolist()}, {shown}): the new q[{s}, {g}]",
-                     atol=1e-9)
-        others = np.ones(before.shape, bool)
-        others[s, g] = False
-        expect(np.array_equal(got[others], before[others]),
-               f"q_learning_step(q={before.tolist()}, {shown}) changed entries other than q[{s}, {g}]: "
-               "one step updates only the (state, goal) it took")
+        why = _q_why(got, case, value)
+        if why and "lr" not in case \
+                and _q_why(call(q_learning_step, **case, lr=0.1, gamma=0.95), case, value) is None:
+            why = "called without lr and gamma it should use the defaults lr=0.1, gamma=0.95, as with them given"
+        if why:
+            fail(f"q_learning_step(q={before.tolist()}, {shown}): {why}")
         n += 1
     from leo_tutorial.agent import TabularTopLevel
 

@@ -1,6 +1,7 @@
 """Checks for notebook 09 (the full HB4 training run): the configs, the finished runs, the abstractor's agreement."""
 from __future__ import annotations
 
+import copy
 import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -106,29 +107,93 @@ AGREEMENT = [
 ]
 
 
+# more label sets, checked but not counted in the praise: repeated (true, predicted) pairs (each must be
+# counted, not just marked), NumPy arrays as inputs, a class that never occurs
+AGREEMENT_MORE = [
+    (([0, 0, 1, 1, 1], [0, 0, 1, 0, 1], 2), (0.8, [[2, 1], [0, 2]])),
+    ((np.array([1, 1, 0, 1]), np.array([1, 0, 0, 1]), 3), (0.75, [[1, 1, 0], [0, 2, 0], [0, 0, 0]])),
+]
+# (predicted, true, n_classes) whose two label lists differ in length: "Raise a ValueError"
+MISMATCHED = [([2], [2, 2, 0], 3), ([0, 1, 2], [0, 1], 3), (np.array([1, 0]), np.array([1, 0, 0, 1]), 2)]
+
+
+def _type_name(value) -> str:
+    kind = type(value)
+    return kind.__name__ if kind.__module__ == "builtins" else f"{kind.__module__.split('.')[0]}.{kind.__name__}"
+
+
+def _agreement_why(agreement, expected: float, confusion: np.ndarray) -> str | None:
+    """None when ``agreement`` is the Python float ``expected``; else what is wrong with it, in words."""
+    if isinstance(agreement, (np.ndarray, np.generic)) and not isinstance(agreement, float) \
+            or type(agreement).__module__.startswith("torch"):
+        return f"agreement should be a Python float: you returned a {_type_name(agreement)}; use float(...)"
+    if not isinstance(agreement, float):
+        return (f"agreement should be a float (the fraction of states labelled right), got "
+                f"{_type_name(agreement)} {agreement!r}")
+    if abs(agreement - expected) <= 1e-9:
+        return None
+    total, right = int(confusion.sum()), int(np.trace(confusion))
+    if abs(agreement - right) <= 1e-9:
+        return f"agreement is the number of states labelled right ({right}); divide by the number of states ({total})"
+    if abs(agreement - (1.0 - expected)) <= 1e-9:
+        return "agreement came out as the error rate: it is the fraction of states labelled right, not wrong"
+    seen = confusion.sum(1) > 0
+    if seen.any() and abs(agreement - float(np.mean(np.diag(confusion)[seen] / confusion.sum(1)[seen]))) <= 1e-9:
+        return ("agreement is averaged over the classes: it is the fraction of all states labelled right "
+                "(each state counts once), not the mean per class")
+    return "agreement is wrong (the fraction of states whose predicted label equals the true one)"
+
+
 def _agreement_compare(got, expected):
     if not isinstance(got, tuple) or len(got) != 2:
         return "should return a pair (agreement, confusion)"
     agreement, confusion = got
-    if isinstance(agreement, bool) or not isinstance(agreement, (int, float, np.floating)):
-        return f"agreement should be a number (the fraction of states labelled right), got {type(agreement).__name__}"
-    confusion = np.asarray(confusion)
+    try:
+        confusion = np.asarray(confusion)
+    except Exception:  # noqa: BLE001 - a confusion that is no array is a wrong answer
+        return f"confusion should be an (n_classes, n_classes) integer array, got {_type_name(got[1])}"
     want = np.asarray(expected[1])
     if confusion.shape != want.shape:
-        return f"confusion should have shape (n_classes, n_classes) = {want.shape}, got {confusion.shape}"
+        return (f"confusion should have shape (n_classes, n_classes) = {want.shape}, got {confusion.shape}: use "
+                "n_classes, also for classes that never occur")
     if np.array_equal(confusion, want.T) and not np.array_equal(confusion, want):
         return "confusion is transposed: rows are the true abstract states, columns the predicted ones"
+    if np.array_equal(confusion, (want > 0).astype(want.dtype)) and not np.array_equal(confusion, want):
+        return ("confusion counts each (true, predicted) pair at most once: `confusion[true, predicted] += 1` does "
+                "not add up repeated pairs; use np.add.at(confusion, (true, predicted), 1) or a loop")
     if not np.array_equal(confusion, want):
         return "confusion counts are wrong"
     if confusion.dtype.kind not in "iu":
         return f"confusion should hold whole-number counts (an integer array), got dtype {confusion.dtype}"
-    if abs(float(agreement) - expected[0]) > 1e-9:
-        return "agreement is wrong (the fraction of states whose predicted label equals the true one)"
-    return None
+    return _agreement_why(agreement, float(expected[0]), want)
+
+
+def _refusal_why(raised: str | None, predicted, true) -> str | None:
+    """None when labels of different lengths raised ValueError; else what happened instead, in words."""
+    if raised == "ValueError":
+        return None
+    what = f"{len(predicted)} predicted labels and {len(true)} true ones"
+    if raised is not None:
+        return f"should raise ValueError for {what} (the lengths differ), it raised {raised}"
+    return (f"should raise ValueError for {what}: the two label lists differ in length, but it returned a value "
+            "(numpy broadcasts a single label, and zip stops at the shorter list: compare the lengths yourself)")
 
 
 @check(points=2)
 def check_abstractor_agreement(abstractor_agreement: Callable[..., tuple[float, np.ndarray]]) -> str:
     """abstractor_agreement(predicted, true, n_classes) -> (agreement, (n_classes, n_classes) confusion)."""
     n = compare_on_table(abstractor_agreement, AGREEMENT, compare=_agreement_compare)
+    compare_on_table(abstractor_agreement, AGREEMENT_MORE, compare=_agreement_compare)
+    for predicted, true, n_classes in MISMATCHED:
+        try:
+            abstractor_agreement(copy.deepcopy(predicted), copy.deepcopy(true), n_classes)
+        except NotImplementedError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - any error is reported by its type
+            raised = type(exc).__name__
+        else:
+            raised = None
+        why = _refusal_why(raised, predicted, true)
+        if why:
+            fail(f"abstractor_agreement({list(predicted)}, {list(true)}, {n_classes}) {why}")
     return f"{n} label sets right: agreement and the confusion of true (rows) against predicted (columns)"

@@ -22,6 +22,7 @@ import re
 import secrets
 import signal
 import subprocess
+import tempfile
 import sys
 import threading
 import time
@@ -201,8 +202,9 @@ def execute(nb_path: Path, scratch: Path, settings: RunSettings, *, uid: int | N
     (None: the grader's, in a user namespace). ``probes``: the judges' probe cells
     (``{"key", "after", "code"}``), each run right after its graded cell ran cleanly.
     """
-    work, ipc, runtime = scratch / "work", scratch / "ipc", scratch / "runtime"
-    for folder in (work, ipc, runtime):
+    work, runtime = scratch / "work", scratch / "runtime"
+    ipc = _ipc_dir(scratch)
+    for folder in (work, runtime):
         folder.mkdir()
     if uid is not None:
         for folder in (work, ipc):
@@ -210,20 +212,38 @@ def execute(nb_path: Path, scratch: Path, settings: RunSettings, *, uid: int | N
     run = Run()
     cgroups, run.cgroup_why = sandbox.make_cgroup(f"leo-grade-{os.getpid()}-{secrets.token_hex(6)}", settings.limits)
     try:
-        _launch_and_wait(run, scratch, nb_path, cgroups, settings, uid, probes)
+        _launch_and_wait(run, scratch, nb_path, cgroups, settings, uid, probes, ipc)
     finally:
         run.oom_kills = sandbox.cgroup_oom_kills(cgroups)
         run.cgroup_left = sandbox.remove_cgroup(cgroups)
+        if ipc.parent != scratch:
+            sandbox.remove_tree(ipc)
     return run
 
 
-def _write_sandbox_config(scratch: Path, cgroups: list[str], settings: RunSettings, uid: int | None) -> None:
+#: Longest path of the kernel's IPC sockets (``<ipc>/kernel-<port>``): a unix socket's path holds
+#: at most 107 bytes, and a deep scratch folder (a test's tmp_path, a long TMPDIR) would pass that.
+MAX_IPC_PATH = 100
+
+
+def _ipc_dir(scratch: Path) -> Path:
+    """A new folder for the kernel's sockets: ``scratch/ipc``, or a short one in /tmp when that path is too long
+    (removed after the run)."""
+    ipc = scratch / "ipc"
+    if len(os.fsencode(str(ipc / "kernel-65535"))) > MAX_IPC_PATH:
+        return Path(tempfile.mkdtemp(prefix="leo-ipc-", dir="/tmp"))
+    ipc.mkdir()
+    return ipc
+
+
+def _write_sandbox_config(scratch: Path, cgroups: list[str], settings: RunSettings, uid: int | None,
+                          ipc: Path) -> None:
     """``scratch/sandbox.json``: how the launcher starts the kernel (:func:`sandbox.launch`)."""
     sandboxed = settings.sandboxed
     config = {
         "cgroups": cgroups,
         "sandbox": sandboxed, "work_dir": str(scratch / "work"),
-        "ipc_dir": str(scratch / "ipc") if sandboxed else None,
+        "ipc_dir": str(ipc) if sandboxed else None,
         "uid": uid if sandboxed else None, "binds": sandbox.sandbox_binds() if sandboxed else [],
         "env": sandbox.kernel_env({"LEO_CHECKS_STRICT": "1", "LEO_QUICK": "1" if settings.quick else "0"}),
         "limits": dataclasses.asdict(settings.limits),
@@ -233,7 +253,8 @@ def _write_sandbox_config(scratch: Path, cgroups: list[str], settings: RunSettin
     (scratch / "sandbox.json").write_text(json.dumps(config), encoding="utf-8")
 
 
-def _write_job(scratch: Path, nb_path: Path, settings: RunSettings, probes: list[dict], progress_fd: int) -> None:
+def _write_job(scratch: Path, nb_path: Path, settings: RunSettings, probes: list[dict], progress_fd: int,
+               ipc: Path) -> None:
     """``scratch/job.json``: what the runner runs, and where it reports (``progress_fd``)."""
     job = {
         "notebook": str(nb_path),
@@ -244,7 +265,7 @@ def _write_job(scratch: Path, nb_path: Path, settings: RunSettings, probes: list
         "max_output_bytes": settings.max_output_bytes,
         "kernel_name": "python3",
         "launcher_argv": sandbox.kernel_argv(scratch / "sandbox.json"),
-        "ipc_path": str(scratch / "ipc" / "kernel") if settings.sandboxed else None,
+        "ipc_path": str(ipc / "kernel") if settings.sandboxed else None,
         "probes": probes,
         "memory_bytes": settings.limits.memory_bytes,
     }
@@ -252,11 +273,11 @@ def _write_job(scratch: Path, nb_path: Path, settings: RunSettings, probes: list
 
 
 def _launch_and_wait(run: Run, scratch: Path, nb_path: Path, cgroups: list[str], settings: RunSettings,
-                     uid: int | None, probes: list[dict]) -> None:
+                     uid: int | None, probes: list[dict], ipc: Path) -> None:
     """Start the runner on ``nb_path`` with the sandbox in ``cgroups``, wait, kill what is left; fill ``run``."""
-    _write_sandbox_config(scratch, cgroups, settings, uid)
+    _write_sandbox_config(scratch, cgroups, settings, uid, ipc)
     read_fd, write_fd = os.pipe()
-    _write_job(scratch, nb_path, settings, probes, write_fd)
+    _write_job(scratch, nb_path, settings, probes, write_fd, ipc)
     env = dict(os.environ)
     env.update({"JUPYTER_RUNTIME_DIR": str(scratch / "runtime"), "JUPYTER_PLATFORM_DIRS": "1",
                 "PYDEVD_DISABLE_FILE_VALIDATION": "1"})
