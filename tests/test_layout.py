@@ -3,6 +3,7 @@ results/ holds data only (the code that made a record lives in studies/ or is a 
 from __future__ import annotations
 
 import ast
+import importlib.util
 import subprocess
 from pathlib import Path
 
@@ -169,3 +170,29 @@ def test_every_public_function_has_type_hints():
         if node.returns is None or any(a.annotation is None for a in args):
             missing.append(f"{path.relative_to(REPO)}:{node.lineno} {cls + '.' if cls else ''}{node.name}")
     assert not missing, f"annotate every parameter and the return value: {missing}"
+
+
+def _is_module(name: str) -> bool:
+    try:
+        return importlib.util.find_spec(name) is not None
+    except ModuleNotFoundError:  # a parent that is a module, not a package
+        return False
+
+
+def test_the_studies_and_benchmarks_import_names_the_package_has():
+    """studies/ and benchmarks/ are scripts no test runs whole (hours of compute, recorded inputs): at least
+    every package name they import must exist, so a rename in the library cannot leave them broken."""
+    import importlib
+
+    missing = []
+    for path in sorted([*(REPO / "studies").rglob("*.py"), *(REPO / "benchmarks").rglob("*.py"),
+                        *(REPO / "scripts").rglob("*.py")]):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("leo_tutorial"):
+                module = importlib.import_module(node.module)
+                missing += [f"{path.relative_to(REPO)}: {node.module}.{a.name}" for a in node.names
+                            if not hasattr(module, a.name) and not _is_module(f"{node.module}.{a.name}")]
+            elif isinstance(node, ast.Import):
+                missing += [f"{path.relative_to(REPO)}: {a.name}" for a in node.names
+                            if a.name.startswith("leo_tutorial") and not _is_module(a.name)]
+    assert not missing, f"imports of names the package no longer has: {missing}"
