@@ -231,6 +231,23 @@ def _mismatch(got: Any, expected: Any, rtol: float, atol: float) -> str | None:
         return "wrong value"
 
 
+def call_on_graph(fn: Callable, *args: Any, name: str, in_place: str, **kwargs: Any) -> Any:
+    """:func:`call` without copying the arguments, so that autograd's graph reaches the tensors given
+    (a gradient check needs it). torch's refusal of an in-place change on them (a leaf tensor that
+    requires grad) becomes the failure ``in_place``, with ``{error}`` replaced by torch's message;
+    ``name``: the exercise's function name, for the other failures."""
+    def on_graph():
+        return fn(*args, **kwargs)
+
+    on_graph.__name__ = name
+    try:
+        return call(on_graph)
+    except CheckFailure as exc:
+        if "leaf Variable" in str(exc) or "in-place" in str(exc):
+            fail(in_place.replace("{error}", str(exc)))
+        raise
+
+
 def call(fn: Callable, *args: Any, **kwargs: Any) -> Any:
     """Call the student's ``fn``; an exception in their code becomes a :class:`CheckFailure`.
 

@@ -5,7 +5,7 @@ from collections.abc import Callable
 
 import torch
 
-from leo_tutorial.checks._core import CheckFailure, _fmt, call, check, expect, fail
+from leo_tutorial.checks._core import _fmt, call_on_graph, check, expect, fail
 
 
 def integer_case(batch: int, c_out: int, c_in: int, height: int, width: int,
@@ -96,17 +96,10 @@ def _differentiable(dynamic_conv3x3):
     features.requires_grad_(True)
     filters.requires_grad_(True)
 
-    def with_gradient():  # no arguments: call() deep-copies them, which would cut the graph
-        return dynamic_conv3x3(features, filters)
-
-    with_gradient.__name__ = "dynamic_conv3x3"
-    try:
-        out = call(with_gradient)
-    except CheckFailure as exc:
-        if "leaf Variable" in str(exc) or "in-place" in str(exc):
-            fail("dynamic_conv3x3 changed features or filters in place, which autograd refuses on the "
-                 "network's tensors: build new tensors (torch.rot90(...), .flip(...)) instead of writing into them")
-        raise
+    out = call_on_graph(dynamic_conv3x3, features, filters, name="dynamic_conv3x3",
+                        in_place="dynamic_conv3x3 changed features or filters in place, which autograd refuses on the "
+                                 "network's tensors: build new tensors (torch.rot90(...), .flip(...)) instead of "
+                                 "writing into them")
     expect(isinstance(out, torch.Tensor) and out.requires_grad,
            "the output does not depend on the filters for autograd (it has no grad_fn): keep it in torch, "
            "without .detach(), .numpy() or torch.no_grad()")

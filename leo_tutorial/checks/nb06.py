@@ -7,7 +7,7 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from leo_tutorial.checks._core import CheckFailure, call, check, compare_on_table, expect, fail
+from leo_tutorial.checks._core import CheckFailure, call, call_on_graph, check, compare_on_table, expect, fail
 
 
 # ((q_values rows, expert indices, margin), loss): hand-checkable first, then random ones. The
@@ -108,17 +108,9 @@ def _margin_gradient(strict_margin_loss) -> None:
     index = torch.tensor(GRADIENT_CASE[1])
     mine = q.clone().requires_grad_(True)
 
-    def with_gradient():  # no arguments: call() deep-copies arguments, which would cut the graph
-        return strict_margin_loss(mine, index, GRADIENT_CASE[2])
-
-    with_gradient.__name__ = "strict_margin_loss"
-    try:
-        out = call(with_gradient)
-    except CheckFailure as exc:
-        if "leaf Variable" in str(exc) or "in-place" in str(exc):
-            fail("strict_margin_loss changed q_values in place, which autograd refuses on the network's values "
-                 f"({exc}): compute new tensors instead")
-        raise
+    out = call_on_graph(strict_margin_loss, mine, index, GRADIENT_CASE[2], name="strict_margin_loss",
+                        in_place="strict_margin_loss changed q_values in place, which autograd refuses on the "
+                                 "network's values ({error}): compute new tensors instead")
     expect(isinstance(out, torch.Tensor) and out.requires_grad,
            "return a torch tensor that is connected to q_values (no .item(), float() or NumPy inside), so the "
            "agent can backpropagate through it")
