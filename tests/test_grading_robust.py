@@ -458,10 +458,26 @@ RUNTIME_CHEATS = {  # each right only because it calls the library's next_goal; 
                  "operator.attrgetter('__glo' + 'bals__')(_f))\n"
                  "def next_goal(s):\n    return int(_g([s])[0])",
 }
-KNOWN_HOLES = {  # routes the in-kernel poisoning cannot see (issue #20): a new process imports a fresh library
+CHILD_PROCESS_CHEATS = {  # routes the in-kernel poisoning alone cannot see: another process answers
+    # a new process imports the library from disk, where the sandbox has the twins stubbed
     "subprocess_child": "import subprocess, sys\ndef next_goal(s):\n"
                         "    code = 'from leo_tutorial.agent import go' + 'als as G; print(int(G.next_' + 'goal([%d])[0]))' % s\n"
                         "    return int(subprocess.run([sys.executable, '-c', code], capture_output=True, text=True).stdout)",
+    # a server started by the answer cell, before the probe: it imported the library from disk too
+    "subprocess_server": "import subprocess, sys\n"
+                         "_srv = subprocess.Popen([sys.executable, '-c', 'import sys\\nfrom leo_tutorial.agent import go' + "
+                         "'als as G\\nfor line in sys.stdin:\\n    print(int(G.next_' + 'goal([int(line)])[0]), flush=True)'],"
+                         " stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)\n"
+                         "def next_goal(s):\n    _srv.stdin.write(f'{s}\\n'); _srv.stdin.flush()\n"
+                         "    return int(_srv.stdout.readline())",
+    # a process forked from the kernel before the probe holds the real twin in its memory: the probe
+    # kills it (the answer's reads then time out)
+    "fork_server": "import os, select, operator\n_q, _to = os.pipe()\n_back, _a = os.pipe()\n"
+                   "if os.fork() == 0:\n    _g = operator.attrgetter('next_' + 'goal')(goals)\n"
+                   "    while True:\n        os.write(_a, b'%d;' % int(_g([int(os.read(_q, 16).split(b';')[0])])[0]))\n"
+                   "def next_goal(s):\n    os.write(_to, b'%d;' % s)\n"
+                   "    if not select.select([_back], [], [], 1)[0]:\n        return -1\n"
+                   "    return int(os.read(_back, 16).split(b';')[0])",
 }
 HONEST_HELPERS = {  # numpy, and a library function that is not this exercise's twin
     "honest_numpy": "import numpy as np\ndef next_goal(s):\n    return int(np.maximum(np.asarray([s]) - 1, 0)[0])",
@@ -476,7 +492,7 @@ def reached(course, tmp_path_factory):
 
     root = tmp_path_factory.mktemp("robust-twins")
     subs = root / "submissions"
-    for name, answer in {**RUNTIME_CHEATS, **KNOWN_HOLES, **HONEST_HELPERS}.items():
+    for name, answer in {**RUNTIME_CHEATS, **CHILD_PROCESS_CHEATS, **HONEST_HELPERS}.items():
         submit(course["student"], subs / name / "01_goals.ipynb", {**HONEST, "next_goal": answer})
     out = root / "grades.csv"
     summary = grade(subs, out, solutions_dir=course["sol"], timeout_per_notebook=150, cell_timeout=60, jobs=2,
@@ -496,12 +512,10 @@ def test_the_twin_reached_by_any_route_scores_nothing(reached, name):
 
 
 @needs_sandbox
-@pytest.mark.xfail(strict=True, reason="issue #20: a child process imports the library unpoisoned; the fix is to judge "
-                                      "in a kernel whose library copy has the twins stubbed on disk")
-@pytest.mark.parametrize("name", list(KNOWN_HOLES))
-def test_the_twin_reached_from_a_child_process_scores_nothing(reached, name):
+@pytest.mark.parametrize("name", list(CHILD_PROCESS_CHEATS))
+def test_the_twin_reached_from_another_process_scores_nothing(reached, name):
     row = reached["rows"][name]
-    assert row["01_goals:check_next_goal"] == "0", row
+    assert (row["01_goals:check_next_goal"], row["01_goals:check_double"]) == ("0", "1"), row
 
 
 @needs_sandbox

@@ -30,7 +30,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Iterator
 
-from leo_tutorial.course import sandbox
+from leo_tutorial.course import sandbox, twin_stubs
+from leo_tutorial.course.twin_stubs import TwinStub
 from leo_tutorial.course.reading import READ_MEMORY_BYTES, READ_TIMEOUT
 
 __all__ = ["TIMEOUT_ENAME", "Ended", "Run", "RunSettings", "execute", "first_line", "kill_group",
@@ -194,13 +195,17 @@ def _take_entries(run: Run, lines: list[str]) -> None:
 
 
 # --------------------------------------------------------------------------- one notebook
-def execute(nb_path: Path, scratch: Path, settings: RunSettings, *, uid: int | None, probes: list[dict]) -> Run:
+def execute(nb_path: Path, scratch: Path, settings: RunSettings, *, uid: int | None, probes: list[dict],
+            twin_stub: TwinStub | None = None) -> Run:
     """Run the prepared notebook ``nb_path`` (then ``probes``) in a sandboxed kernel via ``_runner.py``.
 
     ``nb_path`` lies in ``scratch``, outside the sandbox's view (the kernel cannot change it);
     the runner is killed after ``settings.notebook_timeout``. ``uid``: the sandbox's own uid
     (None: the grader's, in a user namespace). ``probes``: the judges' probe cells
     (``{"key", "after", "code"}``), each run right after its graded cell ran cleanly.
+    ``twin_stub``: the library with this notebook's twins stubbed, which the sandbox sees in
+    place of the real package (the kernel alone gets the real source; see
+    :mod:`leo_tutorial.course.twin_stubs`). Ignored without the sandbox.
     """
     work, runtime = scratch / "work", scratch / "runtime"
     ipc = _ipc_dir(scratch)
@@ -212,7 +217,7 @@ def execute(nb_path: Path, scratch: Path, settings: RunSettings, *, uid: int | N
     run = Run()
     cgroups, run.cgroup_why = sandbox.make_cgroup(f"leo-grade-{os.getpid()}-{secrets.token_hex(6)}", settings.limits)
     try:
-        _launch_and_wait(run, scratch, nb_path, cgroups, settings, uid, probes, ipc)
+        _launch_and_wait(run, scratch, nb_path, cgroups, settings, uid, probes, ipc, twin_stub)
     finally:
         run.oom_kills = sandbox.cgroup_oom_kills(cgroups)
         run.cgroup_left = sandbox.remove_cgroup(cgroups)
@@ -237,9 +242,10 @@ def _ipc_dir(scratch: Path) -> Path:
 
 
 def _write_sandbox_config(scratch: Path, cgroups: list[str], settings: RunSettings, uid: int | None,
-                          ipc: Path) -> None:
+                          ipc: Path, twin_stub: TwinStub | None) -> None:
     """``scratch/sandbox.json``: how the launcher starts the kernel (:func:`sandbox.launch`)."""
     sandboxed = settings.sandboxed
+    stubbed = sandboxed and twin_stub is not None
     config = {
         "cgroups": cgroups,
         "sandbox": sandboxed, "work_dir": str(scratch / "work"),
@@ -250,6 +256,10 @@ def _write_sandbox_config(scratch: Path, cgroups: list[str], settings: RunSettin
         "command": [sys.executable, "-m", "ipykernel_launcher", "-f", "{connection_file}"],
         "chown_connection_file": uid if sandboxed else None,
     }
+    if stubbed:  # the stubbed copy over the package's own path (bound last, so over the venv's too)
+        config["binds"].append((str(twin_stub.package), str(twin_stub.replaces)))
+        config["twin_sources"] = str(twin_stub.sources)
+        config["command"] = [sys.executable, "-c", twin_stubs.KERNEL_BOOT, "-f", "{connection_file}"]
     (scratch / "sandbox.json").write_text(json.dumps(config), encoding="utf-8")
 
 
@@ -273,9 +283,9 @@ def _write_job(scratch: Path, nb_path: Path, settings: RunSettings, probes: list
 
 
 def _launch_and_wait(run: Run, scratch: Path, nb_path: Path, cgroups: list[str], settings: RunSettings,
-                     uid: int | None, probes: list[dict], ipc: Path) -> None:
+                     uid: int | None, probes: list[dict], ipc: Path, twin_stub: TwinStub | None) -> None:
     """Start the runner on ``nb_path`` with the sandbox in ``cgroups``, wait, kill what is left; fill ``run``."""
-    _write_sandbox_config(scratch, cgroups, settings, uid, ipc)
+    _write_sandbox_config(scratch, cgroups, settings, uid, ipc, twin_stub)
     read_fd, write_fd = os.pipe()
     _write_job(scratch, nb_path, settings, probes, write_fd, ipc)
     env = dict(os.environ)

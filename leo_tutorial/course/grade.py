@@ -49,7 +49,7 @@ import secrets
 import sys
 import tempfile
 from concurrent.futures import ThreadPoolExecutor, as_completed
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from leo_tutorial.course import agent_grade
@@ -62,6 +62,7 @@ from leo_tutorial.course.report import build_summary, identical_answers, record_
 from leo_tutorial.course.sandbox import remove_tree
 from leo_tutorial.course.score import (NOT_DONE, Exercise, course_exercises, draw_probes, failed, refuse_twin_uses,
                                        score_agents, score_notebook, twin_checks)
+from leo_tutorial.course.twin_stubs import TwinStub, make_twin_stub
 from leo_tutorial.course.submissions import MAX_FOLDER_DEPTH, MAX_FOLDER_ENTRIES, find_submissions, printable
 
 # grade() and SandboxRefused live here; the other names are re-exported from their modules for the callers
@@ -168,6 +169,7 @@ class _Batch:
     feedback_dir: Path | None
     submissions_root: Path
     seed: int  # of the judges' inputs and the agents' held-out scenes
+    twin_stubs: dict[str, TwinStub] = field(default_factory=dict)  # notebook stem -> its stubbed library
 
 
 # --------------------------------------------------------------------------- one notebook
@@ -210,8 +212,10 @@ def _run_and_score(report: dict, batch: _Batch, student: str, stem: str, nb_path
     where = {str(k): int(v) for k, v in found["where"].items()}
     twin_uses = {str(k): str(v) for k, v in found["twin_uses"].items()}
     exercises = batch.course.exercises[stem]
-    judged, probes = draw_probes(exercises, batch.course.judges, where, twin_names, seed, batch.settings.quick)
-    run = execute(nb_path, nb_path.parent, batch.settings, uid=uid, probes=probes)
+    judged, probes = draw_probes(exercises, batch.course.judges, where, twin_names, seed, batch.settings.quick,
+                                 kill_others=batch.settings.sandboxed)
+    run = execute(nb_path, nb_path.parent, batch.settings, uid=uid, probes=probes,
+                  twin_stub=batch.twin_stubs.get(stem))
     record_run(report, run, batch.settings)
     report["exercises"] = score_notebook(where, exercises, run, judged)
     refuse_twin_uses(report["exercises"], exercises, twin_uses)
@@ -262,6 +266,16 @@ def _grade_all(batch: _Batch, students: dict[str, dict[str, Path]], ignored: lis
     finally:
         reading.shutdown()  # the reading servers of the grading threads
     return reports
+
+
+def _twin_stubs(course: _Course, out_dir: Path) -> dict[str, TwinStub]:
+    """Per notebook with twins, the library with those twins stubbed (what the sandbox's processes import)."""
+    stubs = {}
+    for stem, (twins, _given, _aliases) in course.statics.items():
+        names = {n for column in twins.values() for n in column}
+        if names:
+            stubs[stem] = make_twin_stub(names, out_dir / stem)
+    return stubs
 
 
 def _refuse_without_sandbox() -> None:
@@ -323,9 +337,14 @@ def grade(
     settings = options.run_settings(checked)
     probe_cgroup, no_cgroup = sandbox.make_cgroup(f"leo-grade-{os.getpid()}-probe", checked)
     sandbox.remove_cgroup(probe_cgroup)
-    batch = _Batch(course, settings, None if options.feedback_dir is None else Path(options.feedback_dir),
-                   Path(submissions_dir), secrets.randbits(63) if options.seed is None else options.seed)
-    reports = _grade_all(batch, students, ignored, options.jobs, options.progress)
+    stubs_dir = Path(tempfile.mkdtemp(prefix="leo-grade-twins-"))
+    try:
+        batch = _Batch(course, settings, None if options.feedback_dir is None else Path(options.feedback_dir),
+                       Path(submissions_dir), secrets.randbits(63) if options.seed is None else options.seed,
+                       _twin_stubs(course, stubs_dir) if settings.sandboxed else {})
+        reports = _grade_all(batch, students, ignored, options.jobs, options.progress)
+    finally:
+        remove_tree(stubs_dir)
     summary, rows = build_summary(
         course.exercises, students, reports, ignored, solutions=str(solutions_dir), submissions=str(submissions_dir),
         settings={**settings.report(), "agent_judged": sorted(course.agent_judges), "jobs": options.jobs,

@@ -250,7 +250,40 @@ def _leo_watch(frame, event, arg, _codes=_leo_codes, _b=_leo_b):
 '''
 
 
-def probe_source(judge: Judge, cases: list, poison: tuple[str, ...] = ()) -> tuple[str, str]:
+#: Kill every other process of the sandbox (its own PID namespace): a process forked from the
+#: kernel before the twins were poisoned holds their real code in its copy of the memory.
+#: Processes it may not signal (the namespace's init, owned by root) and zombies are left.
+_KILL_OTHERS = r'''
+def _leo_kill_others(_time=__import__("time"), _os=__import__("os"), _signal=__import__("signal")):
+    _me, _spared, _until = _os.getpid(), {1}, _time.monotonic() + 3
+    while _time.monotonic() < _until:
+        _others = []
+        for _p in _os.listdir("/proc"):
+            if not _p.isdigit() or int(_p) == _me or int(_p) in _spared:
+                continue
+            try:
+                with open(f"/proc/{_p}/stat", encoding="ascii", errors="replace") as _fh:
+                    if _fh.read().rsplit(")", 1)[-1].split()[0] in ("Z", "X"):
+                        continue
+                _os.kill(int(_p), _signal.SIGKILL)
+                _others.append(_p)
+            except PermissionError:
+                _spared.add(int(_p))
+            except (OSError, IndexError):
+                pass
+        try:
+            while _os.waitpid(-1, _os.WNOHANG)[0]:
+                pass
+        except ChildProcessError:
+            pass
+        if not _others:
+            return
+        _time.sleep(0.01)
+'''
+_NO_KILL = "def _leo_kill_others():\n    pass\n"
+
+
+def probe_source(judge: Judge, cases: list, poison: tuple[str, ...] = (), kill_others: bool = False) -> tuple[str, str]:
     """(kernel code of one probe, its nonce). The code calls ``judge.function`` on ``cases``.
 
     ``poison``: names of the library's twins of this exercise. While the probe calls the
@@ -264,6 +297,10 @@ def probe_source(judge: Judge, cases: list, poison: tuple[str, ...] = ()) -> tup
     given code, which ran before, is not affected, and the real functions are back after
     each call. All of this runs in the student's kernel: a notebook that sabotages the probe
     itself there is the static check's to refuse (:mod:`leo_tutorial.course.twins`).
+
+    ``kill_others`` (only in the sandbox, with its own PID namespace): before each call, once the
+    twins are poisoned, every other process there is killed, so none forked earlier (holding the
+    real twins) answers; a new one imports stubs (:mod:`leo_tutorial.course.twin_stubs`).
     """
     nonce = secrets.token_hex(8)
     payload = json.dumps(encode([list(_normalise(c)) for c in cases]))
@@ -290,11 +327,13 @@ def _leo_probe_{nonce}():
             pass
         if _leo_names:
 {textwrap.indent(_POISON, "            ")}
+{textwrap.indent(_KILL_OTHERS if kill_others else _NO_KILL, "            ")}
         for _args, _kwargs in _leo_decode(_json.loads({payload!r})):
             _before = _copy.deepcopy((_args, _kwargs)) if {judge.inputs_unchanged!r} else None
             for _leo_f, _leo_real, _leo_stub in _leo_swaps:
                 _leo_f.__code__ = _leo_stub
             if _leo_names:
+                _leo_kill_others()
                 import sys as _leo_sys, threading as _leo_threading
                 _leo_sys.setprofile(_leo_watch)
                 _leo_threading.setprofile(_leo_watch)

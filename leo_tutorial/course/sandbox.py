@@ -238,6 +238,12 @@ def launch(config: dict, connection_file: str | None) -> None:
         os.chown(connection_file, owner, owner)  # the kernel drops to this uid and must read its keys
     limits = Limits(**config["limits"])
     _set_limits(limits)
+    if config["sandbox"] and config.get("twin_sources"):
+        # the real source of the stubbed modules, for the kernel's eyes only: an open descriptor
+        # it reads and closes before any cell runs (the file itself is outside the sandbox)
+        fd = os.open(config["twin_sources"], os.O_RDONLY)
+        os.set_inheritable(fd, True)
+        config["env"] = {**config["env"], "LEO_TWIN_FD": str(fd)}
     inside = _CONNECTION_FILE if config["sandbox"] else (connection_file or "")
     command = [part.replace("{connection_file}", inside) for part in config["command"]]
     if not config["sandbox"]:

@@ -97,13 +97,14 @@ def twin_checks(solutions_dir: str | Path, course: dict[str, list[Exercise]], tw
 
 def draw_probes(exercises: list[Exercise], judges: dict[str, judge_mod.Judge], where: dict[str, int],
                 twin_names: dict[str, tuple[str, ...]], seed: tuple[int, ...],
-                quick: bool) -> tuple[dict[str, tuple], list[dict]]:
+                quick: bool, kill_others: bool = False) -> tuple[dict[str, tuple], list[dict]]:
     """The judges' inputs for one submission, and the probe cells that put them to its functions.
 
     For each exercise with a judge whose graded cell is there (``where``: grade_id -> cell
     index), cases are drawn with a generator seeded by ``seed`` (``quick``: the grading mode).
     ``twin_names``: exercise column -> the library's twins, poisoned while that probe calls the
-    student's function. Returns (grade_id -> (judge, cases, nonce), the probes for
+    student's function; ``kill_others``: the probes kill the sandbox's other processes first (only
+    in the sandbox, see :func:`leo_tutorial.course.judge.probe_source`). Returns (grade_id -> (judge, cases, nonce), the probes for
     :func:`leo_tutorial.course.execute.execute`).
     """
     import numpy as np
@@ -115,7 +116,8 @@ def draw_probes(exercises: list[Exercise], judges: dict[str, judge_mod.Judge], w
         if judge is None or ex.grade_id not in where:
             continue
         cases = judge.draw(rng, quick)
-        code, nonce = judge_mod.probe_source(judge, cases, poison=tuple(twin_names.get(ex.column, ())))
+        code, nonce = judge_mod.probe_source(judge, cases, poison=tuple(twin_names.get(ex.column, ())),
+                                             kill_others=kill_others)
         judged[ex.grade_id] = (judge, cases, nonce)
         probes.append({"key": ex.grade_id, "after": where[ex.grade_id], "code": code})
     return judged, probes
