@@ -15,7 +15,9 @@ Each copy records the SHA-1 of its source's cells in ``metadata.leo_book.source_
 ``stale_lessons()`` (and ``tests/test_book.py``) can tell when a lesson must be re-executed.
 
 Run it with ``bash scripts/execute_solutions.sh`` (all lessons) or
-``.venv/bin/python book/lessons.py solutions/01_block_world.ipynb`` (some).
+``.venv/bin/python book/lessons.py solutions/01_block_world.ipynb`` (some). After a change to a
+lesson's prose alone, ``--prose-only`` copies the new markdown into the executed copy without
+running it (refused when a code cell changed).
 """
 from __future__ import annotations
 
@@ -169,6 +171,39 @@ def stale_lessons(solutions_dir: Path = SOLUTIONS, lessons_dir: Path = LESSONS) 
     return stale
 
 
+def code_sources(nb) -> list[str]:
+    """The sources of a notebook's code cells, in order: what its outputs were computed from."""
+    return [cell.source for cell in nb.cells if cell.cell_type == "code"]
+
+
+def update_prose(source: Path, out_dir: Path = LESSONS) -> Path:
+    """Give a lesson's executed copy the solution's markdown cells, without re-executing it.
+
+    Why: a change to a lesson's prose alone leaves every output of its copy valid, and
+    executing a full-mode lesson takes up to 10 minutes. The copy keeps its code cells and
+    outputs; its markdown cells become the solution's and ``source_sha1`` is recomputed. Raises
+    ValueError, naming the lesson, when the copy is missing, when any code cell differs (the
+    outputs would then be stale: re-execute it) or when the cells do not line up."""
+    source = Path(source)
+    dest = Path(out_dir) / source.name
+    if not dest.is_file():
+        raise ValueError(f"{source.name}: no executed copy at {dest}; execute it: "
+                         f".venv/bin/python book/lessons.py solutions/{source.name}")
+    nb = nbformat.read(source, as_version=4)
+    executed = nbformat.read(dest, as_version=4)
+    if code_sources(nb) != code_sources(executed) or \
+            [c.cell_type for c in nb.cells] != [c.cell_type for c in executed.cells]:
+        raise ValueError(f"{source.name}: its code cells differ from those of {dest.name}, so the copy's "
+                         f"outputs would be stale; re-execute it: .venv/bin/python book/lessons.py "
+                         f"solutions/{source.name}")
+    for cell, new in zip(executed.cells, nb.cells):
+        if cell.cell_type == "markdown":
+            cell.source = new.source
+    executed.metadata.setdefault("leo_book", {})["source_sha1"] = source_sha1(nb)
+    nbformat.write(executed, dest)
+    return dest
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("notebooks", nargs="*", type=Path,
@@ -177,8 +212,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--timeout", type=int, default=900, help="seconds per cell")
     parser.add_argument("--quick", action="store_true",
                         help=f"quick mode for every lesson, also those run in full mode by default ({sorted(FULL_MODE)})")
+    parser.add_argument("--prose-only", action="store_true",
+                        help="only copy the solutions' markdown into their executed copies (no kernel); "
+                             "refused for a lesson whose code cells changed")
     args = parser.parse_args(argv)
     paths = args.notebooks or solution_paths()
+    if args.prose_only:
+        for path in paths:
+            dest = update_prose(Path(path))
+            print(f"[book] {Path(path).name}: prose -> {dest.relative_to(ROOT)}")
+        return 0
     if args.stale:
         stale = set(stale_lessons())
         paths = [p for p in paths if Path(p).name in stale]

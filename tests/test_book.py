@@ -61,6 +61,30 @@ def test_lesson_copies_are_current():
                        "`bash scripts/execute_solutions.sh --stale` and commit book/lessons/")
 
 
+def test_prose_only_updates_markdown_and_refuses_code_changes(tmp_path):
+    """``--prose-only`` swaps the copy's markdown and sha for the solution's, keeps its outputs,
+    and refuses a lesson whose code changed (its outputs would be stale)."""
+    import nbformat
+    from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook, new_output
+
+    solution, copies = tmp_path / "07_x.ipynb", tmp_path / "lessons"
+    copies.mkdir()
+    executed = new_notebook(cells=[new_markdown_cell("old prose"), new_code_cell("print(1)")])
+    executed.cells[1].outputs = [new_output("stream", name="stdout", text="1\n")]
+    executed.metadata["leo_book"] = {"source_sha1": "old", "quick_mode": False}
+    nbformat.write(executed, copies / solution.name)
+    nbformat.write(new_notebook(cells=[new_markdown_cell("new prose"), new_code_cell("print(1)")]), solution)
+    lessons.update_prose(solution, copies)
+    updated = nbformat.read(copies / solution.name, as_version=4)
+    assert updated.cells[0].source == "new prose" and updated.cells[1].outputs[0].text == "1\n"
+    assert updated.metadata.leo_book.source_sha1 == lessons.source_sha1(nbformat.read(solution, as_version=4))
+    assert updated.metadata.leo_book.quick_mode is False
+    nbformat.write(new_notebook(cells=[new_markdown_cell("new prose"), new_code_cell("print(2)")]), solution)
+    with pytest.raises(ValueError, match="07_x.ipynb: its code cells differ.*re-execute it"):
+        lessons.update_prose(solution, copies)
+    assert nbformat.read(copies / solution.name, as_version=4).cells[1].source == "print(1)"
+
+
 def test_full_mode_lessons_were_run_in_full_mode():
     """Lessons whose quick mode compares nothing (04, 07) are shown as a student runs them."""
     for path in sorted(lessons.LESSONS.glob("*.ipynb")):

@@ -318,9 +318,9 @@ cells = [
     reaches the goal, and whether the greedy agent builds the whole house. Before training,
     random networks agree with the expert on almost nothing.
 
-    Measured here with one torch thread, the other core busy with a second job: 300 updates
-    and 10 held-out episodes in 585 s (1.9 s per update; the 3 updates of quick mode in 12 s).
-    The cell prints its own time. By default it trains 300 updates and scores 10 held-out episodes; in quick mode
+    The cell prints its own time: on the course's 2-core machine, one torch thread, the other
+    core busy with a second job, its 300 updates and 10 held-out episodes took about ten minutes
+    (some 2 s per update), the 3 updates of quick mode a few seconds. By default it trains 300 updates and scores 10 held-out episodes; in quick mode
     (CI) 3 updates on a 32 × 32 heightmap: it only shows the code runs.
     """),
     code("""

@@ -295,8 +295,9 @@ cells = [
     every 100 updates. Below, updates on fresh half-expert batches from the small buffer above,
     with a hard update every 10. The margin loss printed is the sum of the two margin terms
     *before* the weight 0.1; with random weights many actions are violators, so it starts near
-    2 × 0.1. Measured time of this cell on the machine above, one torch thread: 75 s for the
-    40 updates of full mode (1.9 s per update), 5 s for the 3 of quick mode.
+    2 × 0.1. The cell prints its own time; on the machine above, one torch thread, the 40
+    updates of full mode took about a minute or two (some 2 s per update), the 3 of quick mode
+    a few seconds.
     """),
     code("""
     agent.learner.td_target_fn = asr_td_target            # every update now computes y with your function
@@ -326,9 +327,9 @@ cells = [
     md("""
     The grey lines are hard target updates: right after one, y changes (the targets now come
     from the updated networks) and the TD loss moves with it; it is not a curve that only goes
-    down. At lr 1e-4, 40 updates change little: in the measured full-mode run the margin loss
-    printed every 10 updates stayed between 0.17 and 0.22 and the TD loss rose from 0.002 to 0.09 as the hard updates
-    handed the growing values on. Learning shows over thousands of updates, with experience
+    down. At lr 1e-4, 40 updates change little: read the losses the cell printed every 10
+    updates. In full mode the margin loss stays near its start, about 2 × 0.1, and the TD
+    loss grows from near zero as the hard updates hand the growing values on. Learning shows over thousands of updates, with experience
     the agent collects itself: that loop, around this same update, is `leo_tutorial.train`
     (notebook 07). What this cell shows is your target and your margin loss at work inside the real update.
     """),

@@ -1,5 +1,16 @@
 """Source of solutions/07_leo.ipynb (run: python solutions/src/nb07_leo.py)."""
-from leo_tutorial.course.authoring import check, code, md, new_notebook, solution, write_notebook
+from leo_tutorial.course.authoring import check, code, md, new_notebook, recorded, solution, write_notebook
+
+LEO_DQN = "results/sweeps/course_recorded/HB1_leo-dqn-0-invariant_s0_a06ac3/log.jsonl"
+DQN = "results/sweeps/course_recorded/HB1_dqn-0_s0_3879ff/log.jsonl"
+SHIPPED = "results/checkpoints/HB1_leo-sdqfd-5_cpu-film_step500/record.json"
+HB1_LEO = "results/runs/hb1-leo-sdqfd-5-inv-s0/run/log.jsonl"
+HB1_SDQFD = "results/runs/hb1-sdqfd-5-s0/run/log.jsonl"
+
+
+def curve(log, rows):
+    """A log's eval success at the given rows, as the prose quotes it: '0.00 / 0.10 / 0.55'."""
+    return " / ".join(recorded(log, f"{row}.eval_success") for row in rows)
 
 cells = [
     md("""
@@ -252,18 +263,20 @@ cells = [
                 curves[f"{label} seed {config.seed}"] = runs
         fig = plots.learning_curves(curves, title="HB1, recorded runs (one line per seed)")
     """),
-    md("""
-    **What the logs show** (seed 0 of each agent, the runs that had been going longest when
-    this lesson was written; read the table above for the rows as they are now):
+    md(f"""
+    **What the logs show** (seed 0 of each agent; the table above prints every row):
 
-    * **LEO-SDQfD-5** climbs steadily, 0 → 0.58 → 0.88 → **1.0** eval success at updates
-      0 / 250 / 500 / **750**, about 8.5 minutes of wall time on this CPU. From there it
-      stays at 1.0 and finishes HB1 in the optimal 6 steps.
-    * **SDQfD-5** with the same 5 demonstrations and the same budget rises to **0.46** at
-      update 500, then falls back to **0.0**, and its episodes run to the 10-step limit again.
+    * **LEO-SDQfD-5** climbs steadily, {" → ".join(recorded(HB1_LEO, f"{i}.eval_success") for i in range(3))} →
+      **{recorded(HB1_LEO, "3.eval_success")}** eval success at updates 0 / 250 / 500 / **750**, about
+      {recorded(HB1_LEO, "3.wall_time", "{:.0f}")} s of wall time on this CPU. From there it stays at
+      {recorded(HB1_LEO, "-1.eval_success")} and finishes HB1 in {recorded(HB1_LEO, "-1.eval_mean_steps", "{:.0f}")} steps, the optimum.
+    * **SDQfD-5** with the same 5 demonstrations and the same budget rises to **{recorded(HB1_SDQFD, "2.eval_success")}** at
+      update 500, then falls back to **{recorded(HB1_SDQFD, "-1.eval_success")}** at update
+      {recorded(HB1_SDQFD, "-1.step", "{:,}")}, and its episodes run to the 10-step limit again
+      ({recorded(HB1_SDQFD, "-1.eval_mean_steps", "{:.1f}")} steps on average).
 
-    One seed per agent is not a statistic (the paper uses 4), and a second seed of each is being
-    recorded. The gap is still the paper's point. With only 5 demonstrations SDQfD has two
+    One or two seeds per agent are not a statistic (the paper uses 4; the table above prints the
+    second seed of each). The gap is still the paper's point. With only 5 demonstrations SDQfD has two
     signals: the sparse reward at the very end of an episode and the margin on 30 expert
     states. LEO gets a dense reward at every step (reach s̄ − 1, or −1 and a reset), so each
     sub-step of the house is learned as a one-step problem and a mistake ends the episode at
@@ -300,10 +313,10 @@ cells = [
     else:
         print("no recorded runs under", sweeps_root)
     """),
-    md("""
-    **What they show.** LEO-DQN-0 reads 0.00 / 0.10 / 0.55 at updates 250 / 500 / 750 and
-    **1.00** from update 1,000 on (1,260 s of run time), while DQN-0 ends at **0.00**
-    (best 0.00) after the same 1,500 updates: the expert's *observations* alone, turned into
+    md(f"""
+    **What they show.** LEO-DQN-0 reads {curve(LEO_DQN, (1, 2, 3))} at updates 250 / 500 / 750 and
+    **{curve(LEO_DQN, (4, 5, 6))}** at updates 1,000 / 1,250 / 1,500 ({recorded(LEO_DQN, "-1.wall_time", "{:,.0f}")} s of run time), while DQN-0
+    reads {curve(DQN, range(1, 7))} at every evaluation of the same {recorded(DQN, "-1.step", "{:,}")} updates: the expert's *observations* alone, turned into
     goals, are enough to learn HB1, as the paper found. With the plain-CNN abstractor LEO-SDQfD-5
     learned as fast as with the invariant one here (0.74 at 250, 1.00 from 500; the invariant
     runs 0.42 and 0.96 at 250, 0.98-1.00 from 500): on HB1 both abstractors are right on
@@ -312,16 +325,16 @@ cells = [
     abstractor is the weak part, as on HB4 (notebook 09), not on a task this small. One seed
     each: an illustration, not a measurement.
     """),
-    md("""
+    md(f"""
     ## The trained agent: what it does and what it sees
 
     The course ships one small trained agent, `results/checkpoints/HB1_leo-sdqfd-5_cpu-film_step500/`:
     LEO-SDQfD-5 at the default preset `cpu-film`, with the invariant abstractor of notebook 04,
     trained for 500 updates by `leo train` (the exact command is in its `README.md`). That took
-    675 s of wall time (401 s of CPU, one torch thread) on this course's 2-core machine while
-    other jobs ran beside it. Its evaluation success was 0.00 / 0.90 / 1.00 at updates 0 / 250 /
-    500 (20 episodes each), and `leo eval` measured **1.00 on 50 held-out test scenes**, 6 actions
-    each, the optimum.
+    {recorded(SHIPPED, "train_wall_s", "{:.0f}")} s of wall time ({recorded(SHIPPED, "train_cpu_s", "{:.0f}")} s of CPU, one torch thread) on this course's 2-core machine while
+    other jobs ran beside it. Its evaluation success was {" / ".join(recorded(SHIPPED, f"eval_during_training.success.{u}") for u in (0, 250, 500))} at updates 0 / 250 /
+    500 (20 episodes each), and `leo eval` measured **{recorded(SHIPPED, "eval_50.success_rate")} on 50 held-out test scenes**, {recorded(SHIPPED, "eval_50.mean_steps", "{:.0f}")} actions
+    each on average (the optimum is 6).
 
     `pictures.load_shipped_agent` loads it. `pictures.agent_strip` plays one greedy episode on
     test scene 2,000,000 (the first scene of `leo eval`) and draws a panel per action: the

@@ -330,7 +330,7 @@ cells = [
     fig = agent_strip(trained, "HB1", seed=1_000_000, max_steps=config.max_steps,
                       title=f"h-SDQfD (Modified) after {config.updates} updates, greedy")
     """),
-    md("""
+    md(f"""
     ## Paper vs this course
 
     | | the paper | this notebook | why |
@@ -340,7 +340,7 @@ cells = [
     | missed goal | not stated for h-DQN | no reset: the top chooses again from where the bottom left it (LEO resets) | h-DQN has no reset rule; the episode ends only by success, an invalid scene or the step limit |
     | demonstrations | 100 episodes | 100 in the `make_agent` call above; 20 in the full-mode training cell | an earlier choice of the course, not a need: the planner takes about 0.2 s per HB1 episode here (notebook 02), so 100 would cost some 20 s more |
     | pre-training | the bottom on random goals first (h-DQN's practice) | `pretrain_updates` = 200 of 600 (full mode) | the paper gives no number |
-    | budget and evidence | 10,000 steps on HB1, 4 seeds, Fig. 6 | full mode 600 updates, 1 seed, recorded (`results/sweeps/course_recorded/`: Original 0.05, Modified 1.00); quick mode a 4-update toy | a laptop budget: 17 minutes for both runs (see *Time*) |
+    | budget and evidence | 10,000 steps on HB1, 4 seeds, Fig. 6 | full mode 600 updates, 1 seed, recorded (`results/sweeps/course_recorded/`: Original {recorded(ORIGINAL, "-1.eval_success")}, Modified {recorded(MODIFIED, "-1.eval_success")}); quick mode a 4-update toy | a laptop budget: {(float(recorded(ORIGINAL, "-1.wall_time", "{}")) + float(recorded(MODIFIED, "-1.wall_time", "{}"))) / 60:.0f} minutes of run time for both runs (see *Time*) |
     | networks | equivariant ASR at 128 px | the `cpu` preset (64 px; 32 px in quick mode) | CPU cost (notebook 05) |
     | simulation of the top | — | a coin-flip bottom level (`simulate`) | ours, to show the mechanism in seconds |
 

@@ -9,8 +9,41 @@ EXPERT_S0, EXPERT_S1 = (f"{RUNS}expertonly-s{s}-filmwide/run/test_eval.json" for
 COMMITTEE_LOG_S0, COMMITTEE_LOG_S1 = (f"{RUNS}committee-s{s}-filmwide/run/log.jsonl" for s in (0, 1))
 
 
+ONPOLICY3_S0, ONPOLICY3_S1 = (f"{RUNS}committee-s{s}-filmwide/eval100_step1000_onpolicy3.json" for s in (0, 1))
+EXPERT_LOG_S0, EXPERT_LOG_S1 = (f"{RUNS}expertonly-s{s}-filmwide/run/log.jsonl" for s in (0, 1))
+TRUE_LOG = f"{RUNS}true-s0-filmwide/run/log.jsonl"
+TRUE_EVAL = "results/hb4/eval100_true_s0_step10000.json"
+SDQFD_25, SDQFD_100 = (f"results/runs/hb4-sdqfd-{d}-s0-filmwide/eval100_step3000.json" for d in (25, 100))
+SELECT_S1 = "results/hb4/select_committee_s1_onpolicy2.json"
+DIAGNOSIS = "results/runs/hb4-leo-sdqfd-25-inv-s0/diagnosis/diagnosis.json"
+AMBIGUOUS = "results/hb4/ambiguous_pairs.json"
+
+
 def rate(path):
+    """The success rate of a 100-episode evaluation, as the prose quotes it (0.85)."""
     return recorded(path, "success_rate")
+
+
+def agreement(path, fmt="{:.2f}"):
+    """How often the abstractor was right on the states of an evaluation's episodes."""
+    return recorded(path, "abstractor_agreement", fmt)
+
+
+def seconds(log, row):
+    """A log row's ``wall_time`` in seconds (a float), for the table's times and per-update costs."""
+    return float(recorded(log, f"{row}.wall_time", "{}"))
+
+
+def run_time(log, row=-1):
+    """A log row's ``wall_time`` as the table writes it: '3,974 s (1 h 6 min)'."""
+    s = seconds(log, row)
+    hours, minutes = divmod(round(s / 60), 60)
+    return f"{s:,.0f} s ({hours} h {minutes} min)" if hours else f"{s:,.0f} s ({minutes} min)"
+
+
+# Seconds per update of the two committee runs (no native bf16) and of the perfect-label run (bf16).
+COST_FAST, COST_SLOW = sorted(seconds(log, 2) / 1000 for log in (COMMITTEE_LOG_S0, COMMITTEE_LOG_S1))
+COST_BF16 = seconds(TRUE_LOG, 20) / float(recorded(TRUE_LOG, "20.step", "{}"))
 
 
 cells = [
@@ -173,15 +206,15 @@ cells = [
 
     | recorded run | CPU | updates | run time (log's `wall_time`) | 100 held-out episodes |
     |---|---|---|---|---|
-    | `hb4-leo-sdqfd-25-committee-s0-filmwide` | AMD EPYC, AVX2 only (fp32) | 1,000 | 3,974 s (1 h 6 min) | {rate(COMMITTEE_S0)} |
-    | `hb4-leo-sdqfd-25-committee-s1-filmwide` | AMD EPYC, AVX2 only (fp32) | 1,000 | 2,321 s (39 min) | {rate(COMMITTEE_S1)} |
-    | `hb4-leo-sdqfd-25-true-s0-filmwide` (perfect labels) | a CPU with bf16 | 10,000 | 7,384 s (2 h 3 min) | 0.89 |
-    | `hb4-leo-sdqfd-25-expertonly-s0-filmwide` (expert-only committee) | AMD EPYC with bf16 | 3,000 | 2,940 s (49 min) | {rate(EXPERT_S0)} |
-    | `hb4-leo-sdqfd-25-expertonly-s1-filmwide` (expert-only committee) | AMD EPYC with bf16 | 2,500 (chosen) | 2,547 s (42 min) | {rate(EXPERT_S1)} |
+    | `hb4-leo-sdqfd-25-committee-s0-filmwide` | AMD EPYC, AVX2 only (fp32) | {recorded(COMMITTEE_LOG_S0, "2.step", "{:,}")} | {run_time(COMMITTEE_LOG_S0, 2)} | {rate(COMMITTEE_S0)} |
+    | `hb4-leo-sdqfd-25-committee-s1-filmwide` | AMD EPYC, AVX2 only (fp32) | {recorded(COMMITTEE_LOG_S1, "2.step", "{:,}")} | {run_time(COMMITTEE_LOG_S1, 2)} | {rate(COMMITTEE_S1)} |
+    | `hb4-leo-sdqfd-25-true-s0-filmwide` (perfect labels) | a CPU with bf16 | {recorded(TRUE_LOG, "20.step", "{:,}")} | {run_time(TRUE_LOG, 20)} | {rate(TRUE_EVAL)} |
+    | `hb4-leo-sdqfd-25-expertonly-s0-filmwide` (expert-only committee) | AMD EPYC with bf16 | {recorded(EXPERT_S0, "update", "{:,}")} | {run_time(EXPERT_LOG_S0)} | {rate(EXPERT_S0)} |
+    | `hb4-leo-sdqfd-25-expertonly-s1-filmwide` (expert-only committee) | AMD EPYC with bf16 | {recorded(EXPERT_S1, "update", "{:,}")} | {run_time(EXPERT_LOG_S1)} | {rate(EXPERT_S1)} |
 
-    So on a CPU without native bf16 an update costs 2.3-4 s here: the default 25,000 updates
-    would take 16-28 h, and the class option of 1,000 updates 40-66 min. On a CPU with bf16 an
-    update took about 0.7 s (25,000 in about 5 h). Oversubscribing the cores (two runs with two
+    So on a CPU without native bf16 an update costs {COST_FAST:.1f}-{COST_SLOW:.1f} s here: the default 25,000 updates
+    would take {25_000 * COST_FAST / 3600:.0f}-{25_000 * COST_SLOW / 3600:.0f} h, and the class option of 1,000 updates {1000 * COST_FAST / 60:.0f}-{1000 * COST_SLOW / 60:.0f} min. On a CPU with bf16 an
+    update of the perfect-label run took about {COST_BF16:.1f} s (25,000 in about {25_000 * COST_BF16 / 3600:.0f} h). Oversubscribing the cores (two runs with two
     torch threads each) makes everything several times slower. The estimate above is for *this*
     machine as it is now (the evaluation at step 0 is slow: an untrained agent uses all 20 steps
     of every episode). A GPU or more cores shortens it a lot; so do a smaller `UPDATES` or fewer
@@ -355,29 +388,29 @@ cells = [
     authors' dashed curves reach about 0.6 after 500 updates and 0.8-0.9 by the end.
 
     The course's first HB4 runs (the `cpu` preset, lr 1e-4) did not get there: LEO-SDQfD-25's
-    eval success never passed 0.35 and a 100-episode evaluation of the finished run gave 0.13.
+    eval success never passed 0.35 and a 100-episode evaluation of the finished run gave {recorded(DIAGNOSIS, "success_learned_abstractor")}.
     Two things were wrong. The networks could not even copy the 25 demonstrations (the imitation
     probe, `results/probe/README.md`: a larger learning rate and the goal as FiLM fixed that);
-    and the abstractor, trained on expert states only, was right on just 31 % of the scenes that
+    and the abstractor, trained on expert states only, was right on just {100 * float(recorded(DIAGNOSIS, "abstractor_on_policy_accuracy", "{}")):.0f} % of the scenes that
     agent visited (`results/runs/hb4-leo-sdqfd-25-inv-s0/diagnosis/`), so base goals were
     rewarded on wrong labels (the outlier detector, `results/outliers/README.md`, flags most of
     those scenes). With both fixed, the recorded runs at these settings read, on 100 held-out episodes (seeds
-    2,000,000 + i, `leo eval CHECKPOINT --episodes 100`): perfect abstract states 0.89 at update
-    10,000; the learned committee {rate(COMMITTEE_S0)} and {rate(COMMITTEE_S1)} (two seeds) at update 1,000; SDQfD-25 and
-    SDQfD-100 on the same networks 0.07 and 0.09 at update 3,000, three times that budget. The
+    2,000,000 + i, `leo eval CHECKPOINT --episodes 100`): perfect abstract states {rate(TRUE_EVAL)} at update
+    {recorded(TRUE_LOG, "20.step", "{:,}")}; the learned committee {rate(COMMITTEE_S0)} and {rate(COMMITTEE_S1)} (two seeds) at update 1,000; SDQfD-25 and
+    SDQfD-100 on the same networks {rate(SDQFD_25)} and {rate(SDQFD_100)} at update 3,000, three times that budget. The
     log's `abstractor_agreement` column says how often the abstractor was right on the states the
-    greedy agent visited (0.89 / 0.92 on the 100 test episodes of the two committee agents).
+    greedy agent visited ({agreement(COMMITTEE_S0)} / {agreement(COMMITTEE_S1)} on the 100 test episodes of the two committee agents).
     Look at the goal-success columns
     of the log (`goal_success_<g>`) too: which step of the house fails. To record
     your run next to the others for the course, copy its folder (without `checkpoints/`) into
     `results/runs/<task>-<agent>-<demos>-s<seed>/run/`; `studies/runs/launch.sh` starts such
     recorded runs in the background from a terminal.
     """),
-    md("""
+    md(f"""
     ## The recorded agent, step by step
 
     The committee agent of `results/runs/hb4-leo-sdqfd-25-committee-s0-filmwide/` at update 1,000
-    (0.85 on 100 held-out episodes) on test scene 2,000,000: its greedy actions one by one, with the
+    ({rate(COMMITTEE_S0)} on 100 held-out episodes) on test scene 2,000,000: its greedy actions one by one, with the
     abstract state s̄ the committee reads and the goal it sets. It loads and plays in about 9 s
     (one thread).
     """),
@@ -480,8 +513,8 @@ cells = [
     recipe, on the same states.
 
     Where is the abstractor still wrong? On the states the two committee agents visit (100
-    episodes each, goals from the on-policy abstractor named below) it is right on 0.99 of the
-    states of episodes that end built, and on 0.55-0.64 of those of episodes that fail (`studies/hb4/ambiguous_pairs.py`): a failing episode repeats its mistake until the
+    episodes each, goals from the on-policy abstractor named below) it is right on {recorded(AMBIGUOUS, "0.agreement_in_successful_episodes")} / {recorded(AMBIGUOUS, "1.agreement_in_successful_episodes")} (seed 0 / seed 1) of the
+    states of episodes that end built, and on {recorded(AMBIGUOUS, "0.agreement_in_failed_episodes")} / {recorded(AMBIGUOUS, "1.agreement_in_failed_episodes")} of those of episodes that fail (`studies/hb4/ambiguous_pairs.py`): a failing episode repeats its mistake until the
     20-step limit, so agreement is mostly a measure of how often the agent fails. Part of it is
     the task itself: a reset spaces cubes at least 0.072 m apart, and the task counts two bare
     cubes as a base pair up to 0.070 m, so many scenes start with a pair half a pixel to a pixel
@@ -490,11 +523,11 @@ cells = [
     counts a pair that carries the brick at any distance, and bounds only the bare pair. With that rule and an abstractor also
     trained on states that trained agents visited (two rounds, a course extension:
     `HB4_cpu_invariant_onpolicy2.pt`), the two recorded committee agents score {rate(ONPOLICY2_S0)} / {rate(ONPOLICY2_S1)} on 100
-    held-out episodes, with agreement 0.978 / 0.938 at update 1,000 (a third round of labels did
-    worse: 0.957 / 0.927). Seed 1's remaining errors were not at the pair boundary: they were its
+    held-out episodes, with agreement {agreement(ONPOLICY2_S0, "{:.3f}")} / {agreement(ONPOLICY2_S1, "{:.3f}")} at update 1,000 (a third round of labels did
+    worse: {rate(ONPOLICY3_S0)} / {rate(ONPOLICY3_S1)} success, agreement {agreement(ONPOLICY3_S0, "{:.3f}")} / {agreement(ONPOLICY3_S1, "{:.3f}")}). Seed 1's remaining errors were not at the pair boundary: they were its
     failing episodes, a wrong object in hand read as the brick, a brick not resting on both cubes
-    read as placed. Trained on to update 2,000 and chosen on validation episodes (update 1,500),
-    seed 1 scores 0.88 with agreement 0.997 on the same 100 episodes. A better agent makes fewer
+    read as placed. Trained on to update 2,000 and chosen on validation episodes (update {recorded(SELECT_S1, "selected.step", "{:,}")}),
+    seed 1 scores {recorded(SELECT_S1, "selected.success_rate")} with agreement {recorded(SELECT_S1, "selected.abstractor_agreement", "{:.3f}")} on the same 100 episodes. A better agent makes fewer
     of the scenes the abstractor misreads.
 
     The other answer is `OUTLIER_DETECTOR = True` above: a Mahalanobis distance on the abstractor's
