@@ -5,6 +5,10 @@ LEO_DQN = "results/sweeps/course_recorded/HB1_leo-dqn-0-invariant_s0_a06ac3/log.
 DQN = "results/sweeps/course_recorded/HB1_dqn-0_s0_3879ff/log.jsonl"
 SHIPPED = "results/checkpoints/HB1_leo-sdqfd-5_cpu-film_step500/record.json"
 HB1_LEO = "results/runs/hb1-leo-sdqfd-5-inv-s0/run/log.jsonl"
+CNN = "results/sweeps/course_recorded_noninv/HB1_leo-sdqfd-5-cnn_s0_db5ad3/log.jsonl"
+FILM_S0 = "results/runs/hb1-leo-sdqfd-5-inv-s0-film/run/log.jsonl"
+FILM_S1 = "results/runs/hb1-leo-sdqfd-5-inv-s1-film/run/log.jsonl"
+CNN_ABS, INV_ABS = "results/abstractors/HB1_cpu_cnn.json", "results/abstractors/HB1_cpu_invariant.json"
 HB1_SDQFD = "results/runs/hb1-sdqfd-5-s0/run/log.jsonl"
 
 
@@ -318,10 +322,13 @@ cells = [
     **{curve(LEO_DQN, (4, 5, 6))}** at updates 1,000 / 1,250 / 1,500 ({recorded(LEO_DQN, "-1.wall_time", "{:,.0f}")} s of run time), while DQN-0
     reads {curve(DQN, range(1, 7))} at every evaluation of the same {recorded(DQN, "-1.step", "{:,}")} updates: the expert's *observations* alone, turned into
     goals, are enough to learn HB1, as the paper found. With the plain-CNN abstractor LEO-SDQfD-5
-    learned as fast as with the invariant one here (0.74 at 250, 1.00 from 500; the invariant
-    runs 0.42 and 0.96 at 250, 0.98-1.00 from 500): on HB1 both abstractors are right on
-    99.93 % of held-out expert scenes, and the CNN's agreement on the agent's visited states
-    stayed at 0.96-1.00 from update 500 on. The paper's gain from invariance shows where the
+    learned as fast as with the invariant one here ({curve(CNN, (1, 2))} at updates 250 / 500, then
+    {curve(CNN, (3, 4, 5, 6))}; the two invariant `cpu-film` runs {recorded(FILM_S0, "1.eval_success")} and
+    {recorded(FILM_S1, "1.eval_success")} at 250, {recorded(FILM_S0, "2.eval_success")} and
+    {recorded(FILM_S1, "2.eval_success")} at 500): on HB1 both abstractors are right on
+    {recorded(CNN_ABS, "held_out_accuracy", "{:.2%}")} (CNN) and {recorded(INV_ABS, "held_out_accuracy", "{:.2%}")}
+    (invariant) of held-out expert scenes, and the CNN's agreement on the agent's visited states
+    read {" / ".join(recorded(CNN, f"{i}.abstractor_agreement") for i in range(2, 7))} from update 500 on. The paper's gain from invariance shows where the
     abstractor is the weak part, as on HB4 (notebook 09), not on a task this small. One seed
     each: an illustration, not a measurement.
     """),

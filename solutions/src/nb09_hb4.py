@@ -17,6 +17,8 @@ SDQFD_25, SDQFD_100 = (f"results/runs/hb4-sdqfd-{d}-s0-filmwide/eval100_step3000
 SELECT_S1 = "results/hb4/select_committee_s1_onpolicy2.json"
 DIAGNOSIS = "results/runs/hb4-leo-sdqfd-25-inv-s0/diagnosis/diagnosis.json"
 AMBIGUOUS = "results/hb4/ambiguous_pairs.json"
+CPU_LOG = "results/runs/hb4-leo-sdqfd-25-inv-s0/run/log.jsonl"  # the first HB4 run (`cpu` preset), 51 rows
+SOURCES = "results/hb4/expert_only_sources.json"  # studies/hb4_expert_only_sources.py
 
 
 def rate(path):
@@ -388,7 +390,7 @@ cells = [
     authors' dashed curves reach about 0.6 after 500 updates and 0.8-0.9 by the end.
 
     The course's first HB4 runs (the `cpu` preset, lr 1e-4) did not get there: LEO-SDQfD-25's
-    eval success never passed 0.35 and a 100-episode evaluation of the finished run gave {recorded(DIAGNOSIS, "success_learned_abstractor")}.
+    eval success never passed {max(float(recorded(CPU_LOG, f"{i}.eval_success")) for i in range(51)):.2f} in its 51 evaluations and a 100-episode evaluation of the finished run gave {recorded(DIAGNOSIS, "success_learned_abstractor")}.
     Two things were wrong. The networks could not even copy the 25 demonstrations (the imitation
     probe, `results/probe/README.md`: a larger learning rate and the goal as FiLM fixed that);
     and the abstractor, trained on expert states only, was right on just {100 * float(recorded(DIAGNOSIS, "abstractor_on_policy_accuracy", "{}")):.0f} % of the scenes that
@@ -502,8 +504,8 @@ cells = [
     expert's first scene (nothing built), an object placed on another in a relation the expert
     never builds, such as a cube on a brick lying on the ground. Such a scene is "nothing built"
     by construction, so no task check labels it: the committee learns from expert observations
-    only, the paper's setting. The paper's abstractor reads 96 % of those scenes as progress;
-    the wrong-stack one reads 97.5 % of held-out ones as "nothing built". Both recorded runs with
+    only, the paper's setting. The paper's abstractor reads {recorded(SOURCES, "sources.argmax.per_set.wrong stacks held out.false_progress", "{:.0%}")} of those scenes as progress;
+    the wrong-stack one reads {recorded(SOURCES, "sources.argmax (invariant_wrongstacks).per_set.wrong stacks held out.agreement", "{:.1%}")} of held-out ones as "nothing built". Both recorded runs with
     it (`results/runs/hb4-leo-sdqfd-25-expertonly-s{{0,1}}-filmwide/`, 3,000 updates, a snapshot
     chosen on 50 validation episodes with `leo select`) succeed on **{rate(EXPERT_S0)} and {rate(EXPERT_S1)}** of 100
     held-out episodes. `COMMITTEE = "simulator-labelled"` is the earlier committee (plus near
