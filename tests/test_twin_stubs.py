@@ -110,11 +110,15 @@ def test_a_process_importing_the_copy_gets_the_stubs_and_the_rest_of_the_library
 def test_the_kernel_alone_gets_the_real_code_through_its_descriptor(goals_stub):
     fd = os.open(goals_stub.sources, os.O_RDONLY)
     try:
-        code = REAL_IMPORTER + textwrap.dedent('''
+        code = REAL_IMPORTER + textwrap.dedent(f'''
             import os, subprocess, sys
             import leo_tutorial.agent.goals as g
             print(int(g.next_goal([3])[0]))
-            print(sorted(os.listdir("/proc/self/fd")) == ["0", "1", "2", "3"] or "fd closed")
+            try:
+                os.fstat({fd})
+                print("descriptor still open")
+            except OSError:
+                print("descriptor closed", "LEO_TWIN_FD" in os.environ)
             child = subprocess.run([sys.executable, "-c", "import leo_tutorial.agent.goals as g; g.next_goal([3])"],
                                    capture_output=True, text=True)
             print("child:", child.stderr.strip().splitlines()[-1])
@@ -125,4 +129,5 @@ def test_the_kernel_alone_gets_the_real_code_through_its_descriptor(goals_stub):
     assert out.returncode == 0, out.stderr
     lines = out.stdout.splitlines()
     assert lines[0] == "2"  # the real next_goal, in this process
+    assert lines[1] == "descriptor closed False"  # read, closed and its variable gone before any cell
     assert lines[2] == "child: RuntimeError: " + STUB_MESSAGE.format(name="next_goal")
