@@ -53,6 +53,8 @@ __all__ = ["Limits", "SandboxUnavailable", "available", "bwrap_argv", "bwrap_siz
 #: Where the submission's scratch copy appears inside the sandbox (the kernel's working folder).
 SUBMISSION_DIR = "/submission"
 _CONNECTION_FILE = "/run/kernel.json"
+#: The package the grader runs with (for an editable install, the source tree's ``leo_tutorial/``).
+PACKAGE_DIR = Path(__file__).resolve().parents[1]
 _ETC_KEEP = ("ld.so.cache", "alternatives", "fonts", "localtime", "mime.types")
 
 
@@ -110,7 +112,7 @@ def sandbox_binds(python_prefixes: list[str] | None = None, package_dir: str | N
     solutions next to it stay invisible).
     """
     prefixes = python_prefixes or [sys.base_prefix, sys.prefix]
-    package = package_dir or str(Path(__file__).resolve().parents[1])
+    package = package_dir or str(PACKAGE_DIR)
     binds: list[tuple[str, str]] = [("/usr", "/usr")]
     for path in [*prefixes, package]:
         real = os.path.realpath(path)

@@ -34,10 +34,10 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
+from leo_tutorial.course.sandbox import PACKAGE_DIR
+
 __all__ = ["KERNEL_BOOT", "REAL_IMPORTER", "STUB_MESSAGE", "TwinStub", "make_twin_stub", "stub_package", "stub_source"]
 
-#: The package the grader runs with (for an editable install, the source tree's ``leo_tutorial/``).
-PACKAGE_DIR = Path(__file__).resolve().parents[1]
 
 #: What a stubbed twin raises (``{name}``: the twin's name).
 STUB_MESSAGE = ("leo grade: the library's own {name} is not available to an answer in a process the "
@@ -70,13 +70,10 @@ del _j, _fd, _fh
 '''
 
 #: The kernel's first code (``python -c KERNEL_BOOT -f CONNECTION_FILE``): :data:`REAL_IMPORTER`,
-#: then ipykernel, started as ``python -m ipykernel_launcher`` would.
+#: then ipykernel's own launcher module, run as ``python -m ipykernel_launcher`` runs it.
 KERNEL_BOOT = REAL_IMPORTER + r'''
-_s.argv[0] = "ipykernel_launcher"
-if _s.path and _s.path[0] == "":
-    del _s.path[0]
-from ipykernel import kernelapp as _app
-_app.launch_new_instance()
+import runpy as _runpy
+_runpy.run_module("ipykernel_launcher", run_name="__main__", alter_sys=True)
 '''
 
 
