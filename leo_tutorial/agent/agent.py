@@ -105,6 +105,8 @@ class Agent:
                                 margin_weight=MARGIN_WEIGHT if uses_margin else 0.0, margin=MARGIN,
                                 equivariant=equivariant, dynamic_filter=dynamic_filter)
         self.preset = self.learner.preset
+        if self.family == "leo":
+            self.learner.next_goal_rule = "leo"
         if self.family == "flat":
             # No goals to check; the true labels only serve the per-goal statistics of the logs.
             self.abstract_state = TrueAbstractState()

@@ -23,6 +23,7 @@ import torch
 import torch.nn.functional as F
 
 from leo_tutorial.agent.goals import goal_vectors
+from leo_tutorial.agent.goals import next_goal as next_goal_of
 from leo_tutorial.agent.losses import strict_margin_loss, td_target
 from leo_tutorial.networks import build_q_networks, copy_to_target, crop_patch, get_preset, greedy_action, make_target
 from leo_tutorial.networks.presets import Preset
@@ -110,6 +111,10 @@ class ASRAgent:
             raise TypeError(f"margin_loss_fn={margin_loss_fn!r}: pass a function (q_values, expert_index, margin) "
                             "-> scalar tensor, or None for strict_margin_loss")
         self.margin_loss_fn = strict_margin_loss if margin_loss_fn is None else margin_loss_fn
+        #: which goal the TD target bootstraps with at s': "same" (the transition's goal; h-DQN's
+        #: bottom) or "leo" (LEO's next goal of s', max(s_bar' - 1, 0)). Only rows with done = 0
+        #: see it: LEO's terminal transitions (``TrainConfig.leo_miss="terminal"``) never bootstrap.
+        self.next_goal_rule = "same"
         self.device = self.preset.torch_device()
         self.q_xy, self.q_theta = build_q_networks(self.preset, self.n_classes, goal_conditioned, equivariant,
                                                   dynamic_filter)
@@ -180,7 +185,10 @@ class ASRAgent:
         done = torch.as_tensor(batch["done"], device=self.device).float()
         is_expert = torch.as_tensor(batch["is_expert"], device=self.device).bool()
         goal = self._goal(batch["abstract_state"], batch["goal"])
-        next_goal = self._goal(batch["next_abstract_state"], batch["goal"])
+        if self.next_goal_rule == "leo":  # LEO's goal for s': max(s_bar' - 1, 0) (matters where done = 0)
+            next_goal = self._goal(batch["next_abstract_state"], next_goal_of(batch["next_abstract_state"]))
+        else:  # h-DQN's bottom: the goal the top level set stays until it is reached
+            next_goal = self._goal(batch["next_abstract_state"], batch["goal"])
         index = torch.arange(len(reward), device=self.device)
         patch_size, gamma = self.preset.patch_size, self.preset.gamma
 

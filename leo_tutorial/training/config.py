@@ -11,7 +11,8 @@ if TYPE_CHECKING:
     from leo_tutorial.agent import Agent
     from leo_tutorial.networks.presets import Preset
 
-FP32_WORDS = ("fp32", "none")  #: values of ``TrainConfig.autocast`` that mean no autocast (fp32)
+FP32_WORDS = ("fp32", "none")
+LEO_MISS_RULES = ("terminal", "bootstrap")  #: values of ``TrainConfig.leo_miss``  #: values of ``TrainConfig.autocast`` that mean no autocast (fp32)
 
 
 @dataclasses.dataclass
@@ -46,6 +47,18 @@ class TrainConfig:
     epsilon_start: float = 0.5  # exploration: linear from start to end ...
     epsilon_end: float = 0.0
     epsilon_decay_updates: int | None = None  # ... over this many updates (None: half the run)
+    epsilon_decay_episodes: int | None = None  # ... or over this many training episodes, counted over
+    #                                            all envs (the authors' unit: DQN-0 and LEO-DQN-0 decay
+    #                                            0.5 -> 0.01 over 3,000 episodes); replaces the above
+    lr: float | None = None  # Adam's learning rate; None = the preset's (cpu-film 1e-3; the authors 1e-4)
+    weight_decay: float | None = None  # Adam's L2 weight decay; None = the preset's (authors 1e-5)
+    grad_clamp: float | None = None  # clamp each gradient element to [-c, c]; None = the preset's, 0 = off
+    #                                  (authors 1)
+    margin_average: str | None = None  # "expert" | "batch": the strict margin's mean (Preset docstring);
+    #                                    None = the preset's (authors "batch")
+    leo_miss: str = "terminal"  # LEO's transition on a missed goal: "terminal" (done = 1, the paper's
+    #                             R_g read as terminal) | "bootstrap" (the authors' code: done = 0 and the
+    #                             next state is the reset observation, so y = -1 + gamma * max Q(s_reset))
     lr_end: float | None = None  # Adam's lr falls linearly from the preset's lr to this ...
     lr_decay_start: int | None = None  # ... from this update to the last one (None: half the run).
     #                                    None = constant lr, the paper's and the authors' (1e-4 there)
@@ -86,9 +99,25 @@ class TrainConfig:
                                                 or not 0 <= self.lr_decay_start < self.updates):
             raise ValueError(f"lr_decay_start={self.lr_decay_start!r} must be an int in [0, updates={self.updates})"
                              " (the update where the lr starts to fall), or None for half the run")
+        for name in ("epsilon_decay_updates", "epsilon_decay_episodes"):
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+                raise ValueError(f"{name}={value!r} must be a positive int, or None")
         if self.snapshot_every is not None and (isinstance(self.snapshot_every, bool)
                                                 or not isinstance(self.snapshot_every, int) or self.snapshot_every < 1):
             raise ValueError(f"snapshot_every={self.snapshot_every!r} must be a positive int (updates), or None")
+        for name, positive in (("lr", True), ("weight_decay", False), ("grad_clamp", False)):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            if (isinstance(value, bool) or not isinstance(value, (int, float))
+                    or not (value > 0 if positive else value >= 0)):
+                raise ValueError(f"{name}={value!r} must be a {'positive' if positive else 'non-negative'} "
+                                 "float, or None for the preset's")
+        if self.margin_average not in (None, "expert", "batch"):
+            raise ValueError(f"margin_average={self.margin_average!r}: use 'expert', 'batch' or None (the preset's)")
+        if self.leo_miss not in LEO_MISS_RULES:
+            raise ValueError(f"leo_miss={self.leo_miss!r}: choose one of {list(LEO_MISS_RULES)}")
         if not 0.0 <= self.epsilon_end <= self.epsilon_start <= 1.0:
             raise ValueError(f"need 0 <= epsilon_end ({self.epsilon_end}) <= epsilon_start "
                              f"({self.epsilon_start}) <= 1")
@@ -102,6 +131,11 @@ class TrainConfig:
                      if getattr(self, k) is not None}
         if self.threads is not None:
             overrides["torch_threads"] = self.threads
+        for name in ("lr", "weight_decay", "margin_average"):
+            if getattr(self, name) is not None:
+                overrides[name] = getattr(self, name)
+        if self.grad_clamp is not None:
+            overrides["grad_clamp"] = float(self.grad_clamp) if self.grad_clamp > 0 else None
         if self.autocast is not None:
             if self.autocast not in ("bfloat16", *FP32_WORDS):
                 raise ValueError(f"autocast={self.autocast!r}: use 'bfloat16', or 'fp32' (also 'none': no "
@@ -110,7 +144,7 @@ class TrainConfig:
         return dataclasses.replace(preset, **overrides) if overrides else preset
 
     def learning_rate(self, step: int) -> float:
-        """Adam's lr for update ``step``: the preset's lr, constant without ``lr_end``; with it,
+        """Adam's lr for update ``step``: the config's ``lr`` (None: the preset's), constant without ``lr_end``; with it,
         constant until ``lr_decay_start`` (default: half the run), then linear to ``lr_end`` at
         the last update. A course choice against the late wobble of HB4's success with our
         lr 1e-3 (the authors keep 1e-4 constant, for networks ~250x larger)."""
@@ -121,8 +155,12 @@ class TrainConfig:
         fraction = min(max(step - start, 0) / max(self.updates - start, 1), 1.0)
         return lr + fraction * (self.lr_end - lr)
 
-    def epsilon(self, step: int, start_at: int = 0) -> float:
-        """Exploration rate at update ``step``: linear decay beginning at ``start_at``."""
+    def epsilon(self, step: int, start_at: int = 0, episodes: int = 0) -> float:
+        """Exploration rate at update ``step``: linear decay beginning at ``start_at``; with
+        ``epsilon_decay_episodes``, linear in ``episodes`` (training episodes ended so far) instead."""
+        if self.epsilon_decay_episodes:
+            fraction = min(max(episodes, 0) / self.epsilon_decay_episodes, 1.0)
+            return self.epsilon_start + fraction * (self.epsilon_end - self.epsilon_start)
         decay = self.epsilon_decay_updates or max(self.updates // 2, 1)
         fraction = min(max(step - start_at, 0) / decay, 1.0)
         return self.epsilon_start + fraction * (self.epsilon_end - self.epsilon_start)
@@ -134,7 +172,14 @@ DEMO_SEED_OFFSET = 777  # expert episodes use planner seed = seed + this (never 
 def load_config(run_dir: str | Path) -> TrainConfig:
     """The :class:`TrainConfig` of the run in ``run_dir`` (its ``config.json``)."""
     data = json.loads((Path(run_dir) / "config.json").read_text())
-    return TrainConfig(**data)
+    return TrainConfig(**{**LEGACY_DEFAULTS, **data})
+
+
+#: What a ``config.json`` written before a field existed meant by its absence: the values runs
+#: were trained with then, so an old run folder resumes and evaluates exactly as it was trained
+#: even where today's defaults differ.
+LEGACY_DEFAULTS = {"lr": None, "weight_decay": None, "grad_clamp": None, "margin_average": None,
+                   "leo_miss": "terminal", "epsilon_decay_episodes": None}
 
 
 def agent_from_config(config: TrainConfig, preset: Preset | None = None) -> Agent:

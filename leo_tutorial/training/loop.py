@@ -150,6 +150,7 @@ class _Run:
     leo_step_fn: object = None
     step: int = 0
     env_steps: int = 0
+    episodes: int = 0
     wall_time: float = 0.0
     returns: list = dataclasses.field(default_factory=list)
     losses: list = dataclasses.field(default_factory=list)
@@ -233,6 +234,7 @@ def _restore(run: _Run, loaded) -> None:
     _, state, run.buffer = loaded
     run.agent.load_state_dict(state["agent"])
     run.step, run.env_steps, run.wall_time = state["step"], state["env_steps"], state["wall_time"]
+    run.episodes = state.get("episodes", 0)  # checkpoints before the episode count: 0
     run.returns, run.losses = state["returns"], state["losses"]
     observations = run.pool.restore(state["slots"])
     set_rng_states(state["rng"], run.rng)
@@ -248,10 +250,11 @@ def _loop(run: _Run) -> None:
                disable=not config.progress)
     while run.step < config.updates:
         pretraining = agent.family == "hier" and run.step < config.pretrain_updates
-        epsilon = config.epsilon(run.step)
+        epsilon = config.epsilon(run.step, episodes=run.episodes)
         # 1. goals and epsilon-greedy actions for all envs at once
         agent.learner.set_learning_rate(config.learning_rate(run.step))
-        goals = agent.choose_goals(run.abstract, config.epsilon(run.step, start_at=config.pretrain_updates),
+        goals = agent.choose_goals(run.abstract, config.epsilon(run.step, start_at=config.pretrain_updates,
+                                                                episodes=run.episodes),
                                    run.rng, random_goals=pretraining)
         actions = agent.act(run.stack("heightmap"), run.stack("in_hand"), run.stack("holding"), run.abstract,
                             goals, epsilon, run.rng)
@@ -282,7 +285,7 @@ def _step_envs(run: _Run, goals, actions, pretraining: bool) -> None:
     next_abstract = agent.abstract_state(np.stack([o["heightmap"] for o in next_obs]),
                                          np.stack([o["in_hand"] for o in next_obs]), next_infos)
     batch = {k: [] for k in TRANSITION_KEYS}
-    to_reset = []
+    to_reset, missed = [], []
     for k in range(n_envs):
         _, env_reward, terminated, truncated, _ = results[k]
         # goal reward, done, reset and the transition's labels (LEO: agent.goals.leo_step or leo_step_fn)
@@ -299,17 +302,34 @@ def _step_envs(run: _Run, goals, actions, pretraining: bool) -> None:
             batch[key].append(learned[key])
         if learned["reset"]:
             to_reset.append(k)
+        if agent.family == "leo" and run.config.leo_miss == "bootstrap" and not learned["achieved"]:
+            missed.append(k)
     if to_reset:
         for k, (o, i, finished_return) in zip(to_reset, run.pool.reset(to_reset)):
             run.returns.append(finished_return)
+            run.episodes += 1
             next_obs[k], next_infos[k] = o, i
         fresh = agent.abstract_state(np.stack([next_obs[k]["heightmap"] for k in to_reset]),
                                      np.stack([next_obs[k]["in_hand"] for k in to_reset]),
                                      [next_infos[k] for k in to_reset])
         for k, value in zip(to_reset, fresh):
             next_abstract[k] = value
+    for k in missed:  # leo_miss="bootstrap": the miss bootstraps from the reset observation
+        _bootstrap_from_reset(batch, k, next_obs[k], next_abstract[k])
     run.buffer.add({k: np.asarray(v) for k, v in batch.items()})
     run.obs, run.infos, run.abstract = next_obs, next_infos, next_abstract
+
+
+def _bootstrap_from_reset(batch: dict, k: int, reset_obs: dict, reset_abstract: int) -> None:
+    """Rewrite env ``k``'s transition of ``batch`` as the authors' code stores a missed goal:
+    not terminal (done 0), its next state the observation after LEO's reset, labelled with that
+    state's abstract state; the TD target then bootstraps with LEO's goal for it. (The authors'
+    code pairs the reset image with the labels of the state before the reset; ours labels the
+    image it stores.)"""
+    for key in ("heightmap", "in_hand", "holding"):
+        batch["next_" + key][k] = reset_obs[key]
+    batch["next_abstract_state"][k] = int(reset_abstract)
+    batch["done"][k] = 0.0
 
 
 def _keep_records(run: _Run) -> None:
@@ -324,7 +344,7 @@ def _keep_records(run: _Run) -> None:
     if step % config.checkpoint_every == 0 or step == config.updates:
         save_checkpoint(run.run_dir, step, {
             "agent": run.agent.state_dict(), "step": step, "env_steps": run.env_steps,
-            "wall_time": run.elapsed(), "returns": list(run.returns),
+            "wall_time": run.elapsed(), "returns": list(run.returns), "episodes": run.episodes,
             "losses": list(run.losses), "slots": run.pool.states(), "rng": rng_states(run.rng),
             "log_offsets": run.log.offsets(), "config": dataclasses.asdict(config)}, run.buffer)
 
