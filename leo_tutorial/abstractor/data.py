@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from leo_tutorial.abstractor.scenes import near_miss_scenes, perturbed_scenes, wrong_stack_scenes
+from leo_tutorial.abstractor.scenes import near_miss_scenes, perturbed_scenes, wrong_pick_scenes, wrong_stack_scenes
 from leo_tutorial.atomic import atomic_write
 #: Samples per class of the LEO paper (each expert episode gives one sample of every class);
 #: one table for the whole library, kept with the expert that makes the samples.
@@ -193,13 +193,15 @@ class TrainingData:
     visited_states: int = 0  #: states of ``leo visited`` files in the data
     visited_files: list[str] = field(default_factory=list)  #: those files
     seconds: float = 0.0  #: time it took to make (or load) all of this, s
+    wrong_pick_episodes: int = 0  #: expert episodes the wrong-pick training scenes came from
 
 
 def prepare_training_data(task: str, preset: str = "cpu", samples_per_class: int | None = None,
                           val_fraction: float = 0.1, seed: int = 0, data: Dataset | None = None,
                           test_data: Dataset | int | None = None, near_miss: int = 0, perturbed: int = 0,
                           wrong_stacks: int = 0, visited: str | os.PathLike | list | None = None,
-                          cache_dir: str | os.PathLike | None = None, progress: bool = True) -> TrainingData:
+                          cache_dir: str | os.PathLike | None = None, progress: bool = True,
+                          wrong_picks: int = 0) -> TrainingData:
     """The data of one abstractor training run (the arguments are
     :func:`~leo_tutorial.abstractor.train.train_abstractor`'s).
 
@@ -207,7 +209,7 @@ def prepare_training_data(task: str, preset: str = "cpu", samples_per_class: int
     ``samples_per_class`` expert episodes (None: :data:`PAPER_SAMPLES_PER_CLASS`) made at the
     preset's image sizes with ``seed`` by :func:`class_dataset` (cached under ``cache_dir``).
     Appended to it, in this order, each numbered as episodes after the data before it: the
-    scenes of ``perturbed``, ``wrong_stacks`` and ``near_miss`` more expert episodes
+    scenes of ``perturbed``, ``wrong_stacks``, ``wrong_picks`` and ``near_miss`` more expert episodes
     (:mod:`leo_tutorial.abstractor.scenes`) and the states of the ``visited`` files (a path or a
     list of paths, :func:`visited_scenes`). Then ``val_fraction`` of the episodes go to
     validation (:func:`split_by_episode` with ``seed``). ``test_data`` (dict, path, or an int n:
@@ -223,12 +225,14 @@ def prepare_training_data(task: str, preset: str = "cpu", samples_per_class: int
         n = samples_per_class if samples_per_class is not None else PAPER_SAMPLES_PER_CLASS[spec.name]
         data = class_dataset(spec.name, n, seed, p.heightmap_size, p.in_hand_size, cache_dir, progress)
     data = load_dataset(data, spec.n_classes)
-    for name, value in (("near_miss", near_miss), ("perturbed", perturbed), ("wrong_stacks", wrong_stacks)):
+    for name, value in (("near_miss", near_miss), ("perturbed", perturbed), ("wrong_stacks", wrong_stacks),
+                        ("wrong_picks", wrong_picks)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 0:
             raise ValueError(f"{name}={value!r}: use an int >= 0 (expert episodes to make such scenes from)")
     sizes = dict(heightmap_size=p.heightmap_size, in_hand_size=p.in_hand_size, n_rotations=p.n_rotations,
                  progress=progress)
-    data = _with_off_path_scenes(data, spec.name, spec.n_classes, seed, sizes, near_miss, perturbed, wrong_stacks)
+    data = _with_off_path_scenes(data, spec.name, spec.n_classes, seed, sizes, near_miss, perturbed, wrong_stacks,
+                                 wrong_picks)
     test_near_miss = None
     held_out = isinstance(test_data, int) and not isinstance(test_data, bool)
     if near_miss and held_out and test_data > 0:
@@ -244,19 +248,24 @@ def prepare_training_data(task: str, preset: str = "cpu", samples_per_class: int
         data = _with_scenes(data, load_dataset(scenes, spec.n_classes))
     train, val = split_by_episode(data, val_fraction, seed)
     return TrainingData(spec.name, preset, train, val, test_data, test_near_miss, near_miss, perturbed, wrong_stacks,
-                        visited_states, visited_files, time.perf_counter() - t0)
+                        visited_states, visited_files, time.perf_counter() - t0, wrong_picks)
 
 
 def _with_off_path_scenes(data: dict, task: str, n_classes: int, seed: int, sizes: dict, near_miss: int,
-                          perturbed: int, wrong_stacks: int) -> dict:
-    """``data`` with the perturbed (seed + 4 x offset), wrong-stack (+ 5 x) and near-miss (+ 2 x)
-    scenes of that many more expert episodes appended, in that order (0: none of that kind)."""
+                          perturbed: int, wrong_stacks: int, wrong_picks: int = 0) -> dict:
+    """``data`` with the perturbed (seed + 4 x offset), wrong-stack (+ 5 x), wrong-pick (+ 6 x) and
+    near-miss (+ 2 x) scenes of that many more expert episodes appended, in that order (0: none of
+    that kind)."""
     if perturbed:
         wild = perturbed_scenes(task, perturbed, seed + 4 * HELD_OUT_SEED_OFFSET, **sizes)
         wild["labels"] = wild.pop("true_states")
         data = _with_scenes(data, load_dataset(wild, n_classes))
     if wrong_stacks:
         made = wrong_stack_scenes(task, wrong_stacks, seed + 5 * HELD_OUT_SEED_OFFSET, **sizes)
+        data = _with_scenes(data, load_dataset({k: made[k] for k in ("heightmaps", "in_hands", "holding", "labels",
+                                                                     "episode")}, n_classes))
+    if wrong_picks:
+        made = wrong_pick_scenes(task, wrong_picks, seed + 6 * HELD_OUT_SEED_OFFSET, **sizes)
         data = _with_scenes(data, load_dataset({k: made[k] for k in ("heightmaps", "in_hands", "holding", "labels",
                                                                      "episode")}, n_classes))
     if near_miss:

@@ -11,6 +11,10 @@ beyond the expert's own states (:mod:`leo_tutorial.abstractor.detector` grades a
   put on another in a relation the expert never builds (:func:`expert_supports`), labelled
   "nothing built" by construction: expert observations only, no task check (issue #21).
 
+* :func:`wrong_pick_scenes`: at a stage where the expert picks, the gripper picks an object of
+  another kind instead, one the expert has not moved yet (HB2: the roof before the cubes);
+  labelled "nothing built" by construction, like the wrong stacks: the expert never holds it there.
+
 Each returns a dict of arrays (``heightmaps``, ``in_hands``, ``labels``, ``episode``, ...) that
 ``abstractor.train_abstractor`` joins to its data (:func:`leo_tutorial.abstractor.data.prepare_training_data`).
 They import nothing of the abstractor, so its data and its outlier grading (``detector``) both use them.
@@ -232,3 +236,89 @@ def wrong_stack_scenes(task: str, episodes: int = 500, seed: int = 0, stacks_per
     out = _scene_arrays(rows, np.float16)
     out["labels"] = out["expert_state"].astype(np.int64)
     return out
+
+
+def wrong_pick_scenes(task: str, episodes: int = 500, seed: int = 0, picks_per_episode: int = 2,
+                      heightmap_size: int = 64, in_hand_size: int = 12, n_rotations: int = 16,
+                      progress: bool = False) -> dict:
+    """Scenes in which the gripper holds an object the expert would not pick at that stage,
+    labelled "nothing built" (the expert's label of the episode's first scene, 2N - 2) by
+    construction: expert observations only, no task check.
+
+    Why: an abstractor trained on expert states only has never seen the hand hold the wrong
+    object; on HB2 the learned invariant abstractor reads "holding the roof, nothing built" as
+    "holding a cube", so LEO rewards the agent for picking the roof first.
+
+    The construction: replay the expert episode and note the kind it lifts at each of its picks
+    k_0, k_1, ... At up to ``picks_per_episode`` random pick stages j (expert step t, hand
+    empty), pick instead the centre of a free object (nothing on it) that the expert has not
+    moved since the first scene (within 5 mm) and whose kind is none of k_0 .. k_j: the expert
+    holds that kind only later, once more is built, so no expert state has it in the hand over
+    this scene (another cube, or the base cube the expert built beside, could be one). A scene is
+    kept when that object is in the hand.
+
+    Returns dict: heightmaps (M, 1, S, S) float16 m, in_hands (M, 1, h, h) float16, holding (M,),
+    labels (M,) int (2N - 2, what training uses), expert_state (M,) (the same), true_states (M,)
+    (the env's hand-coded abstract state: only to measure the construction's label), episode
+    (M,) int, step (M,) int (the expert step t), held_kind (M,) str. Same arguments, same scenes.
+    """
+    from tqdm.auto import tqdm
+
+    for name, value in (("episodes", episodes), ("picks_per_episode", picks_per_episode)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name}={value!r} must be a positive int")
+    rng = np.random.default_rng(seed)
+    expert, env, rows = _expert_and_env(task, episodes, seed, heightmap_size, in_hand_size, n_rotations, progress)
+    steps, kinds = [], []
+    try:
+        for e, episode in enumerate(tqdm(expert, desc=f"wrong picks {task}", disable=not progress)):
+            lifted = _lifted_kinds(env, episode)  # expert step t -> the kind it picks there
+            picks = sorted(lifted)
+            for t in rng.permutation(picks)[:picks_per_episode]:
+                held_so_far = {lifted[p] for p in picks if p <= t}
+                scene = _wrong_pick(env, episode, int(t), held_so_far, rng)
+                if scene is not None:
+                    obs, info, kind = scene
+                    _record(rows, obs, info, int(episode.abstract_states[0]), e)
+                    steps.append(int(t)), kinds.append(kind)
+    finally:
+        env.close()
+    out = _scene_arrays(rows, np.float16)
+    out["labels"] = out["expert_state"].astype(np.int64)
+    out["step"], out["held_kind"] = np.asarray(steps, dtype=np.int64), np.asarray(kinds, dtype=str)
+    return out
+
+
+def _lifted_kinds(env, episode) -> dict[int, str]:
+    """``{t: kind}`` for each expert step t that picks an object (the kind in the hand after it)."""
+    replay_to(env, episode, 0)
+    lifted = {}
+    for t, action in enumerate(episode.actions):
+        was_empty = env.scene.held is None
+        env.step(np.asarray(action, dtype=np.int64))
+        if was_empty and env.scene.held_kind is not None:
+            lifted[t] = env.scene.held_kind
+    return lifted
+
+
+def _wrong_pick(env, episode, t: int, held_so_far: set[str], rng: np.random.Generator
+                ) -> tuple[dict, dict, str] | None:
+    """``(obs, info, held kind)`` after a wrong pick at expert step ``t`` (see
+    :func:`wrong_pick_scenes`), or None when there is no wrong object to pick or the pick failed."""
+    from leo_tutorial.env.tasks import on_top
+
+    replay_to(env, episode, 0)
+    first = {o.index: np.asarray(o.position) for o in env.scene.object_states()}
+    replay_to(env, episode, t)
+    objs = {o.index: o for o in env.scene.object_states()}
+    candidates = [o for o in objs.values() if o.kind not in held_so_far
+                  and np.linalg.norm(np.asarray(o.position) - first[o.index]) < 0.005
+                  and not any(on_top(p, o) for p in objs.values() if p is not o)]
+    if not candidates:
+        return None
+    target = candidates[int(rng.integers(len(candidates)))]
+    row, col = env.camera.world_to_pixel(target.position[0], target.position[1])
+    obs, _, _, _, info = env.step(np.array([row, col, env.angle_to_rotation(target.yaw)], dtype=np.int64))
+    if env.scene.held_kind != target.kind:
+        return None
+    return obs, info, target.kind

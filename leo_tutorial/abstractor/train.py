@@ -73,7 +73,8 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
                      widths: dict | None = None, eval_every: int | None = None,
                      cache_dir: str | os.PathLike | None = None, near_miss: int = 0, perturbed: int = 0,
                      training_step: TrainingStep | None = None, visited: str | os.PathLike | list | None = None,
-                     wrong_stacks: int = 0, pool_fn: PoolFn | None = None) -> tuple[StateAbstractor, dict]:
+                     wrong_stacks: int = 0, pool_fn: PoolFn | None = None,
+                     wrong_picks: int = 0) -> tuple[StateAbstractor, dict]:
     """Train C(s) for ``task``; returns ``(abstractor, report)``, the abstractor at its best
     validation loss, in eval mode.
 
@@ -101,7 +102,11 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
     makes from that many more expert episodes (seed + 5 x HELD_OUT_SEED_OFFSET): objects stacked
     in relations the expert never builds, labelled "nothing built" from the expert's own first
     scene, by construction. Not in the paper either, but it needs no task check: the abstractor
-    stays one trained from expert observations (issue #21).
+    stays one trained from expert observations.
+    ``wrong_picks`` (default 0): likewise the scenes :func:`leo_tutorial.abstractor.scenes.wrong_pick_scenes`
+    makes from that many more expert episodes (seed + 6 x HELD_OUT_SEED_OFFSET): the hand holding
+    an object the expert would not pick at that stage (HB2: the roof first), labelled "nothing
+    built" by construction. Not in the paper; no task check either.
 
     Training: Adam(lr), ``steps`` batches of ``batch_size`` drawn by shuffled epochs, each one
     ``training_step(model, optimizer, heightmaps, in_hands, labels) -> float loss`` (default
@@ -124,7 +129,7 @@ def train_abstractor(task: str, preset: str = "cpu", invariant: bool = True, sam
     get_preset(preset)
     training_step = _check_training_args(steps, batch_size, lr, pool_fn, training_step)
     prepared = prepare_training_data(task, preset, samples_per_class, val_fraction, seed, data, test_data, near_miss,
-                                     perturbed, wrong_stacks, visited, cache_dir, progress)
+                                     perturbed, wrong_stacks, visited, cache_dir, progress, wrong_picks)
     return fit_abstractor(prepared, invariant, steps, batch_size, lr, seed, out, progress, widths, eval_every,
                           training_step, pool_fn)
 
@@ -170,7 +175,8 @@ def fit_abstractor(data: TrainingData, invariant: bool = True, steps: int = 1200
                          f"needs {model.heightmap_size} / {model.in_hand_size}")
     meta = {"task": data.task, "preset": data.preset, "near_miss_episodes": data.near_miss_episodes,
             "perturbed_episodes": data.perturbed_episodes, "visited_states": data.visited_states,
-            "visited_files": data.visited_files, "wrong_stack_episodes": data.wrong_stack_episodes}
+            "visited_files": data.visited_files, "wrong_stack_episodes": data.wrong_stack_episodes,
+            "wrong_pick_episodes": data.wrong_pick_episodes}
     best, history, train_s = _train_loop(model, data, steps, batch_size, lr, seed, eval_every, training_step,
                                          out, meta, progress)
     model.train()
@@ -187,6 +193,7 @@ def fit_abstractor(data: TrainingData, invariant: bool = True, steps: int = 1200
     report.update(_test_scores(model, data))
     report["near_miss_episodes"], report["perturbed_episodes"] = data.near_miss_episodes, data.perturbed_episodes
     report["wrong_stack_episodes"] = data.wrong_stack_episodes
+    report["wrong_pick_episodes"] = data.wrong_pick_episodes
     report["visited_states"], report["visited_files"] = data.visited_states, data.visited_files
     report["seconds"] = round(data.seconds + time.perf_counter() - t0, 1)
     if out is not None:
