@@ -13,14 +13,31 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 
+#: The player's picture: a colormap dark at the table and bright at the top of a block, and
+#: the least height its colour scale spans (metres; it grows with the tallest point in view).
+PLAYER_CMAP = "inferno"
+PLAYER_MIN_VMAX = 0.05
+
+
 def _png(heightmap: np.ndarray, in_hand: np.ndarray, marker=None, title: str = "") -> bytes:
+    """The player's picture: the heightmap with the chosen pixel and a colour bar in metres, and
+    the in-hand image on the same colour scale."""
     import matplotlib.pyplot as plt
 
-    from leo_tutorial.plots import show_heightmap
-
-    fig, axes = plt.subplots(1, 2, figsize=(6.2, 3.2), gridspec_kw={"width_ratios": [3, 1.3]})
-    show_heightmap(heightmap, ax=axes[0], action=marker, title=title)
-    show_heightmap(in_hand, ax=axes[1], title="in hand")
+    hm, hand = np.asarray(heightmap, dtype=np.float32), np.asarray(in_hand, dtype=np.float32)
+    hm, hand = (hm[0] if hm.ndim == 3 else hm), (hand[0] if hand.ndim == 3 else hand)
+    vmax = max(PLAYER_MIN_VMAX, float(hm.max()), float(hand.max()))
+    fig, axes = plt.subplots(1, 2, figsize=(6.6, 3.2), gridspec_kw={"width_ratios": [3, 1.3]})
+    shown = axes[0].imshow(hm, cmap=PLAYER_CMAP, vmin=0.0, vmax=vmax)
+    if marker is not None:
+        axes[0].plot(marker[1], marker[0], "+", color="cyan", ms=14, mew=2.5)
+    axes[1].imshow(hand, cmap=PLAYER_CMAP, vmin=0.0, vmax=vmax)
+    for ax, name in zip(axes, (title, "in hand")):
+        ax.set_xticks([]), ax.set_yticks([])
+        ax.set_title(name, fontsize=9)
+    bar = fig.colorbar(shown, ax=axes[0], fraction=0.046, pad=0.03)
+    bar.set_label("height (m)", fontsize=8)
+    bar.ax.tick_params(labelsize=7)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=80)
     plt.close(fig)
@@ -28,9 +45,10 @@ def _png(heightmap: np.ndarray, in_hand: np.ndarray, marker=None, title: str = "
 
 
 class BlockWorldPlayer:
-    """Play a task by hand: row/column sliders pick the pixel (the red cross), a slider the
-    gripper angle, the button picks (gripper empty) or places (holding). ``display(player)``
-    or put ``player.widget`` in a layout.
+    """Play a task by hand: row/column sliders choose the pixel (the cross), a slider the
+    gripper angle; the action button is named for what it does, **pick** while the gripper is
+    empty and **place** while it holds something. ``display(player)`` or put ``player.widget``
+    in a layout.
     """
 
     def __init__(self, env, seed: int = 0):
@@ -42,10 +60,10 @@ class BlockWorldPlayer:
         self.row = w.IntSlider(value=H // 2, min=0, max=H - 1, description="row (x)")
         self.col = w.IntSlider(value=H // 2, min=0, max=H - 1, description="col (y)")
         self.rot = w.IntSlider(value=0, min=0, max=R - 1, description="rotation")
-        self.button = w.Button(description="pick", button_style="primary")
+        self.button = w.Button(description=self.verb, button_style="primary")
         self.reset_button = w.Button(description="reset")
         self.image = w.Image(format="png")
-        self.status = w.HTML()
+        self.status = w.HTML(self._hand())
         self.button.on_click(lambda _: self.step())
         self.reset_button.on_click(lambda _: self.reset())
         for s in (self.row, self.col, self.rot):
@@ -55,6 +73,15 @@ class BlockWorldPlayer:
         self.redraw()
 
     @property
+    def verb(self) -> str:
+        """What the action button does now: ``"place"`` while holding, else ``"pick"``."""
+        return "place" if self.obs["holding"] else "pick"
+
+    def _hand(self) -> str:
+        return ("holding: the button places at the cross" if self.obs["holding"]
+                else "hand empty: the button picks at the cross")
+
+    @property
     def action(self) -> np.ndarray:
         return np.array([self.row.value, self.col.value, self.rot.value], dtype=np.int64)
 
@@ -62,7 +89,8 @@ class BlockWorldPlayer:
         angle = np.degrees(self.env.rotation_angle(self.rot.value))
         self.image.value = _png(self.obs["heightmap"], self.obs["in_hand"], self.action[:2],
                                 title=f"abstract state {self.info['abstract_state']}, angle {angle:.1f}°")
-        self.button.description = "place" if self.obs["holding"] else "pick"
+        self.button.description = self.verb
+        self.button.tooltip = self._hand()
 
     def step(self) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
         """Do the chosen action; returns (obs, reward, terminated, truncated, info)."""
@@ -70,14 +98,14 @@ class BlockWorldPlayer:
         out = self.env.step(self.action)
         self.obs, reward, term, trunc, self.info = out
         verb = "placed" if was_holding else ("grasped" if self.info.get("grasped") else "missed: nothing grasped")
-        self.status.value = (f"step {self.info['steps']}: reward {reward}, {verb} "
-                             f"{'— episode over, press reset' if term or trunc else ''}")
+        self.status.value = (f"step {self.info['steps']}: reward {reward}, {verb}; "
+                             + ("episode over, press reset" if term or trunc else self._hand()))
         self.redraw()
         return out
 
     def reset(self, seed: int | None = None) -> None:
         self.obs, self.info = self.env.reset(seed=seed)
-        self.status.value = "new episode"
+        self.status.value = f"new episode; {self._hand()}"
         self.redraw()
 
     def _ipython_display_(self):

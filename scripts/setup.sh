@@ -32,6 +32,15 @@ if [ ! -f "$stamp" ]; then
   .venv/bin/python -m ipykernel install --sys-prefix --name python3 >/dev/null
   # escnn caches group data on first use; warm it so the first notebook is quick.
   .venv/bin/python -c "import escnn.gspaces as g; g.flipRot2dOnR2(4); g.rot2dOnR2(32)" 2>/dev/null || true
+  # The student set-up: nbgrader's JupyterLab tools (Create Assignment sidebar, Validate button,
+  # formgrader, course and assignment lists) off for this venv; LEO_INSTRUCTOR=1 leaves them on.
+  # book/instructor-guide.md ("nbgrader's tools in JupyterLab") turns them on again.
+  if [ "${LEO_INSTRUCTOR:-0}" != "1" ]; then
+    .venv/bin/jupyter labextension disable --level=sys_prefix @jupyter/nbgrader >/dev/null 2>&1
+    for ext in formgrader validate_assignment assignment_list course_list; do
+      .venv/bin/jupyter server extension disable --sys-prefix "nbgrader.server_extensions.$ext" >/dev/null 2>&1
+    done
+  fi
   rm -f .venv/.leo-installed-*
   touch "$stamp"
 fi

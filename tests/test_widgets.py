@@ -136,3 +136,38 @@ def test_displays_in_a_kernel_and_saves_without_widget_state(tmp_path):
     path = tmp_path / "saved.ipynb"
     nbformat.write(nb, path)
     assert "widget-state" not in path.read_text()
+
+
+def test_player_button_is_named_for_its_action_and_the_picture_has_a_height_scale():
+    """The block-world player: "pick" while the gripper is empty, "place" while it holds a
+    block; its picture shows the heightmap (with its colour bar) and the in-hand image."""
+    import io
+
+    from PIL import Image
+
+    from leo_tutorial.env import make_env
+    from leo_tutorial.widgets import BlockWorldPlayer
+
+    env = make_env("HB1")
+    try:
+        player = BlockWorldPlayer(env, seed=1)
+        assert player.button.description == "pick" and "picks" in player.button.tooltip
+        assert "hand empty" in player.status.value
+        assert Image.open(io.BytesIO(bytes(player.image.value))).size[0] > 400  # heightmap, bar, in-hand
+        raw = env.unwrapped
+        cube = raw.scene.object_states()[0]
+        player.row.value, player.col.value = map(int, raw.camera.world_to_pixel(*cube.position[:2]))
+        player.rot.value = int(raw.angle_to_rotation(cube.yaw % (np.pi / 2)))
+        player.button.click()
+        assert player.obs["holding"] == 1, player.status.value
+        assert player.button.description == "place" and "places" in player.button.tooltip
+        assert "grasped" in player.status.value
+        other = raw.scene.object_states()[0]
+        player.row.value, player.col.value = map(int, raw.camera.world_to_pixel(*other.position[:2]))
+        player.button.click()
+        assert player.obs["holding"] == 0 and player.button.description == "pick"
+        assert "placed" in player.status.value
+        player.reset(seed=1)
+        assert player.button.description == "pick" and "new episode" in player.status.value
+    finally:
+        env.close()

@@ -67,6 +67,7 @@ cells = [
     fig, axes = plt.subplots(1, 2, figsize=(6, 3))
     plots.show_heightmap(obs["heightmap"], ax=axes[0], vmax=0.05, title="after the pick")
     plots.show_heightmap(obs["in_hand"], ax=axes[1], vmax=0.05, title="in-hand image H")
+    plt.show()
     """),
     md("""
     Now place it on the second cube. The place height is decided for you (just above the
@@ -83,7 +84,8 @@ cells = [
     md("""
     ## Your turn: play
 
-    Move the red cross with the sliders, choose an angle, press **pick** / **place**. Try to
+    Move the cross with the sliders, choose an angle, press the button: it is named for what it
+    does, **pick** while the gripper is empty, **place** while it holds a block. Try to
     build the HB1 house: three cubes in a stack, the triangle on top. (Bad grasp angles miss;
     a block placed off-centre topples.)
     """),

@@ -202,6 +202,7 @@ cells = [
         ax.set_xlabel("goal ḡ"); ax.set_ylabel("abstract state s̄")
         ax.set_title(f"{scheme}: Q_top after 2000 episodes", fontsize=9)
     fig.colorbar(im, ax=axes, fraction=0.03)
+    plt.show()
     """),
     md("""
     The same holds whatever the bottom's reliability: the Original improves only when a
