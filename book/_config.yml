@@ -20,7 +20,9 @@ html:
   home_page_in_navbar: true
 
 sphinx:
-  # Rewrites results.md from results/ before every build (see make_results_page.py).
+  # Writes the appendix of every result file into the git-ignored _generated/ before every build
+  # (make_results_page.py); the other pages are committed (render_pages.py), so a build leaves the
+  # checkout clean.
   local_extensions:
     make_results_page: ./
   config:

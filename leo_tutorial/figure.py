@@ -60,6 +60,11 @@ SHORTFALL = 0.1  # a cell this far below the paper gets a note
 ABSTRACTOR_WORDS_TASKS = ("HB4",)  #: tasks whose learned-abstractor curves say what the abstractor saw
 SIMULATOR_LABELLED = {"near-miss", "off-path", "on-policy"}  #: abstractor data labelled by the task's checks
 FAINT = 0.35  #: alpha of the authors' curves beyond our last update
+#: inches: about 1,000 px at ``leo figure``'s 110 dpi, so a page column of ~770 px shows its text at ~12 px
+FIGSIZE = (9.0, 15.5)
+SUBFIGURE_HEIGHTS = (9.3, 6.2)  #: the paper's four panels with the line styles, and HB4's figure
+TITLE_FONTSIZE, LABEL_FONTSIZE = 12, 11  #: points
+HB4_WRAP = 46  #: characters per legend line in HB4's two-column legend
 NETWORKS_CELL = 20  #: longer networks ({...}) of a curve label become a footnote in the Markdown table
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_AUTHORS = ROOT / "results" / "authors" / "authors_curves.csv"
@@ -234,62 +239,101 @@ def _authors_line(ax, curve, last: int | None, colour, label: str) -> None:
     faint, = ax.plot(x, mean, linestyle="--", linewidth=1.1, color=colour, alpha=FAINT,
                      label="_faint" if near.any() else label)
     if near.any():
-        ax.plot(x[near], mean[near], linestyle="--", linewidth=1.4, color=faint.get_color(), label=label)
+        ax.plot(x[near], mean[near], linestyle="--", linewidth=1.6, color=faint.get_color(), label=label)
         ax.fill_between(x[near], (mean - sem)[near], (mean + sem)[near], color=faint.get_color(), alpha=0.1)
 
 
 def _style_legend(ax) -> None:
-    """The sixth axis: what solid, dashed and faint mean (the panels' own legends name the curves)."""
+    """An axis of its own: what solid, dashed and faint mean (the panels' own legends name the curves)."""
     from matplotlib.lines import Line2D
 
+    from leo_tutorial.plots import LEGEND_FONTSIZE
+
     ax.axis("off")
-    handles = [Line2D([], [], color="k", label="ours: mean over seeds, 1 s.e. shaded"),
-               Line2D([], [], color="k", linestyle="--", label="the authors' curve (hmhuy2000/LEO-data),\n"
-                                                                "up to our last update in the panel"),
-               Line2D([], [], color="k", linestyle="--", alpha=FAINT, label="the authors' curve, full length")]
-    ax.legend(handles=handles, loc="center", fontsize=9, frameon=False,
-              title="dashed: the authors' curve matched\nto ours of the same colour", title_fontsize=9)
+    handles = [Line2D([], [], color="k", label="ours: mean over seeds,\n1 standard error shaded"),
+               Line2D([], [], color="k", linestyle="--", label="the authors' curve, same colour as\n"
+                                                                "ours, up to our last update"),
+               Line2D([], [], color="k", linestyle="--", alpha=FAINT, label="the authors' curve,\nfull length")]
+    ax.legend(handles=handles, loc="center", ncol=3, fontsize=LEGEND_FONTSIZE, frameon=False,
+              title="dashed: the authors' published curve for the same agent (hmhuy2000/LEO-data); "
+                    "black dashed: one authors' curve for several of ours", title_fontsize=LEGEND_FONTSIZE)
+
+
+def _panel(ax, task: str, cells: list[dict], authors: dict, ncol: int, wrap: int = 60) -> None:
+    """One task's panel: our curves solid (``plots.learning_curves``), the authors' matched to each
+    dashed in its colour (black when one authors' curve matches several of ours), and a legend
+    below the axes (``ncol`` columns, labels wrapped at ``wrap`` characters) that names our curves
+    and the authors' curves no colour names."""
+    from leo_tutorial.plots import LEGEND_FONTSIZE, learning_curves
+
+    ours = {c["label"]: [(r["steps"], r["success"]) for r in c["runs"]] for c in cells if c["runs"]}
+    xlabel, ylabel = "training steps (updates)", "eval success rate"
+    if ours:
+        learning_curves(ours, ax=ax, title=task, xlabel=xlabel, ylabel=ylabel, legend=False)
+    else:
+        ax.set_title(f"{task}: no run of ours (the authors' curves only)")
+        ax.set(xlabel=xlabel, ylabel=ylabel, ylim=(-0.02, 1.02)), ax.grid(alpha=0.3)
+    lines = {" ".join(line.get_label().split()): line for line in ax.get_lines()}
+    names = {c["label"]: " ".join(f"{c['label']} (n={len(c['runs'])})".split()) for c in cells}
+    colours = {label: lines[name].get_color() for label, name in names.items() if name in lines}
+    last = max((int(line.get_xdata()[-1]) for line in lines.values()), default=None)
+    handles = list(ax.get_lines())
+    matched: dict = {}
+    for cell in cells:
+        match = authors_match(task, cell["run_label"] or cell["base"], authors)
+        if match is not None:
+            matched.setdefault(match[0], []).append(cell)
+    for name, by in matched.items():
+        ran = [c for c in by if c["runs"]]
+        colour = colours.get(ran[0]["label"]) if len(ran) == 1 else "k" if ran else None
+        suffix = "" if ran else " (not run by us)"
+        before = len(ax.get_lines())
+        _authors_line(ax, authors[(task, name)], last if ran else None, colour, f"authors: {name}{suffix}")
+        if len(ran) != 1:  # no colour of ours names it: the legend does
+            handles.append(ax.get_lines()[-1] if ran else ax.get_lines()[before])
+    ax.title.set_fontsize(TITLE_FONTSIZE)
+    ax.xaxis.label.set_fontsize(LABEL_FONTSIZE), ax.yaxis.label.set_fontsize(LABEL_FONTSIZE)
+    ax.tick_params(labelsize=LEGEND_FONTSIZE)
+    if handles:
+        texts = [_legend_text(line.get_label(), wrap) for line in handles]
+        ax.legend(handles, texts, fontsize=LEGEND_FONTSIZE, loc="upper left", bbox_to_anchor=(0.0, -0.16),
+                  frameon=False, ncol=ncol, columnspacing=1.2, handlelength=2.2)
+
+
+def _legend_text(label: str, wrap: int) -> str:
+    """``label`` for a legend, on lines of at most ``wrap`` characters."""
+    import textwrap
+
+    return textwrap.fill(" ".join(label.split()), wrap, break_on_hyphens=False, break_long_words=False)
 
 
 def paper_figure(run_dirs: list[Path], authors: dict) -> matplotlib.figure.Figure:
-    """The figure (a matplotlib Figure): the five panels of :data:`TASK_ORDER` and a legend of the
-    line styles on a 2 x 3 grid (see the module docstring)."""
+    """The figure (a matplotlib Figure, sized to be read at a page's column width): on top the
+    paper's panels of BS, HB1, HB2 and HB3 with a legend of the line styles, below it a figure of
+    its own for HB4 (every abstractor tried, one panel). ``fig.axes`` lists the five task panels in
+    :data:`TASK_ORDER` order, then the line styles' axis (see the module docstring)."""
     import matplotlib.pyplot as plt
 
-    from leo_tutorial.plots import learning_curves
-
-    fig, axes = plt.subplots(2, 3, figsize=(16, 11.5))
-    for ax, (task, cells) in zip(axes.flat, _cells(run_dirs).items()):
-        ours = {c["label"]: [(r["steps"], r["success"]) for r in c["runs"]] for c in cells if c["runs"]}
-        xlabel, ylabel = "training steps (updates)", "eval success rate"
-        if ours:
-            learning_curves(ours, ax=ax, title=task, xlabel=xlabel, ylabel=ylabel)
-        else:
-            ax.set_title(f"{task}: no run of ours (the authors' curves only)", fontsize=10)
-            ax.set(xlabel=xlabel, ylabel=ylabel, ylim=(-0.02, 1.02)), ax.grid(alpha=0.3)
-        lines = {" ".join(line.get_label().split()): line for line in ax.get_lines()}
-        names = {c["label"]: " ".join(f"{c['label']} (n={len(c['runs'])})".split()) for c in cells}
-        colours = {label: lines[name].get_color() for label, name in names.items() if name in lines}
-        last = max((int(line.get_xdata()[-1]) for line in lines.values()), default=None)
-        drawn: set = set()
-        for cell in cells:
-            match = authors_match(task, cell["run_label"] or cell["base"], authors)
-            if match is None or match[0] in drawn:
-                continue
-            drawn.add(match[0])
-            suffix = "" if cell["runs"] else " (not run by us)"
-            _authors_line(ax, authors[(task, match[0])], last if cell["runs"] else None,
-                          colours.get(cell["label"]), f"authors: {match[0]}{suffix}")
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=6.5, loc="upper left", bbox_to_anchor=(0.0, -0.14), frameon=False)
-    _style_legend(axes.flat[5])
-    fig.suptitle("The paper's figure at our budget: eval success against training steps, "
-                 "ours solid, the authors' dashed", fontsize=11)
-    fig.set_layout_engine("constrained")
+    cells = _cells(run_dirs)
+    fig = plt.figure(figsize=FIGSIZE, layout="constrained")
+    top, bottom = fig.subfigures(2, 1, height_ratios=SUBFIGURE_HEIGHTS)
+    grid = top.add_gridspec(3, 2, height_ratios=[0.2, 1, 1])
+    panels = [top.add_subplot(grid[1 + k // 2, k % 2]) for k in range(4)] + [bottom.add_subplot(1, 1, 1)]
+    for ax, task in zip(panels[:4], TASK_ORDER):
+        _panel(ax, task, cells[task], authors, ncol=2)
+    _panel(panels[4], "HB4", cells["HB4"], authors, ncol=2, wrap=HB4_WRAP)
+    _style_legend(top.add_subplot(grid[0, :]))
+    top.suptitle("The paper's figure at our budget: eval success against training steps", fontsize=TITLE_FONTSIZE)
+    bottom.suptitle("HB4: LEO-SDQfD-25 with every abstractor tried, and the SDQfD baselines",
+                    fontsize=TITLE_FONTSIZE)
     return fig
 
 
 # --------------------------------------------------------------------------- the table
+#: what the cells of :func:`table_markdown` hold
+TABLE_KEY = ("ours: mean ± standard error over seeds (n: the seeds that reached that update, when fewer); "
+             "authors: their mean over 4 seeds at the same update; test: the held-out test episodes of the "
+             "final checkpoint, mean over the n seeds that played them.")
 def _at(x: np.ndarray, values: np.ndarray, step: int) -> float | None:
     """The value at exactly ``step`` (None when ``x`` has no such point)."""
     index = np.flatnonzero(x == step)
@@ -362,10 +406,12 @@ def _ours_cell(row: dict, update: int) -> str:
     return f"{ours} / {_num(row[f'paper_{update}'])}"
 
 
-def table_markdown(rows: list[dict]) -> str:
+def table_markdown(rows: list[dict], task_column: bool = True, key: bool = True) -> str:
     """The table as Markdown, narrow enough for a browser page: short cells, the notes (and the
     networks of a curve label when longer than :data:`NETWORKS_CELL`) as numbered footnotes below
-    the table, one number per distinct text."""
+    the table, one number per distinct text. ``task_column=False`` leaves out the task (a table
+    of one task's rows); ``key=False`` the line below the table that says what the cells hold
+    (:data:`TABLE_KEY`, for a page that says it once)."""
     footnotes: list[str] = []
 
     def mark(text: str) -> str:
@@ -373,7 +419,7 @@ def table_markdown(rows: list[dict]) -> str:
             footnotes.append(text)
         return f"[{footnotes.index(text) + 1}]"
 
-    head = ["task", "curve", "seeds"] + [f"{u:,}: ours / authors" for u in UPDATES] + \
+    head = ["task"] * task_column + ["curve", "seeds"] + [f"{u:,}: ours / authors" for u in UPDATES] + \
         ["test (held out)", "authors at their budget", "notes"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
@@ -385,13 +431,11 @@ def table_markdown(rows: list[dict]) -> str:
         seeds = "not run" if r["status"] == "not run" else str(r["n_seeds"])
         test = "" if r["test"] is None else f"{r['test']:.2f} (n={r['test_n']})"
         budget = "" if r["paper_final"] is None else f"{r['paper_final']:.2f} @ {r['paper_budget']:,}"
-        cells = [r["task"], curve.replace("|", "\\|"), seeds] + [_ours_cell(r, u) for u in UPDATES] + \
+        cells = [r["task"]] * task_column + [curve.replace("|", "\\|"), seeds] + [_ours_cell(r, u) for u in UPDATES] + \
             [test, budget, " ".join(mark(n) for n in r["notes"])]
         lines.append("| " + " | ".join(cells) + " |")
-    lines.append("")
-    lines.append("ours: mean ± standard error over seeds (n: the seeds that reached that update, when fewer); "
-                 "authors: their mean over 4 seeds at the same update; test: the held-out test episodes of the "
-                 "final checkpoint, mean over the n seeds that played them.")
+    if key:
+        lines += ["", TABLE_KEY]
     if footnotes:
         lines.append("")
         lines += [f"{k}. {text}" for k, text in enumerate(footnotes, 1)]

@@ -63,17 +63,21 @@ def episode_strip(episode: Episode, max_states: int | None = None, title: str | 
 LEGEND_WRAP = 60          # characters per legend line
 LEGEND_INSIDE_MAX = 4     # curves that still fit a legend inside the axes
 LEGEND_INSIDE_WIDTH = 40  # the longest label that does
+LEGEND_FONTSIZE = 9       # points: a legend stays readable when a page shows the figure at its column width
 
 
 def learning_curves(curves: dict, xlabel: str = "training steps (updates)", ylabel: str = "eval success rate",
-                    title: str | None = None, ax: Axes | None = None) -> Figure:
+                    title: str | None = None, ax: Axes | None = None, legend: bool = True,
+                    legend_fontsize: float = LEGEND_FONTSIZE) -> Figure:
     """Mean over seeds with one standard error shaded, one curve per agent.
 
     ``curves`` maps a label to a list of (steps (n,), values (n,)) pairs, one per seed; seeds are
     aligned on the steps they share. Long labels (run labels with their networks and options)
     are wrapped, and with more than :data:`LEGEND_INSIDE_MAX` curves or a label longer than
     :data:`LEGEND_INSIDE_WIDTH` characters the legend goes below the axes, so it never hides
-    the curves (save with ``bbox_inches="tight"`` to keep it in the picture).
+    the curves (save with ``bbox_inches="tight"`` to keep it in the picture). ``legend=False``
+    draws no legend (a caller that composes its own, as ``figure.paper_figure`` does); the curves
+    keep their labels.
     """
     own_figure = ax is None
     if own_figure:
@@ -96,14 +100,17 @@ def learning_curves(curves: dict, xlabel: str = "training steps (updates)", ylab
     ax.set_ylim(-0.02, 1.02)
     ax.grid(alpha=0.3)
     labels = [str(k) for k, runs in curves.items() if runs]
-    if len(labels) > LEGEND_INSIDE_MAX or max(map(len, labels), default=0) > LEGEND_INSIDE_WIDTH:
-        legend = ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(0.0, -0.22), frameon=False)
+    below = len(labels) > LEGEND_INSIDE_MAX or max(map(len, labels), default=0) > LEGEND_INSIDE_WIDTH
+    if legend and below:
+        handle = ax.legend(fontsize=legend_fontsize, loc="upper left", bbox_to_anchor=(0.0, -0.22), frameon=False)
         if own_figure:  # grow the figure by the legend's lines, so the axes keep their height
-            lines = sum(t.get_text().count("\n") + 1 for t in legend.get_texts())
-            fig.set_size_inches(fig.get_figwidth(), 3.2 + 0.16 * lines + 0.3)
-    elif labels:
-        ax.legend(fontsize=8)
+            lines = sum(t.get_text().count("\n") + 1 for t in handle.get_texts())
+            fig.set_size_inches(fig.get_figwidth(), 3.2 + 1.4 * legend_fontsize / 72 * lines + 0.3)
+    elif legend and labels:
+        ax.legend(fontsize=legend_fontsize)
     if title:
         ax.set_title(title, fontsize=10)
-    fig.tight_layout()
+    root = ax.get_figure(root=True)
+    if root.get_layout_engine() is None:  # a caller's constrained layout stays
+        root.tight_layout()
     return fig

@@ -2,9 +2,11 @@
 running a notebook, with no warnings, and every page, figure and internal link is there.
 
 The build runs on a copy of ``book/`` (plus ``README.md``, which the set-up page includes, and
-``results/``, which the results page reads) in a temporary folder, with one extra made-up result
-figure and record, to check the results page picks up new files by itself.
+``results/``, which the pages read) in a temporary folder, with one extra made-up result figure
+and record, to check the appendix of every result file picks up new files by itself, and that
+the build writes nothing but its output and the git-ignored ``book/_generated/``.
 """
+import hashlib
 import base64
 import json
 import shutil
@@ -23,7 +25,9 @@ import lessons  # noqa: E402  (book/lessons.py)
 import make_results_page  # noqa: E402  (book/make_results_page.py)
 
 JUPYTER_BOOK = Path(sys.executable).with_name("jupyter-book")
-PAGES = ["intro", "setup", "results", "instructor-guide"]
+PAGES = ["intro", "setup", "results", "measurements", "sweeps", "instructor-guide", "glossary",
+         "_generated/all-results"]
+APPENDIX = "_generated/all-results"  #: the page make_results_page.py writes at build time
 # A 1 x 1 PNG: the made-up learning curve added to the copied results/.
 TINY_PNG = base64.b64decode(
     "iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mNk+M9QDwADhgGAWjR9awAAAABJRU5ErkJggg==")
@@ -105,7 +109,7 @@ def test_lesson_copies_have_outputs_and_no_widget_state():
             f"{path.name} still has a widget output a static page cannot show"
 
 
-def test_results_page_reads_every_record(tmp_path):
+def test_appendix_reads_every_record(tmp_path):
     (tmp_path / "sub").mkdir()
     (tmp_path / "sub" / "a.json").write_text(json.dumps([{"agent": "LEO", "success": 0.9, "env": {"seed": 1}}]))
     (tmp_path / "b.jsonl").write_text('{"x": 1}\n{"x": 2, "curve": [1, 2, 3, 4, 5, 6, 7, 8]}\n')
@@ -114,9 +118,10 @@ def test_results_page_reads_every_record(tmp_path):
     text = make_results_page.render(tmp_path, tmp_path / "page.md")
     assert "| agent | success | env.seed |" in text and "| LEO | 0.9 | 1 |" in text
     assert "8 values, last 8" in text
-    assert "Could not read this file: broken.json" in text
+    assert "could not read this file: broken.json" in text
     assert "```{figure} c.png" in text
-    assert text.index("## Top level") < text.index("## `sub/`")
+    top, sub = text.index("::::{dropdown} `results/` (top level): 3 files"), text.index("::::{dropdown} `results/sub/`")
+    assert top < sub and text.count("::::{dropdown}") == 2 and text.count("\n::::\n") == 2
     wide = make_results_page.table([{f"k{i}": i for i in range(12)}])
     assert wide.splitlines()[0] == "| field | value |" and "| k11 | 11 |" in wide
     long = make_results_page.table([{"step": i} for i in range(50)])
@@ -124,6 +129,11 @@ def test_results_page_reads_every_record(tmp_path):
     with pytest.raises(ValueError, match="expected JSON objects"):
         (tmp_path / "list.json").write_text("[1, 2]")
         make_results_page.read_records(tmp_path / "list.json")
+
+
+def _digests(folder: Path) -> dict:
+    return {p.relative_to(folder).as_posix(): hashlib.sha1(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
 @pytest.fixture(scope="module")
@@ -142,12 +152,16 @@ def built_book(tmp_path_factory):
     (extra / "summary.json").write_text(json.dumps({"agent": "book-test", "success_rate": 0.5}))
     (extra / "log.jsonl").write_text("".join(json.dumps({"step": 100 * k, "eval_success": k / 4, "loss": None}) + "\n"
                                              for k in range(5)))
+    before = _digests(work)
     out = work / "out"
     res = subprocess.run([str(JUPYTER_BOOK), "build", str(work / "book"), "--path-output", str(out), "-W", "-q"],
                          cwd=work, capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, f"book build failed:\n{res.stdout[-6000:]}\n{res.stderr[-4000:]}"
     html = out / "_build" / "html"
     assert html.is_dir(), res.stdout[-3000:]
+    after = _digests(work)
+    written = sorted(k for k in after if before.get(k) != after[k] and not k.startswith(("out/", "book/_generated/")))
+    assert not written, f"the build wrote outside its output and book/_generated/ (a clean clone gets dirty): {written}"
     return work, html
 
 
@@ -182,22 +196,33 @@ def test_lesson_figures_are_in_the_build(built_book):
 
 
 @pytest.mark.slow
-def test_results_page_shows_every_result(built_book):
+def test_appendix_shows_every_result(built_book):
     work, html = built_book
-    page = html / "results.html"
+    page = html / f"{APPENDIX}.html"
     text = page.read_text(encoding="utf-8")
     results = work / "results"
     for path in sorted(results.rglob("*")):
         rel = path.relative_to(results).as_posix()
         if path.suffix in (".json", ".jsonl"):
-            assert f"results/{rel}" in text, f"results page does not show {rel}"
+            assert f"results/{rel}" in text, f"the appendix does not show {rel}"
     imgs = [s for s in _parse(page).imgs]
     n_figures = len([p for p in results.rglob("*") if p.suffix.lower() in make_results_page.FIGURE_SUFFIXES])
     assert len(imgs) >= n_figures >= 1
     for src in imgs:
-        assert (page.parent / unquote(urlsplit(src).path)).resolve().is_file(), f"results figure {src} missing"
-    assert "book-test" in text and "success_rate" in text
-    assert "Learning curve drawn from" in text and "results/zz_book_test/log.jsonl" in text
+        assert (page.parent / unquote(urlsplit(src).path)).resolve().is_file(), f"appendix figure {src} missing"
+    assert "book-test" in text and "success_rate" in text and "results/zz_book_test/log.jsonl" in text
+    assert "<details" in text  # folded
+
+
+@pytest.mark.slow
+def test_results_page_shows_the_figure_and_a_table_per_task(built_book):
+    _, html = built_book
+    page = html / "results.html"
+    text = page.read_text(encoding="utf-8")
+    imgs = [s for s in _parse(page).imgs if "paper_figure" in s]
+    assert imgs and all((page.parent / unquote(urlsplit(s).path)).resolve().is_file() for s in imgs)
+    assert text.count("<table") >= 6  # one per task and HB4's kinds of run
+    assert "Learning curve drawn from" not in text and "All result files" not in text
 
 
 @pytest.mark.slow

@@ -8,6 +8,16 @@ settings/runtime folders, a temporary root folder holding a copy of
 "pick" button) and of the heightmap picture are saved to ``tests/artifacts/jupyterlab_nb01.png``
 and ``jupyterlab_nb01_heightmap.png`` (git-ignored; the paths are printed). Skipped only when
 Chromium or chromedriver is missing (``scripts/setup.sh`` installs both). About 20 s.
+
+The student set-up: the player's action button is named for its action ("pick" with the
+gripper empty, "place" while holding), and nbgrader's instructor tools (its "Create
+Assignment" sidebar, "Validate" button and menu) are absent, as ``scripts/setup.sh`` leaves
+the venv.
+
+The book's measured pages in the same Chromium: the *Reproducing the paper* and *Measurements*
+pages, built without the lessons into a temporary folder, must fit their text column (no
+table, code block or figure wider) and the first must stay under
+:data:`RESULTS_PAGE_MAX_HEIGHT`. About a minute, most of it the build.
 """
 import json
 import os
@@ -187,6 +197,18 @@ return {
 """
 
 
+# JavaScript run in the page: what of nbgrader's JupyterLab tools the page shows.
+_NBGRADER_JS = """
+return {
+  create_assignment: !!document.getElementById('nbgrader-create_assignemnt')
+                     || [...document.querySelectorAll('.lm-TabBar-tab')]
+                        .some(t => (t.title + ' ' + t.textContent).includes('Create Assignment')),
+  validate_buttons: document.querySelectorAll('.validate-button').length,
+  menu: [...document.querySelectorAll('.lm-MenuBar-itemLabel')].some(e => e.textContent.trim() === 'Nbgrader'),
+};
+"""
+
+
 def test_lesson01_runs_and_renders_its_pictures_and_player(lab, browser):
     from selenium.webdriver.common.by import By
 
@@ -224,6 +246,10 @@ def test_lesson01_runs_and_renders_its_pictures_and_player(lab, browser):
     assert widget_state["widget_roots"] >= 1, widget_state
     assert widget_state["sliders"] >= 3, f"player sliders missing: {widget_state}"
     assert {"pick", "reset"} <= set(widget_state["buttons"]), f"player buttons missing: {widget_state}"
+    assert "place" not in widget_state["buttons"], f"the gripper is empty: the button picks: {widget_state}"
+    nbgrader = driver.execute_script(_NBGRADER_JS)
+    assert not any(nbgrader.values()), (f"nbgrader's instructor tools show in the student set-up: {nbgrader}; "
+                                        "scripts/setup.sh turns them off (book/instructor-guide.md)")
     width, height = widget_state["widget_imgs"][0]
     assert width > 200 and height > 100, f"the player's picture is {width} x {height}"
 
@@ -242,8 +268,84 @@ def test_lesson01_runs_and_renders_its_pictures_and_player(lab, browser):
     [b for b in player.find_elements(By.CSS_SELECTOR, "button") if b.text.strip() == "pick"][0].click()
     _wait(driver, lambda d: "step 1" in player.text and picture.get_attribute("src") != before, 60,
           "the player to step and redraw after pressing pick")
+    # The button is named for the next action: "place" after a grasp, "pick" after a miss.
+    label = "pick" if "nothing grasped" in player.text else "place"
+    _wait(driver, lambda d: [b for b in player.find_elements(By.CSS_SELECTOR, "button") if b.text.strip() == label],
+          20, f"the action button to read {label!r} after the step ({player.text!r})")
     time.sleep(0.5)
     driver.save_screenshot(str(SCREENSHOT))
     print(f"\n[browser] lesson 01 ran in JupyterLab in {time.monotonic() - start:.0f} s; screenshots "
           f"{SCREENSHOT} {HEIGHTMAP_SCREENSHOT}")
     assert SCREENSHOT.stat().st_size > 10_000 and HEIGHTMAP_SCREENSHOT.stat().st_size > 10_000
+
+
+# --------------------------------------------------------------------------- the book's results page
+#: The results page must be read, not scrolled through: at the 1,600 px window above a screen shows
+#: about 1,500 px of it, so 15,000 px is ten screens -- the figure, five short task sections and
+#: the links, a few minutes' reading (about 9,000 px now). A page that dumps raw result files or
+#: draws a plot per log (once 365,103 px) fails at once.
+RESULTS_PAGE_MAX_HEIGHT = 15_000
+READER_PAGES = ("results", "measurements")  #: the book's measured pages, checked for width
+#: A book of the pages without the lessons: the same theme and column, built in seconds.
+READER_TOC = """format: jb-book
+root: results
+chapters:
+  - file: measurements
+  - file: sweeps
+  - file: glossary
+  - file: setup
+  - file: instructor-guide
+  - file: _generated/all-results
+"""
+
+_LAYOUT_JS = """
+const article = document.querySelector('article.bd-article');
+const style = getComputedStyle(article);
+const column = article.clientWidth - parseFloat(style.paddingLeft) - parseFloat(style.paddingRight);
+let widest = {width: 0, tag: '', text: ''};
+for (const el of article.querySelectorAll('*')) {
+  const width = Math.max(el.getBoundingClientRect().width, el.scrollWidth);
+  if (width > widest.width) widest = {width: width, tag: el.tagName, text: (el.textContent || '').slice(0, 100)};
+}
+const tables = [...article.querySelectorAll('table')];
+return {height: document.documentElement.scrollHeight, column: column, widest: widest, tables: tables.length,
+        widest_table: Math.max(0, ...tables.map(t => Math.max(t.getBoundingClientRect().width, t.scrollWidth))),
+        images: [...article.querySelectorAll('img')].map(im => [im.complete && im.naturalWidth > 0,
+                                                                  im.getBoundingClientRect().width])};
+"""
+
+
+@pytest.fixture(scope="module")
+def reader_book(tmp_path_factory):
+    """The book's measured pages built (without the lessons) into a temporary folder; the HTML folder."""
+    jupyter_book = Path(sys.executable).with_name("jupyter-book")
+    if not jupyter_book.exists():
+        pytest.skip(f"jupyter-book is not installed next to {sys.executable}")
+    work = tmp_path_factory.mktemp("reader-book")
+    shutil.copytree(ROOT / "book", work / "book", ignore=shutil.ignore_patterns("_build", "lessons", "__pycache__"))
+    (work / "book" / "_toc.yml").write_text(READER_TOC)
+    shutil.copy(ROOT / "README.md", work / "README.md")
+    (work / "results").symlink_to(ROOT / "results", target_is_directory=True)
+    res = subprocess.run([str(jupyter_book), "build", str(work / "book"), "--path-output", str(work / "out"), "-q"],
+                         cwd=work, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, f"book build failed:\n{res.stdout[-4000:]}\n{res.stderr[-4000:]}"
+    return work / "out" / "_build" / "html"
+
+
+@pytest.mark.parametrize("page", READER_PAGES)
+def test_measured_pages_fit_the_column_and_the_results_page_a_reader(browser, reader_book, page):
+    """Nothing on the page (table, code, figure) is wider than the text column, every picture
+    loads, and the results page stays under :data:`RESULTS_PAGE_MAX_HEIGHT`."""
+    browser.get((reader_book / f"{page}.html").as_uri())
+    layout = _wait(browser, lambda d: (s := d.execute_script(_LAYOUT_JS))["images"] and all(ok for ok, _ in s["images"])
+                   and s, 30, f"the {page} page's pictures to load")
+    print(f"\n[browser] {page}.html: height {layout['height']:,} px, column {layout['column']:.0f} px, widest "
+          f"element {layout['widest']['width']:.0f} px ({layout['widest']['tag']}), {layout['tables']} tables, "
+          f"widest table {layout['widest_table']:.0f} px")
+    assert layout["tables"] >= 3, layout
+    assert layout["widest"]["width"] <= layout["column"] + 1, \
+        f"{page}: an element is wider than the {layout['column']:.0f} px column: {layout['widest']}"
+    if page == "results":
+        assert layout["height"] < RESULTS_PAGE_MAX_HEIGHT, f"the results page is {layout['height']:,} px tall"
+        figure = max(width for _, width in layout["images"])
+        assert figure >= 0.9 * layout["column"], f"the paper's figure is shown {figure:.0f} px wide, not the column's"

@@ -183,39 +183,32 @@ def test_cli_writes_figure_table_and_json(runs, tmp_path):
     assert main(["figure", str(tmp_path / "nothing_here_"), "--out", str(out / "x.png")]) == 2
 
 
-def test_results_page_has_the_table_a_paragraph_per_task_the_plan_and_the_history(runs, tmp_path):
+def test_results_page_has_a_paragraph_and_a_table_per_task_and_the_plan(runs, tmp_path):
+    """book/render_pages.py's paragraph and table of a task, from the figure's rows, the measured
+    notes and the sweep file of a made-up repository."""
     _, sweep, hb4, authors_csv = runs
     sys.path.insert(0, str(ROOT / "book"))
-    import make_results_page
+    import render_pages
 
-    results = tmp_path / "results"
+    results = tmp_path / "repo" / "results"
     (results / "sweeps").mkdir(parents=True)
     (results / "paper_figure.json").write_text(json.dumps(paper_table(run_dirs_of([sweep]),
                                                                       load_authors(authors_csv))))
-    (results / "paper_figure_notes.json").write_text(json.dumps({"HB1": "the made-up reason."}))
+    (results / "paper_figure_notes.json").write_text(json.dumps({"HB1": "the made-up reason, issue #7."}))
     (results / "sweeps" / "paper_figure_2core.toml").write_text(
         '[[trials]]\ntasks = ["HB1"]\nagents = ["sdqfd"]\nseeds = [0, 1]\ndemos = 5\n')
-    (results / "sweeps" / "paper_figure.toml").write_text(
-        '[[trials]]\ntasks = ["HB3"]\nagents = ["sdqfd"]\nseeds = [7]\ndemos = 15\n')
-    (results / "paper_figure_history.md").write_text("| old | row |\n|---|---|\n| HB4 | 0.20 |\n")
-    (results / "other.json").write_text(json.dumps({"x": 1}))
-    text = make_results_page.render(results, tmp_path / "page.md")
-    assert text.index("## The paper's figure") < text.index("| HB1 | LEO-SDQfD-5 | 2 | 0.50 ± 0.10 / 0.90 |") < \
-        text.index("**BS**") < text.index("**HB1**") < text.index("**HB4**") < text.index("## History") < \
-        text.index("| HB4 | 0.20 |") < text.index("## All result files") < text.index("`results/other.json`")
-    hb1 = text[text.index("**HB1**"):text.index("**HB2**")]
+    sources = render_pages.Sources(results.parent)
+    hb1 = sources.task_paragraph("HB1")
     assert "Measured: 2 curves from 3 runs, to update 1,000 to 3,000; held-out test success for 1 of them." in hb1
     assert "Not run: SDQfD-100, DQN-0, LEO-DQN-0." in hb1
     assert "LEO-SDQfD-5 -0.40 at 500, -0.15 at 1,000" in hb1 and "SDQfD-5 -0.20 at 500, -0.20 at 1,000" in hb1
-    assert "Why, as far as measured: the made-up reason." in hb1
+    assert "Why, as far as measured: the made-up reason." in hb1  # the tracker reference is left out
     assert "Planned in `results/sweeps/paper_figure_2core.toml`, not in the figure yet: SDQfD-5 (seed 1)." in hb1
-    assert "Not measured here yet." in text[text.index("**HB3**"):text.index("**HB4**")]
-    assert "seed 7" not in text  # the old sweep file is read only without the new one
-    assert "`results/paper_figure.json`" in text and "### `results/paper_figure.json`" not in text
+    assert "Not measured here yet." in sources.task_paragraph("HB3")
+    table = sources.paper_table("HB1")
+    assert table.startswith("| curve | seeds | 500: ours / authors |")
+    assert "| LEO-SDQfD-5 | 2 | 0.50 ± 0.10 / 0.90 |" in table and "ours: mean ±" not in table
+    assert "\n1. paper: learned CNN classifier" in table
+    assert sources.paper_budget("HB1") == "10,000"
     (results / "sweeps" / "paper_figure_2core.toml").unlink()
-    (results / "paper_figure_history.md").unlink()
-    text = make_results_page.render(results, tmp_path / "page.md")
-    assert "Planned in `results/sweeps/paper_figure.toml`, not in the figure yet: SDQfD-15 (seed 7)." in text
-    assert "## History" not in text
-    (results / "paper_figure.json").write_text(json.dumps([{"task": "HB1", "agent": "SDQfD-5", "ours": 0.1}]))
-    assert "was written by an older `leo figure`" in make_results_page.render(results, tmp_path / "page.md")
+    assert "Planned in" not in sources.task_paragraph("HB1")
