@@ -114,6 +114,35 @@ def authors_match(task: str, label: str, authors: dict) -> tuple[str, str] | Non
     return None
 
 
+def reference_note(task: str, authors_label: str, sources: str | Path | None = None) -> str | None:
+    """What the authors' curve ``authors_label`` of ``task`` was trained with where it differs from
+    our runs of that agent (``authors_sources.csv`` beside the curves: their planner episodes and
+    workspace, from each run's ``parameters.json``), or None. Their "SDQfD-100" runs, for
+    instance, used 200 planner episodes in a 0.4 m workspace."""
+    import inspect
+
+    from leo_tutorial.env.block_env import BlockConstructionEnv
+
+    path = Path(sources) if sources is not None else DEFAULT_AUTHORS.with_name("authors_sources.csv")
+    if not path.is_file():
+        return None
+    with open(path, newline="") as f:
+        row = next((r for r in csv.DictReader(f) if r["task"] == task and r["agent"] == authors_label), None)
+    if row is None:
+        return None
+    ours_demos = authors_label.split(" [")[0].rsplit("-", 1)[-1]
+    ours_workspace = inspect.signature(BlockConstructionEnv.__init__).parameters["workspace_size"].default
+    differences = []
+    planned = sorted(row.get("planner_episode", "").split(), key=int)
+    if planned and ours_demos.isdigit() and planned != [ours_demos]:
+        where = " across its seeds" if len(planned) > 1 else ""
+        differences.append(f"{' or '.join(planned)} planner episodes{where} (ours {ours_demos})")
+    workspace = row.get("workspace_size") or ""
+    if workspace and workspace != "None" and float(workspace) != float(ours_workspace):
+        differences.append(f"a {float(workspace):g} m workspace (ours {ours_workspace:g} m)")
+    return ("the authors' curve: " + " and ".join(differences)) if differences else None
+
+
 def label_base(label: str) -> str:
     """The paper's name of a curve: ``label`` before its networks (" {") and abstractor (" [")."""
     return label.split(" {")[0].split(" [")[0]
@@ -373,6 +402,8 @@ def paper_table(run_dirs: list[Path], authors: dict) -> list[dict]:
                 x, mean, _ = authors[(task, match[0])]
                 row.update(paper_agent=match[0], paper_final=_rounded(mean[-1]), paper_budget=int(x[-1]))
                 row["notes"] += [match[1]] if match[1] else []
+                reference = reference_note(task, match[0])
+                row["notes"] += [reference] if reference else []
             short = []
             for update in UPDATES:
                 values = [v for r in runs if (v := _at(r["steps"], r["success"], update)) is not None]

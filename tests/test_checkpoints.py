@@ -53,7 +53,7 @@ def test_truncated_checkpoint_is_reported_and_the_run_falls_back(finished, tmp_p
 
     result = _leo("train", "--resume", run_dir)
     assert result.returncode == 0, result.stderr[-2000:]
-    lines = [line for line in result.stderr.splitlines() if "unreadable checkpoint" in line]
+    lines = [line for line in result.stderr.splitlines() if "corrupt checkpoint" in line]
     assert len(lines) == 1 and str(state) in lines[0] and "falling back to step_00000004" in lines[0]
     assert "Traceback" not in result.stderr
     assert _rows(run_dir) == finished[1]  # retrained 4 -> 8 from the older checkpoint: the same log

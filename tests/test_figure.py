@@ -212,3 +212,12 @@ def test_results_page_has_a_paragraph_and_a_table_per_task_and_the_plan(runs, tm
     assert sources.paper_budget("HB1") == "10,000"
     (results / "sweeps" / "paper_figure_2core.toml").unlink()
     assert "Planned in" not in sources.task_paragraph("HB1")
+
+
+def test_the_table_says_what_each_authors_reference_was_trained_with():
+    from leo_tutorial.figure import reference_note
+
+    note = reference_note("HB2", "SDQfD-100")
+    assert note is not None and "200 planner episodes (ours 100)" in note and "0.4 m workspace (ours 0.3 m)" in note
+    assert reference_note("HB2", "SDQfD-5") is None
+    assert reference_note("HB2", "no such curve") is None

@@ -141,7 +141,7 @@ def test_sweep_file_errors_and_names():
     assert len(two) == 4 and len({t.name for t in two}) == 4
     for spec, message in (
             ({"trials": [{"tasks": ["HB1"], "agents": ["dqn"]}]}, "missing \\['seeds'\\]"),
-            ({"trials": [{"tasks": ["HB1"], "agents": ["dqn"], "seeds": [0], "lr": 1}]}, "unknown option 'lr'"),
+            ({"trials": [{"tasks": ["HB1"], "agents": ["dqn"], "seeds": [0], "learning_rate": 1}]}, "unknown option 'learning_rate'"),
             ({"trials": [{"tasks": ["HB1"], "agents": ["dqn"], "seeds": [0], "out": "x"}]}, "'out' is set by the sweep"),
             ({"trials": [{"tasks": ["HB9"], "agents": ["dqn"], "seeds": [0]}]}, "task='HB9'"),
             ({"trials": [{"tasks": ["HB1"], "agents": ["dqn"], "seeds": []}]}, "seeds is an empty list"),

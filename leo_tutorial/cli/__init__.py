@@ -10,8 +10,10 @@ and the thin ``_cmd_*`` functions they call (parse, call the library, print):
 * :mod:`~leo_tutorial.cli.experiments`: ``leo sweep`` and ``leo figure``;
 * :mod:`~leo_tutorial.cli.course`: ``leo build-students`` and ``leo grade``.
 
-The group modules import the library lazily, inside their ``_cmd_*`` functions, so that
-``leo --help`` stays fast. Add a subcommand to its group's ``add_parsers``.
+The group modules import the library lazily, inside their ``_cmd_*`` functions, and check
+paths and choices before they do, so that ``leo --help``, every subcommand's ``--help`` and a
+mistyped argument are answered without importing torch, escnn or pybullet
+(``benchmarks/cli_startup.py`` measures it). Add a subcommand to its group's ``add_parsers``.
 """
 from __future__ import annotations
 
@@ -35,7 +37,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run one ``leo`` command; bad input ends with ``leo CMD: error: ...`` and exit status 2."""
+    """Run one ``leo`` command; bad input ends with ``leo CMD: error: ...`` (one line) and exit
+    status 2, Ctrl-C with ``leo CMD: stopped`` and 130 (``leo train`` says where it stopped)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
@@ -43,3 +46,6 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, TypeError, FileNotFoundError) as exc:
         print(f"leo {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"leo {args.command}: stopped", file=sys.stderr)
+        return 130

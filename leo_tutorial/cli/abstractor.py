@@ -105,7 +105,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     """Register ``leo abstractor train ...`` on the ``leo`` parser's subparsers."""
     a = sub.add_parser("abstractor", help="train the state abstractor C(s) (train), or fit an outlier detector "
                                           "for a trained one (fit-detector --abstractor A.pt --out D.npz)")
-    a.add_argument("action", choices=["train", "fit-detector"])
+    a.add_argument("action", choices=["train", "fit-detector"],
+                   help="train: train C(s) on expert states; fit-detector: fit an outlier detector for a trained one")
     a.add_argument("--abstractor", default=None, metavar="A.pt", help="fit-detector: the abstractor checkpoint")
     a.add_argument("--quantile", type=float, default=0.99,
                    help="fit-detector: flag scenes beyond this quantile of held-out expert states' scores")
@@ -114,10 +115,10 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     a.add_argument("--cnn", action="store_true", help="train the plain-CNN twin instead of the invariant one")
     a.add_argument("--samples-per-class", type=int, default=None,
                    help="expert episodes (= samples per class); default the paper's 250/500/1000")
-    a.add_argument("--steps", type=int, default=12000)
-    a.add_argument("--batch-size", type=int, default=32)
-    a.add_argument("--lr", type=float, default=1e-3)
-    a.add_argument("--seed", type=int, default=0)
+    a.add_argument("--steps", type=int, default=12000, help="gradient steps of the classifier")
+    a.add_argument("--batch-size", type=int, default=32, help="scenes per gradient step")
+    a.add_argument("--lr", type=float, default=1e-3, help="Adam's learning rate")
+    a.add_argument("--seed", type=int, default=0, help="seed of the expert episodes, the split and the network")
     a.add_argument("--held-out", type=int, default=200,
                    help="held-out test episodes (seed + 10000) scored at the end; 0 to skip (fit-detector: the "
                         "held-out expert episodes it is calibrated on)")
@@ -139,5 +140,5 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     a.add_argument("--report", default=None, help="also write the JSON report (with history) here")
     a.add_argument("--threads", type=int, default=0,
                    help="torch CPU threads (0: torch's default); 1 is steadier on a busy 2-core machine")
-    a.add_argument("--no-progress", action="store_true")
+    a.add_argument("--no-progress", action="store_true", help="no progress bar")
     a.set_defaults(func=cmd_abstractor)

@@ -29,15 +29,14 @@ def _cmd_sweep(args) -> int:
 
 def _add_figure_parser(sub) -> None:
     """``leo figure``."""
-    from leo_tutorial.figure import DEFAULT_AUTHORS
-
     p = sub.add_parser("figure", help="the paper's figure (one panel per task) and its table of success at "
                                       "updates 500, 1,000, 3,000 and on the test seeds, beside the authors' curves")
     p.add_argument("run_dirs", nargs="+", help="run directories, or folders of them (a sweep's --out)")
     p.add_argument("--out", default="fig.png", help="the figure (PNG)")
     p.add_argument("--table", default=None, help="also write the table as Markdown here")
     p.add_argument("--json", default=None, help="also write the table's rows as JSON here")
-    p.add_argument("--authors", default=None, help=f"the authors' curves CSV (default {DEFAULT_AUTHORS})")
+    p.add_argument("--authors", default=None,
+                   help="the authors' curves CSV (default: the course's results/authors/authors_curves.csv)")
     p.set_defaults(func=_cmd_figure)
 
 

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import argparse
 
-from leo_tutorial.cli._common import print_json
+from leo_tutorial.cli._common import positive_int, print_json
 
 
 def _cmd_demo(args) -> int:
@@ -15,7 +15,7 @@ def _cmd_demo(args) -> int:
     print_json(result)
     if "final_eval_success" in result:
         print(f"final eval success of {args.task} after {args.updates} updates: {result['final_eval_success']:.2f} "
-              f"(learning curve: {result['learning_curve']})")
+              f"(learning curve: {result['learning_curve']}; record: {result['record']})")
     return 0
 
 
@@ -50,20 +50,20 @@ def _cmd_bench(args) -> int:
 def add_parsers(sub: argparse._SubParsersAction) -> None:
     """Register ``leo demo``, ``leo expert`` and ``leo bench``."""
     d = sub.add_parser("demo", help="the main job: expert pictures, a short LEO training run, its learning curve")
-    d.add_argument("--task", default="HB1")
-    d.add_argument("--episodes", type=int, default=3)
-    d.add_argument("--seed", type=int, default=0)
-    d.add_argument("--out", default="out/demo")
+    d.add_argument("--task", default="HB1", help="BS, HB1, HB2, HB3 or HB4")
+    d.add_argument("--episodes", type=positive_int, default=3, help="expert episodes to picture")
+    d.add_argument("--seed", type=int, default=0, help="seed of the expert episodes and of the short run")
+    d.add_argument("--out", default="out/demo", help="folder for the pictures, the run and its curve")
     d.add_argument("--updates", type=int, default=300, help="LEO-SDQfD updates of the short run (0: none)")
-    d.add_argument("--eval-every", type=int, default=100)
-    d.add_argument("--eval-episodes", type=int, default=20)
+    d.add_argument("--eval-every", type=positive_int, default=100, help="updates between greedy evaluations")
+    d.add_argument("--eval-episodes", type=positive_int, default=20, help="greedy episodes per evaluation")
     d.add_argument("--threads", type=int, default=None, help="torch threads (default: the preset's)")
     d.set_defaults(func=_cmd_demo)
 
     e = sub.add_parser("expert", help="write expert datasets, or --verify the expert")
-    e.add_argument("--task", default="HB4")
-    e.add_argument("--episodes", type=int, default=10)
-    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--task", default="HB4", help="BS, HB1, HB2, HB3 or HB4")
+    e.add_argument("--episodes", type=positive_int, default=10, help="expert episodes to write (or to verify)")
+    e.add_argument("--seed", type=int, default=0, help="planner seed of the first episode")
     e.add_argument("--out", default=None, help="dataset file (.npz)")
     e.add_argument("--samples-per-class", default=None, metavar="N|paper",
                    help="also write the abstractor's per-class sample set; 'paper' = 250 (BS, HB1), "
@@ -73,6 +73,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
 
     b = sub.add_parser("bench", help="speed of the block world, printed as JSON (the networks' and the "
                                      "training loop's: python benchmarks/models_speed.py, train_speed.py)")
-    b.add_argument("what", choices=["env"])
-    b.add_argument("--quick", action="store_true")
+    b.add_argument("what", choices=["env"],
+                   help="what to time: env (expert episodes, random steps and rendering of each task)")
+    b.add_argument("--quick", action="store_true", help="fewer repetitions: a smoke test, not a measurement")
     b.set_defaults(func=_cmd_bench)

@@ -12,15 +12,21 @@
 
 This package's ``__init__`` re-exports the names a notebook or script needs to train and read
 runs; ``leo_tutorial.train`` (the path notebooks 07-09 import) is the same set of names.
+They are imported from their modules on first use (:class:`leo_tutorial.env._imports.LazyPackage`),
+so that importing one light module of the package (``training.config`` for ``leo --help``)
+costs no torch.
 """
-from leo_tutorial.training.checkpoints import (CHECKPOINT_FILES, KEEP_CHECKPOINTS, CheckpointError, RunBusyError,
-                                               RunLock, checkpoint_candidates, latest_checkpoint, load_agent,
-                                               load_checkpoint, load_weights, save_checkpoint, save_snapshot,
-                                               updates_done, verify_checkpoint)
-from leo_tutorial.training.config import DEMO_SEED_OFFSET, FP32_WORDS, TrainConfig, agent_from_config, load_config
-from leo_tutorial.training.evaluate import evaluate, make_envs
-from leo_tutorial.training.loop import extend, is_finished, resume, train
-from leo_tutorial.training.runlog import RunLog, curves_of, off_path_kind, read_log, run_label, run_summary
+from leo_tutorial.env._imports import lazy_package
+
+lazy_package(__name__, {
+    "checkpoints": ("CHECKPOINT_FILES", "KEEP_CHECKPOINTS", "CheckpointError", "RunBusyError", "RunLock",
+                    "checkpoint_candidates", "latest_checkpoint", "load_agent", "load_checkpoint", "load_weights",
+                    "save_checkpoint", "save_snapshot", "updates_done", "verify_checkpoint"),
+    "config": ("DEMO_SEED_OFFSET", "FP32_WORDS", "TrainConfig", "agent_from_config", "load_config"),
+    "evaluate": ("evaluate", "make_envs"),
+    "loop": ("extend", "is_finished", "resume", "train"),
+    "runlog": ("RunLog", "curves_of", "off_path_kind", "read_log", "run_label", "run_summary"),
+})
 
 __all__ = ["CHECKPOINT_FILES", "KEEP_CHECKPOINTS", "CheckpointError", "DEMO_SEED_OFFSET", "FP32_WORDS",
            "RunBusyError", "RunLock", "RunLog", "TrainConfig", "agent_from_config", "checkpoint_candidates",

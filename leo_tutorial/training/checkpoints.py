@@ -56,18 +56,39 @@ def checkpoint_candidates(run_dir: str | Path) -> list[Path]:
     return ([latest] if latest is not None else []) + others
 
 
+def _zip_problem(path: Path) -> str | None:
+    """None when ``path`` is a complete zip archive whose members all match their CRC (read
+    once), else what is wrong with it, in a few words."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            bad = archive.testzip()
+    except (OSError, zipfile.BadZipFile, EOFError, ValueError) as exc:
+        return f"{type(exc).__name__}: {exc}"
+    return None if bad is None else f"member {bad!r} fails its CRC check"
+
+
+def _corrupt(path: Path, why: BaseException | str) -> str:
+    """``corrupt checkpoint PATH (why)``: the words every reader of a bad checkpoint file uses."""
+    text = str(why).splitlines()[0] if str(why) else type(why).__name__
+    return f"corrupt checkpoint {path} ({text})"
+
+
+def verify_file(path: Path) -> None:
+    """Raise :class:`CheckpointError` ``corrupt checkpoint PATH (...)`` unless ``path`` (a
+    ``state.pt`` or a snapshot) is a complete zip archive whose members match their CRC."""
+    problem = _zip_problem(Path(path))
+    if problem is not None:
+        raise CheckpointError(_corrupt(path, problem))
+
+
 def verify_checkpoint(folder: Path) -> None:
     """Raise :class:`CheckpointError` naming the file unless every checkpoint file of ``folder``
     is a complete zip archive whose members all match their CRC (reads the files once)."""
     for name in CHECKPOINT_FILES:
         path = Path(folder) / name
-        try:
-            with zipfile.ZipFile(path) as archive:
-                bad = archive.testzip()
-        except (OSError, zipfile.BadZipFile, EOFError, ValueError) as exc:
-            raise CheckpointError(f"{path}: {type(exc).__name__}: {exc}") from None
-        if bad is not None:
-            raise CheckpointError(f"{path}: member {bad!r} fails its CRC check")
+        if not path.is_file():
+            raise CheckpointError(f"incomplete checkpoint {folder}: {name} is missing")
+        verify_file(path)
 
 
 def save_checkpoint(run_dir: Path, step: int, state: dict, buffer: ReplayBuffer) -> Path:
@@ -98,10 +119,15 @@ def save_checkpoint(run_dir: Path, step: int, state: dict, buffer: ReplayBuffer)
 
 
 def save_snapshot(run_dir: Path, step: int, agent: Agent) -> Path:
-    """Write the agent's weights (``Agent.weights``) to ``snapshots/step_<step>.pt`` atomically;
-    ``leo eval`` and :func:`load_agent` read it like a checkpoint folder."""
+    """Write the agent's weights (``Agent.weights``) to ``snapshots/step_<step>.pt`` atomically,
+    with the run's ``config.json`` inside (``config``), so that the file loads wherever it is
+    copied to; ``leo eval`` and :func:`load_agent` read it like a checkpoint folder."""
     path = Path(run_dir) / "snapshots" / f"step_{step:08d}.pt"
-    return atomic_write(path, lambda tmp: torch.save({"agent": agent.weights(), "step": step}, tmp))
+    config_file = Path(run_dir) / "config.json"
+    state = {"agent": agent.weights(), "step": step}
+    if config_file.is_file():
+        state["config"] = json.loads(config_file.read_text())
+    return atomic_write(path, lambda tmp: torch.save(state, tmp))
 
 
 def load_checkpoint(run_dir: str | Path) -> tuple[Path, dict, "object"] | None:
@@ -120,11 +146,11 @@ def load_checkpoint(run_dir: str | Path) -> tuple[Path, dict, "object"] | None:
             state = torch.load(folder / "state.pt", weights_only=False)
             buffer = ReplayBuffer.load(folder / "replay.npz")
         except Exception as exc:  # noqa: BLE001 -- any failure to read it means: try the one before
-            reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            reason = str(exc) if isinstance(exc, CheckpointError) else _corrupt(folder, exc)
             problems.append(reason)
             fallback = candidates[len(problems)].name if len(problems) < len(candidates) else None
-            print(f"leo train: unreadable checkpoint: {reason}; "
-                  + (f"falling back to {fallback}" if fallback else "no older checkpoint"), file=sys.stderr)
+            print(f"leo train: {reason}; " + (f"falling back to {fallback}" if fallback else "no older checkpoint"),
+                  file=sys.stderr)
             continue
         if problems:  # set the bad ones aside; latest.json names what was loaded (the next save keeps it)
             for bad in candidates[:len(problems)]:
@@ -190,53 +216,120 @@ class RunLock:
         self.file.close()  # releases the lock
 
 
+WHAT_LOADS = "a run directory, a checkpoints/step_N folder or a snapshots/step_N.pt file"
 
-def _run_and_folder(checkpoint) -> tuple[Path, Path]:
-    """``(run directory, checkpoint folder or snapshot file)`` of what :func:`load_agent` was given."""
+
+def _state_file(checkpoint: str | Path) -> tuple[Path, Path | None]:
+    """``(the file holding the weights, the run's config.json when given a run directory)`` of
+    what :func:`load_agent` was given; FileNotFoundError saying what to give otherwise."""
     path = Path(checkpoint)
-    if (path / "config.json").exists():
+    if not path.exists():
+        raise FileNotFoundError(f"{path} does not exist: give {WHAT_LOADS}")
+    if (path / "config.json").is_file():
         folder = latest_checkpoint(path)
         if folder is None:
             raise FileNotFoundError(f"{path} has no checkpoint yet")
-        return path, folder
-    if (path / "state.pt").exists() or (path.is_file() and path.parent.name == "snapshots"):
-        return path.parent.parent, path
-    raise FileNotFoundError(f"{path} is neither a run directory, a checkpoints/step_N folder nor a "
-                            "snapshots/step_N.pt file")
+        return folder / "state.pt", path / "config.json"
+    if path.is_dir() and not (path / "state.pt").is_file():
+        raise FileNotFoundError(f"{path} is a folder with neither config.json (a run directory) nor state.pt (a "
+                                f"checkpoint folder): give {WHAT_LOADS}")
+    return (path / "state.pt" if path.is_dir() else path), None
+
+
+def _read_state(state_file: Path, safe: bool) -> dict:
+    """The dict saved in a checkpoint's ``state.pt`` or a snapshot (``safe``: :func:`load_weights`),
+    with its ``agent`` weights. Raises :class:`CheckpointError` ``corrupt checkpoint FILE (...)``
+    for a truncated or corrupted file, naming the newest older checkpoint beside it that reads."""
+    if not state_file.is_file():
+        raise FileNotFoundError(f"{state_file} does not exist: the checkpoint is incomplete")
+    problem = _zip_problem(state_file)
+    if problem is not None and zipfile.is_zipfile(state_file):  # complete, but a member fails its CRC
+        raise CheckpointError(_corrupt(state_file, problem) + _fallback_words(state_file))
+    try:
+        state = _torch_load(state_file, safe)
+    except Exception as exc:  # noqa: BLE001 -- a damaged file (below), or a sound one torch refuses
+        if problem is None:
+            raise  # a sound archive (e.g. code that safe=True refuses): not a damaged file
+        raise CheckpointError(_corrupt(state_file, exc) + _fallback_words(state_file)) from None
+    if not isinstance(state, dict) or not isinstance(state.get("agent"), dict):
+        raise ValueError(f"{state_file} holds no agent weights (a dict under 'agent')")
+    return state
+
+
+def _torch_load(state_file: Path, safe: bool) -> object:
+    """``torch.load`` of a checkpoint file; ``safe``: with ``weights_only=True`` (numpy arrays allowed)."""
+    if not safe:
+        return torch.load(state_file, weights_only=False)
+    allowed = [np.core.multiarray._reconstruct, np.ndarray, np.dtype]
+    allowed += [type(np.dtype(t)) for t in (np.uint8, np.uint32, np.int64, np.float32, np.float64, np.bool_)]
+    with torch.serialization.safe_globals(allowed):
+        return torch.load(state_file, map_location="cpu", weights_only=True)
+
+
+def _fallback_words(state_file: Path) -> str:
+    """``; the checkpoint before it reads: PATH`` naming the newest older checkpoint in the same
+    place whose weights file is sound (the ``step_<N>`` folder before a checkpoint's, the
+    snapshot before a snapshot), or words saying there is none."""
+    if state_file.name == "state.pt":
+        here = state_file.parent
+        older = sorted((p for p in here.parent.glob("step_*") if p.is_dir() and p.name < here.name), reverse=True)
+        found = next((p for p in older if _zip_problem(p / "state.pt") is None), None)
+    else:
+        older = sorted((p for p in state_file.parent.glob("step_*.pt") if p.name < state_file.name), reverse=True)
+        found = next((p for p in older if _zip_problem(p) is None), None)
+    return f"; the checkpoint before it reads: {found}" if found else "; no older checkpoint beside it reads"
 
 
 def load_weights(state_file: str | Path, safe: bool = False) -> dict:
     """The ``agent`` weights of a checkpoint's ``state.pt`` (or a snapshot file).
 
     ``safe=True`` reads the file without unpickling code (``torch.load(weights_only=True)``,
-    numpy arrays allowed): for files from someone else, such as a student's hand-in."""
-    if not safe:
-        return torch.load(state_file, weights_only=False)["agent"]
-    allowed = [np.core.multiarray._reconstruct, np.ndarray, np.dtype]
-    allowed += [type(np.dtype(t)) for t in (np.uint8, np.uint32, np.int64, np.float32, np.float64, np.bool_)]
-    with torch.serialization.safe_globals(allowed):
-        state = torch.load(state_file, map_location="cpu", weights_only=True)
-    if not isinstance(state, dict) or not isinstance(state.get("agent"), dict):
-        raise ValueError("the checkpoint holds no agent weights (a dict under 'agent')")
-    return state["agent"]
+    numpy arrays allowed): for files from someone else, such as a student's hand-in. A
+    truncated or corrupted file raises :class:`CheckpointError` (``corrupt checkpoint FILE``)."""
+    return _read_state(Path(state_file), safe)["agent"]
+
+
+def _config_of(state: dict, state_file: Path, run_config: Path | None) -> TrainConfig:
+    """The run config for the weights ``state`` read from ``state_file``, the first there is of:
+    ``run_config``; the config.json of the run the file lies in (``RUN/checkpoints/step_N/``,
+    ``RUN/snapshots/``); the config the file carries (checkpoints and snapshots save it); a
+    config.json copied next to the file. FileNotFoundError saying what is needed otherwise."""
+    from leo_tutorial.training.config import LEGACY_DEFAULTS, TrainConfig
+
+    if run_config is not None:
+        return load_config(run_config.parent)
+    folder = state_file.parent if state_file.name == "state.pt" else state_file
+    if folder.parent.name in ("checkpoints", "snapshots") and (folder.parent.parent / "config.json").is_file():
+        return load_config(folder.parent.parent)
+    if isinstance(state.get("config"), dict):
+        return TrainConfig(**{**LEGACY_DEFAULTS, **state["config"]})
+    if (state_file.parent / "config.json").is_file():
+        return load_config(state_file.parent)
+    raise FileNotFoundError(f"{state_file} carries no run config, and no config.json lies where its run's would "
+                            "be: copy the run's config.json next to it, or load it from inside its run folder "
+                            "(RUN/snapshots/step_N.pt, RUN/checkpoints/step_N)")
 
 
 def load_agent(checkpoint: str | Path, abstractor_path: str | None = None,
                safe: bool = False) -> tuple[Agent, TrainConfig]:
     """``(agent, config)`` from a run directory (its latest checkpoint), a ``checkpoints/step_N``
-    folder or a ``snapshots/step_N.pt`` file.
+    folder or a ``snapshots/step_N.pt`` file, wherever it lies: a folder or snapshot copied out
+    of its run is read with the config it carries (or a ``config.json`` beside it).
 
     ``abstractor_path`` (default None: the run's own) replaces the run's abstractor checkpoint
     (one path, or several comma-separated for a committee) for acting and evaluating: the same
     trained Q-networks, goals from another C(s). ``config.abstractor_path`` then names it.
-    ``safe``: read the weights without unpickling code (:func:`load_weights`)."""
-    run_dir, folder = _run_and_folder(checkpoint)
-    config = load_config(run_dir)
+    ``safe``: read the weights without unpickling code (:func:`load_weights`). The weights are
+    read before the agent is built, so a missing, truncated or corrupted file is reported at once:
+    FileNotFoundError, or :class:`CheckpointError` ``corrupt checkpoint FILE``."""
+    state_file, run_config = _state_file(checkpoint)
+    state = _read_state(state_file, safe)
+    config = _config_of(state, state_file, run_config)
     if abstractor_path is not None:
         if config.agent not in ("leo-dqn", "leo-sdqfd", "hdqn", "hsdqfd") or config.abstractor == "true":
-            raise ValueError(f"abstractor_path={abstractor_path!r}: the run {run_dir} is a {config.agent} agent "
+            raise ValueError(f"abstractor_path={abstractor_path!r}: the run {checkpoint} is a {config.agent} agent "
                              f"with abstractor={config.abstractor!r}, which uses no learned abstractor checkpoint")
         config = dataclasses.replace(config, abstractor_path=abstractor_path)
     agent = agent_from_config(config)
-    agent.load_state_dict(load_weights(folder if folder.is_file() else folder / "state.pt", safe=safe))
+    agent.load_state_dict(state["agent"])
     return agent, config

@@ -51,11 +51,14 @@ def select_and_test(run_dir: str | Path, start: int = 0, val_episodes: int = 50,
     for name, value in (("start", start), ("val_episodes", val_episodes), ("test_episodes", test_episodes)):
         if isinstance(value, bool) or not isinstance(value, int) or value < (0 if name == "start" else 1):
             raise ValueError(f"{name}={value!r} must be a{' non-negative' if name == 'start' else ' positive'} int")
+    if not Path(run_dir).is_dir():
+        raise FileNotFoundError(f"{run_dir} does not exist: give a run directory trained with --snapshot-every N")
     steps = snapshots_of(run_dir)
     candidates = {s: p for s, p in steps.items() if s >= start}
     if not candidates:
         raise ValueError(f"{run_dir}: no snapshots at or after update {start} (found {sorted(steps)}); "
                          "train with --snapshot-every N, or lower --from")
+    _check_readable([steps[s] for s in sorted({*candidates, max(steps)})])
     validation = {}
     for step, path in sorted(candidates.items()):
         validation[step] = play(path, val_episodes, VALIDATION_SEED, abstractor_path)
@@ -74,5 +77,13 @@ def select_and_test(run_dir: str | Path, start: int = 0, val_episodes: int = 50,
             "selected": {"step": chosen, **tests[chosen]}, "last": {"step": last, **tests[last]}}
 
 
+def _check_readable(snapshots: list[Path]) -> None:
+    """Refuse, before any episode is played, a selection one of whose snapshots is truncated or
+    corrupted: :class:`~leo_tutorial.training.checkpoints.CheckpointError` naming the file."""
+    from leo_tutorial.training.checkpoints import CheckpointError, verify_file
 
-
+    for path in snapshots:
+        try:
+            verify_file(path)
+        except CheckpointError as exc:
+            raise CheckpointError(f"{exc}; move it out of {path.parent} to select among the other snapshots") from None

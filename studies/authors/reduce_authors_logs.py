@@ -147,6 +147,7 @@ def reduce(source: Source, every: int = 500) -> tuple[list[dict], list[dict]]:
                         "n_seeds": len(seeds), "seeds": " ".join(str(p["seed"]) for p in params_seen),
                         "planner_episode": " ".join(sorted({str(p["planner_episode"]) for p in params_seen})),
                         "classifier_name": " ".join(sorted({str(p.get("classifier_name")) for p in params_seen})),
+                        "workspace_size": " ".join(sorted({str(p.get("workspace_size")) for p in params_seen})),
                         "max_train_step": params_seen[0]["max_train_step"],
                         "num_eval_episodes": params_seen[0]["num_eval_episodes"]})
     for name, agent in HB3_CSVS.items():
@@ -185,7 +186,8 @@ def main(argv=None) -> int:
     out = Path(args.out)
     write_csv(out / "authors_curves.csv", curves, COLUMNS)
     write_csv(out / "authors_sources.csv", sources, ["task", "agent", "path", "n_seeds", "seeds", "planner_episode",
-                                                     "classifier_name", "max_train_step", "num_eval_episodes"])
+                                                     "classifier_name", "workspace_size", "max_train_step",
+                                                     "num_eval_episodes"])
     print(f"{REPO_URL} @ {source.commit()}: {len(curves)} rows, {len(sources)} curves -> {out}")
     return 0
 
