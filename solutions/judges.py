@@ -16,6 +16,8 @@ import math
 
 import numpy as np
 
+from leo_tutorial.checks.nb09 import (COURSE_RUN, FREE_FIELDS, RUN_LENGTHS, closest_difference, course_config,
+                                      course_configs)
 from leo_tutorial.course.agent_grade import AgentJudge, AgentOption
 from leo_tutorial.course.judge import Judge
 
@@ -63,10 +65,6 @@ def _named_mistake(got, expected, rtol=0.0, atol=0.0, same=None):
     return None
 
 
-def _is_number(value):
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
-
-
 def _p2w_answer(row, col, size=128, workspace_size=WORKSPACE, center=CENTER):
     """pixel_to_world's answer with what each mistake of the exercise's rules gives."""
     ws, half = workspace_size, workspace_size / 2
@@ -88,9 +86,12 @@ def _p2w_answer(row, col, size=128, workspace_size=WORKSPACE, center=CENTER):
 
 
 def _p2w_compare(got, expected):
-    if not isinstance(got, (tuple, list, np.ndarray)) or len(got) != 2 or not all(_is_number(v) for v in got):
-        return "should return a pair of numbers (x, y) in metres"
     from leo_tutorial.checks._core import _mismatch
+    from leo_tutorial.checks.nb01 import pair_problem
+
+    why = pair_problem(got, "float")  # the course's value rule, as the check and the camera apply it
+    if why:
+        return why
 
     if _mismatch(got, expected, 0.0, 1e-9) is None:
         return None
@@ -141,12 +142,11 @@ def _points(rng):
 
 
 def _pixel_pair(got, expected):
-    if not isinstance(got, (tuple, list, np.ndarray)) or len(got) != 2:
-        return "should return a pair (row, col)"
-    if all(isinstance(v, (float, np.floating)) for v in got):
-        return "returned floats: pixel indices are integers (np.floor gives a float): return int(np.floor(...))"
-    if not all(isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) for v in got):
-        return "should return integer pixel indices"
+    from leo_tutorial.checks.nb01 import pair_problem
+
+    why = pair_problem(got, "int")  # the course's value rule, as the check and the camera apply it
+    if why:
+        return why
     if tuple(int(v) for v in got) == tuple(expected):
         return None
     return _named_mistake(tuple(int(v) for v in got), expected, same=lambda a, b: tuple(a) == tuple(b)) or "wrong pixel"
@@ -172,6 +172,41 @@ def _deconstructions(rng):
     return cases
 
 
+# the student's transitions on observation objects (dicts, as the environment's), in the kernel: each state
+# the student returns that is one of those objects comes back as its number, any other dict holding one (a
+# copy, a conversion) as {"copy of": number}; what the function did to the deconstruction shows on the
+# probe's argument (inputs_unchanged)
+CT_BUILD = """
+def _leo_ct_output(fn, deconstruction):
+    numbers = list(deconstruction["observations"])
+    objects = [{"observation": v} for v in numbers]
+    pairs = list(zip(objects, numbers))
+    given = dict(deconstruction, observations=objects)
+    kept = given["observations"]
+    out = fn(given)
+    def back(value):
+        for o, v in pairs:
+            if value is o:
+                return v
+        if isinstance(value, dict) and set(value) == {"observation"}:
+            return {"copy of": value["observation"]}
+        return value
+    for key in [k for k in deconstruction if k not in given]:
+        del deconstruction[key]
+    for key, value in given.items():
+        if key != "observations":
+            deconstruction[key] = value
+        elif value is kept:
+            deconstruction[key][:] = [back(v) for v in value]
+        else:
+            deconstruction[key] = [back(v) for v in value] if isinstance(value, list) else value
+    if isinstance(out, (list, tuple)):
+        out = type(out)({**t, **{k: back(t[k]) for k in ("state", "next_state") if k in t}}
+                        if isinstance(t, dict) else t for t in out)
+    return out
+"""
+
+
 def _transitions_compare(got, expected):
     n = len(expected)
     if not isinstance(got, (list, tuple)):
@@ -192,6 +227,9 @@ def _transitions_compare(got, expected):
 
 def _transition_reason(k, g, e, expected):
     """What is wrong with transition ``k`` of the student's list, in the exercise's words; None if right."""
+    if any(isinstance(g[key], dict) and "copy of" in g[key] for key in ("state", "next_state")):
+        return ("state and next_state should be the observation objects themselves "
+                "(deconstruction['observations'][j]), not copies or conversions")
     if g["state"] == e["next_state"] and g["next_state"] == e["state"]:
         return "state and next_state are swapped (the construction goes towards the built structure, o_0)"
     if g["state"] != e["state"]:
@@ -214,9 +252,12 @@ def _transition_reason(k, g, e, expected):
             return ("the action of another step: it is the deconstruction action taken between the same two scenes, "
                     "in the other direction")
         return "wrong action"
-    if not all(isinstance(g[key], (int, np.integer)) and not isinstance(g[key], (bool, np.bool_))
-               for key in ("steps_left", "next_steps_left")):
-        return "steps_left and next_steps_left should be whole numbers (int)"
+    from leo_tutorial.checks.nb02 import field_problem  # the course's value rule, as the check applies it
+
+    why = field_problem("action", g["action"]) or field_problem("steps_left", g["steps_left"]) \
+        or field_problem("next_steps_left", g["next_steps_left"])
+    if why:
+        return why
     if g["steps_left"] != e["steps_left"]:
         if g["steps_left"] == k:
             return "steps_left counts the steps done so far; it should count the steps still needed, T - k"
@@ -224,12 +265,14 @@ def _transition_reason(k, g, e, expected):
                 if abs(g["steps_left"] - e["steps_left"]) == 1 else "wrong steps_left")
     if g["next_steps_left"] != e["next_steps_left"]:
         return "next_steps_left should be steps_left - 1 (one step is done)"
-    if isinstance(g["reward"], (bool, np.bool_)) or not _is_number(g["reward"]):
-        return f"the reward should be a number (1.0 or 0.0), got {type(g['reward']).__name__}"
+    why = field_problem("reward", g["reward"])
+    if why:
+        return why
     if float(g["reward"]) != e["reward"]:
         return "the reward is 1.0 only on the step that finishes the structure (the last), 0.0 on every other"
-    if not isinstance(g["done"], (bool, np.bool_)):
-        return f"done should be a bool (True or False), got {type(g['done']).__name__}"
+    why = field_problem("done", g["done"])
+    if why:
+        return why
     if bool(g["done"]) != e["done"]:
         return "done is True only on the step that finishes the structure (the last), False on every other"
     return None
@@ -325,13 +368,11 @@ def _rsa_compare(got, expected):
     turned, action = got
     if not isinstance(turned, np.ndarray):
         return f"the turned heightmap should be an array, got {type(turned).__name__}"
-    if not isinstance(action, (tuple, list)) or len(action) != 3:
-        return "the turned action should be three numbers (row, col, rot)"
-    if any(isinstance(v, (float, np.floating)) for v in action):
-        return "the turned action should be three Python ints, got a float (R / 2 is a float: use R // 2)"
-    if not all(type(v) is int for v in action):
-        return ("the turned action should be three Python ints, got "
-                f"{', '.join(type(v).__name__ for v in action)}: convert with int(...)")
+    from leo_tutorial.checks.nb03 import action_problem  # the course's value rule, as the check applies it
+
+    why = action_problem(action)
+    if why:
+        return why
     image_right = turned.shape == expected[0].shape and np.array_equal(turned, expected[0])
     if image_right and tuple(action) == expected[1]:
         return None
@@ -428,6 +469,9 @@ def _ee_mistakes(f, x, t_in, t_out):
             ("divide by the largest absolute value max |f(x)|, not by max f(x)",
              float(diff.abs().max() / y.max().clamp_min(1e-12))),
             ("if f(x) is zero everywhere divide by 1e-12 instead of 0", float(diff.abs().max() / y.abs().max())),
+            ("f(x) is zero everywhere but f(transform_in(x)) is not, yet you returned 0.0: do not return 0 when f(x) "
+             "is zero, divide by max(max |f(x)|, 1e-12) (.clamp_min(1e-12))",
+             0.0 if float(y.abs().max()) == 0 else float(diff.abs().max() / scale)),
         ] + ([("turn the output f(x) with transform_out, not with transform_in",
                float((moved - t_in(y)).abs().max() / scale))] if y.shape == x.shape else [])
 
@@ -459,16 +503,23 @@ def _ee_cases(rng):
         if rng.random() < 0.2 and kind != "transpose":
             turn, out = ("flip",), ("flip",)
         cases.append((f, x, turn, out))
-    return cases
+    # f(x) = 0 everywhere, f(transform_in(x)) not: the 1e-12 guard, not a 0 (the top-left pixel, x zero but
+    # for its bottom-right pixel, which a half turn brings to the top left)
+    x = np.zeros((1, 1, int(rng.integers(2, 7)), int(rng.integers(2, 7))), dtype=np.float32)
+    x[..., -1, -1] = rng.uniform(0.5, 1.0)
+    return cases + [(("corner",), x, ("rot", 2), ("id",))]
 
 
 def _number_compare(got, expected):
-    if isinstance(got, np.ndarray):  # a torch tensor crosses as an array
-        return f"returned a tensor or array of shape {got.shape}: return a Python float with float(...)"
-    if not isinstance(got, float):  # numpy.float64 is a float subclass
-        return f"should return a Python float, got {type(got).__name__}: convert with float(...)"
+    from leo_tutorial.checks._core import value_problem
+
+    why = value_problem(got, "float", "the error")  # the course's value rule (a torch tensor crosses as an array)
+    if why:
+        return why
 
     def close(a, b):
+        if math.isinf(a) or math.isinf(b):
+            return a == b
         return (math.isnan(a) and math.isnan(b)) or abs(float(a) - float(b)) <= 1e-6 + 1e-5 * abs(float(b))
 
     if close(got, expected):
@@ -515,45 +566,79 @@ def _not_a_tensor(got):
 
 def group_pool(x, n_fields):
     """The max over each field's 8 channels; given a torch tensor (a probe's check), a torch tensor."""
+    from leo_tutorial.checks.nb04 import ABS_MAX
+
     if type(x).__module__.startswith("torch"):
         b, _, h, w = x.shape
         return x.reshape(b, n_fields, 8, h, w).amax(dim=2)
     x = np.asarray(x)
     b, _, h, w = x.shape
     fields = x.reshape(b, n_fields, 8, h, w)
-    return _tagged(fields.max(axis=2), **{
+    out = _tagged(fields.max(axis=2), **{
         "you averaged over each field's 8 channels; group pooling takes the maximum": fields.mean(axis=2),
         "you took the minimum over each field's 8 channels; group pooling takes the maximum": fields.min(axis=2),
         "you summed each field's 8 channels; group pooling takes the maximum": fields.sum(axis=2),
+        ABS_MAX: np.abs(fields).max(axis=2),
         "you kept one channel of each field (x[:, ::8]); take the maximum over all 8": fields[:, :, 0],
         "you pooled channels k, k + n, k + 2n, ...: field k is channels 8k .. 8k + 7": x.reshape(
             b, 8, n_fields, h, w).max(axis=1)})
+    out.over_fields = fields.max(axis=1)  # (B, 8, H, W): the max over the fields
+    return out
+
+
+# the student's function on the grader's arrays as tensors (sharing their memory: in place changes show on them),
+# then on copies that require a gradient, in the kernel: (the output, [connected to autograd's graph, then for
+# each array whether its gradient is there, finite and not zero]), or the type's name of what came back instead.
+# group_pool and dynamic_conv3x3 (an escnn GeometricTensor counts as its tensor)
+GRAPH_BUILD = """
+def _leo_with_graph(fn, arrays, *rest):
+    import torch
+    def plain(out):
+        return getattr(out, "tensor", out)
+    out = plain(fn(*(torch.from_numpy(a) for a in arrays), *rest))
+    if not isinstance(out, torch.Tensor):
+        return type(out).__name__
+    graph = [True] * (1 + len(arrays))
+    try:
+        given = [torch.tensor(a, requires_grad=True) for a in arrays]
+        again = plain(fn(*given, *rest))
+        graph[0] = isinstance(again, torch.Tensor) and again.requires_grad
+        if graph[0]:
+            grads = torch.autograd.grad(again.sum(), given, allow_unused=True)
+            graph[1:] = [g is not None and bool(torch.isfinite(g).all()) and float(g.abs().sum()) > 0 for g in grads]
+    except Exception:
+        pass  # a function that writes into its inputs: the first call's arguments show it
+    return out, graph
+"""
 
 
 def _pool_cases(rng):
     cases = []
     for k in range(5):
-        n = int(rng.integers(1, 4))
+        n = int(rng.integers(2 if k == 0 else 1, 4))  # the first with two fields or more: nothing agrees by chance
         shape = (int(rng.integers(1, 4)), 8 * n, int(rng.integers(1, 6)), int(rng.integers(1, 6)))
         cases.append((rng.normal(size=shape).astype(np.float64 if k == 4 else np.float32), n))  # one float64
     return cases
 
 
 def _tensor_compare(got, expected):
+    from leo_tutorial.checks.nb04 import NOT_CONNECTED, wrong_shape_why
+
+    got, graph = got if isinstance(got, tuple) and len(got) == 2 else (got, [True])
     why = _not_a_tensor(got)
     if why:
         return why
     if got.shape != expected.shape:
-        b, n = expected.shape[:2]
-        if got.shape == (b, 8, *expected.shape[2:]) and n != 8:
-            return f"expected shape {expected.shape}, got {got.shape}: you took the max over the fields, not over " \
-                   "each field's 8 channels"
-        return f"expected shape (B, n_fields, H, W) = {expected.shape}, got {got.shape}"
+        b, n, h, w = expected.shape
+        over = getattr(expected, "over_fields", None)
+        over_fields = over is not None and over.shape == got.shape and np.allclose(got, over, atol=1e-5)
+        return wrong_shape_why(got.shape, b, n, h, w, over_fields) \
+            or f"expected shape (B, n_fields, H, W) = {expected.shape}, got {got.shape}"
     if got.dtype != expected.dtype:
         return f"{expected.dtype} fields should give {expected.dtype} maps (the max keeps x's dtype), got {got.dtype}"
-    if np.allclose(got, expected, atol=1e-5, rtol=1e-5):
-        return None
-    return _known_mistake(got, expected) or "wrong values (the max over each field's 8 channels expected)"
+    if not np.allclose(got, expected, atol=1e-5, rtol=1e-5):
+        return _known_mistake(got, expected) or "wrong values (the max over each field's 8 channels expected)"
+    return None if graph[0] else NOT_CONNECTED
 
 
 # the student's step on a TinyAbstractor built from the case's plain values: in the grader and in the probe.
@@ -589,7 +674,7 @@ def supervised_step(weight, bias, heightmaps, in_hands, labels, lr, stale):
     import torch.nn.functional as F
 
     from leo_tutorial.abstractor import supervised_step as library_step
-    from leo_tutorial.checks.nb04 import TinyAbstractor
+    from leo_tutorial.checks.nb04 import RESCALED, TinyAbstractor
 
     loss, w, b = _step["_leo_step_output"](library_step, weight, bias, heightmaps, in_hands, labels, lr, stale)[:3]
     model = TinyAbstractor(weight, bias)
@@ -608,14 +693,17 @@ def supervised_step(weight, bias, heightmaps, in_hands, labels, lr, stale):
                       F.cross_entropy(logits, (y + 1) % n), F.cross_entropy(logits, (y - 1) % n)],
                   "you returned the loss after the step; return the loss before it": [F.cross_entropy(after, y)]}
     before_b = np.asarray(bias, dtype=np.float32)
+    rescaled = np.asarray(heightmaps) / np.asarray(heightmaps).max()
     params = {"the parameters did not change: loss.backward() then optimizer.step(), with the gradients zeroed "
               "before backward, not between backward and step": before_b,
-              "the parameters moved uphill: minimise the cross-entropy (no minus sign)": 2 * before_b - b}
+              "the parameters moved uphill: minimise the cross-entropy (no minus sign)": 2 * before_b - b,
+              RESCALED: _step["_leo_step_output"](library_step, weight, bias, rescaled, in_hands, labels, lr, stale)[2]}
     if stale:
         params["the step used the previous step's gradients as well: call optimizer.zero_grad() before "
                "loss.backward()"] = b - lr * stale
-    out = _tagged((loss, w, b), **params)
+    out = _tagged((loss, w, b), **{k: v for k, v in params.items() if not np.allclose(v, b, atol=1e-5)})
     out.wrong_losses = {k: [float(v) for v in vs] for k, vs in losses.items()}
+    out.before_bias = before_b
     return out
 
 
@@ -624,21 +712,14 @@ def _step_cases(rng):
     for k in range(4):
         n_classes, b = int(rng.integers(2, 6)), int(rng.integers(1, 7))
         stale = float(rng.choice([0.1, -0.3] if k == 0 else [0.0, 0.1, -0.3]))  # one case with stale gradients
+        # heights up to 2 .. 4, not 1 (a step that rescales them shows), and large enough that the gradients'
+        # norm is over 1 (a step that clips them shows)
+        top = float(rng.uniform(2.0, 4.0))
         cases.append((np.round(rng.normal(0.0, 0.3, (n_classes, 13)), 3), np.round(rng.normal(0.0, 0.2, n_classes), 3),
-                      rng.uniform(0.0, 1.0, (b, 1, 3, 3)).astype(np.float32),
-                      rng.uniform(0.0, 1.0, (b, 1, 2, 2)).astype(np.float32), rng.integers(0, n_classes, b),
+                      rng.uniform(0.0, top, (b, 1, 3, 3)).astype(np.float32),
+                      rng.uniform(0.0, top, (b, 1, 2, 2)).astype(np.float32), rng.integers(0, n_classes, b),
                       float(rng.choice([0.1, 0.5, 1.0])), stale))
     return cases
-
-
-def _step_loss_type(loss):
-    """A reason when the returned loss is not a Python float, else None."""
-    if isinstance(loss, np.ndarray):
-        return (f"you returned a tensor of shape {loss.shape}; return the loss as a Python float: "
-                "float(loss.detach())")
-    if isinstance(loss, bool) or not isinstance(loss, float):
-        return f"should return the loss as a Python float (float(loss.detach())), got {type(loss).__name__}"
-    return None
 
 
 def _step_compare(got, expected):
@@ -651,7 +732,9 @@ def _step_compare(got, expected):
         return "the model was in eval mode during your forward pass: call model.train() first"
     if changed:
         return f"supervised_step changed {', '.join(map(str, changed))} in place; leave the inputs as they are"
-    why = _step_loss_type(loss)
+    from leo_tutorial.checks.nb04 import loss_problem, step_scale_why
+
+    why = loss_problem(loss)  # the course's value rule, as the check applies it (a tensor crosses as an array)
     if why:
         return why
     if not (isinstance(weight, np.ndarray) and isinstance(bias, np.ndarray)
@@ -660,6 +743,8 @@ def _step_compare(got, expected):
         for message, values in getattr(expected, "wrong_losses", {}).items():
             if named is None and any(abs(loss - v) <= 1e-5 for v in values) and "after the step" not in message:
                 named = message
+        if named is None and isinstance(bias, np.ndarray) and bias.shape == expected[2].shape:
+            named = step_scale_why(expected.before_bias, bias, expected[2])
         return named or "the parameters after the step are wrong (zero the gradients, cross-entropy, backward, step)"
     if abs(loss - expected[0]) <= 1e-5:
         return None
@@ -687,15 +772,20 @@ def dynamic_conv3x3(features, filters):
     Given torch tensors (a probe's check) it returns a torch tensor; given arrays, an array tagged with
     what the usual wrong answers give on the same inputs.
     """
+    if type(features).__module__.startswith("torch"):  # on the kernel side: in torch, differentiable
+        import torch
+        import torch.nn.functional as F
+
+        turned = [torch.rot90(filters, k, dims=(-2, -1)) for k in range(4)]
+        kernels = torch.stack(turned + [t.flip(-1) for t in turned]).mean(dim=0)
+        batch, c_in, height, width = features.shape
+        out = F.conv2d(features.reshape(1, batch * c_in, height, width),
+                       kernels.reshape(-1, c_in, 3, 3).to(features.dtype), padding=1, groups=batch)
+        return out.reshape(batch, kernels.shape[1], height, width)
     x, w = np.asarray(features, dtype=np.float64), np.asarray(filters, dtype=np.float64)
     turns = [np.rot90(w, k, axes=(-2, -1)) for k in range(4)]
     symmetric = np.mean(turns + [t[..., ::-1] for t in turns], axis=0)  # (B, C_out, C_in, 3, 3)
-    dtype = np.asarray(features).dtype
-    out = _conv3x3(x, symmetric).astype(dtype)  # the dtype of the features
-    if type(features).__module__.startswith("torch"):
-        import torch
-
-        return torch.from_numpy(out)
+    out = _conv3x3(x, symmetric).astype(np.asarray(features).dtype)  # the dtype of the features
     wrong = {"not symmetrised: average each kernel over the 8 elements of D4 (4 quarter turns of the taps, "
              "each also mirrored) before the convolution": _conv3x3(x, w),
              "only mirrored: average over the 4 quarter turns of the taps as well": _conv3x3(x, (w + w[..., ::-1]) / 2),
@@ -722,6 +812,9 @@ def _filter_cases(rng):
 
 
 def _filter_compare(got, expected):
+    from leo_tutorial.checks.nb05 import graph_why
+
+    got, graph = got if isinstance(got, tuple) and len(got) == 2 else (got, [True, True, True])
     why = _not_a_tensor(got)
     if why:
         return why
@@ -732,9 +825,9 @@ def _filter_compare(got, expected):
         return f"expected shape (B, C_out, H, W) = {expected.shape}, got {got.shape}"
     if got.dtype != expected.dtype:
         return f"{expected.dtype} features should give {expected.dtype} maps (the dtype of the features), got {got.dtype}"
-    if np.allclose(got, expected, atol=1e-4, rtol=1e-4):
-        return None
-    return _known_mistake(got, expected, atol=1e-4, rtol=1e-4) or "wrong values"
+    if not np.allclose(got, expected, atol=1e-4, rtol=1e-4):
+        return _known_mistake(got, expected, atol=1e-4, rtol=1e-4) or "wrong values"
+    return graph_why(*(bool(v) for v in graph))
 
 
 # --------------------------------------------------------------------------- 06 DQN and SDQfD
@@ -751,12 +844,18 @@ def _leo_td_output(fn, reward, done, next_heightmap, next_in_hand, next_holding,
              "next_goal": tensor(next_goal)}
     kept = dict(batch)
     values = {k: None if v is None else v.clone() for k, v in batch.items()}
+    nets = FakeNets()
     with torch.no_grad():
-        y = fn(FakeNets(), batch, gamma, patch_size)
+        try:
+            y = fn(nets, batch, gamma, patch_size)
+        except Exception as exc:
+            if not nets.all_samples_indexed:
+                raise
+            return (f"raised {type(exc).__name__}", str(exc)[:120], [], True)
     changed = sorted(set(batch) ^ set(kept)) + [k for k in kept if k in batch and (batch[k] is not kept[k] or (
         values[k] is not None and not torch.equal(kept[k], values[k])))]
-    return ((str(y.dtype), y.detach().double().numpy(), changed) if isinstance(y, torch.Tensor)
-            else (type(y).__name__, y, changed))
+    return ((str(y.dtype), y.detach().double().numpy(), changed, nets.all_samples_indexed)
+            if isinstance(y, torch.Tensor) else (type(y).__name__, y, changed, nets.all_samples_indexed))
 """
 _td: dict = {}
 exec(compile(TD_BUILD, "<asr_td_target inputs>", "exec"), _td)  # noqa: S102 - our own text
@@ -780,11 +879,13 @@ def _td_variant(kind):
         rows, cols = (flat % width, flat // width) if kind == "swapped_axes" else (flat // width, flat % width)
         values = theta(crop_patch(heightmap, torch.stack([rows, cols], 1), patch_size), in_hand, features, goal)
         value = values.mean(dim=1) if kind == "mean_angles" else values.amax(dim=1)
-        value = chosen.amax(dim=1) if kind == "xy_value" else value
+        value = {"xy_value": lambda: chosen.amax(dim=1), "argmax_value": lambda: values.argmax(dim=1).float(),
+                 "argmax_pixel": lambda: flat.float()}.get(kind, lambda: value)()
         done = batch["done"]
         keep = 1.0 if kind == "no_done" else done if kind == "done_inverted" else 1.0 - done
         sign = -1.0 if kind == "wrong_sign" else 1.0
-        return batch["reward"] + sign * (1.0 if kind == "no_gamma" else gamma) * keep * value
+        y = batch["reward"] + sign * (1.0 if kind == "no_gamma" else gamma) * keep * value
+        return y * (1.0 - done) if kind == "reward_masked" else y
 
     return target
 
@@ -795,12 +896,12 @@ def asr_td_target(reward, done, next_heightmap, next_in_hand, next_holding, next
     Tagged with ``wrong``: what the usual mistakes give on the same batch, by the check's messages.
     """
     from leo_tutorial.agent.asr import asr_td_target as library_target
-    from leo_tutorial.checks.nb06 import TD_WRONG_MESSAGES
+    from leo_tutorial.checks.nb06 import TD_MESSAGES
 
     args = (reward, done, next_heightmap, next_in_hand, next_holding, next_goal, gamma, patch_size)
     out = _td["_leo_td_output"](library_target, *args)
     wrong = {}
-    for kind, message in TD_WRONG_MESSAGES.items():
+    for kind, message in TD_MESSAGES.items():
         try:
             y = _td["_leo_td_output"](_td_variant(kind), *args)[1]
         except (ValueError, IndexError):  # a pixel outside the map: the mistake shows as an error there
@@ -828,9 +929,13 @@ def _td_cases(rng):
 
 
 def _td_compare(got, expected):
-    if not isinstance(got, tuple) or len(got) != 3:
+    from leo_tutorial.checks.nb06 import ALL_SAMPLES
+
+    if not isinstance(got, tuple) or len(got) != 4:
         return "should return a torch tensor of targets"
-    kind, y, changed = got
+    kind, y, changed, all_samples = got
+    if kind.startswith("raised "):
+        return f"asr_td_target {kind} ({y}): {ALL_SAMPLES}"
     if not isinstance(y, np.ndarray) or kind in ("ndarray", "list", "float", "tuple"):
         return f"should return a torch tensor of targets, got {kind}"
     if changed:
@@ -842,6 +947,8 @@ def _td_compare(got, expected):
         return f"should return one target per sample, shape {expected[1].shape}, got {y.shape}"
     if np.allclose(y, expected[1], atol=1e-5):
         return None
+    if all_samples:
+        return ALL_SAMPLES
     for message, value in getattr(expected, "wrong", {}).items():
         if np.allclose(y, value, atol=1e-5):
             return message
@@ -861,6 +968,8 @@ def _leo_margin_output(fn, q_values, expert_index, margin=None):
     except RuntimeError as exc:
         if "leaf Variable" in str(exc):
             return ("in place", str(exc)[:120])
+        if "must match the size of tensor" in str(exc):
+            return ("sizes", str(exc).splitlines()[0][:120])
         raise
     if not isinstance(out, torch.Tensor):
         return ("not a tensor", type(out).__name__)
@@ -897,11 +1006,20 @@ def _margin_variants(q, expert, margin):
     others[rows, expert] = False
     excess = q + np.float32(margin) - qe
 
-    def mean_of(violates, values=excess, per=None):
-        per = (values * violates).sum(1) / np.maximum(violates.sum(1), 1) if per is None else per
-        return float(per.mean())
+    def mean_of(violates, values=excess):
+        """The per-sample mean over ``violates``, then the batch mean; it carries its gradient (to tell apart two
+        mistakes that give the same loss on an input)."""
+        count = np.maximum(violates.sum(1, keepdims=True), 1)
+        loss = _FloatAnswer(float(((values * violates).sum(1) / count[:, 0]).mean()))
+        loss.grad = violates / (q.shape[0] * count)
+        loss.grad[rows, expert] -= violates.any(1) / q.shape[0]
+        return loss
 
     strict = (excess > 0) & others
+    from leo_tutorial.checks.nb06 import EXPERT_COLUMNS, FIXED_MARGIN
+
+    fixed = q + np.float32(0.1) - qe
+    columns = q + np.float32(margin) - q[:, expert] if q.shape[0] == q.shape[1] else excess  # (B, A) - (B, B)
     return {
         "the expert's own action (excess l) must not count as a violator": mean_of((excess > 0)),
         "an action exactly l below the expert's is not a violator: Q(a) + l > Q(a_E) is strict": mean_of(
@@ -917,6 +1035,8 @@ def _margin_variants(q, expert, margin):
             ((excess * strict).sum(1) / (q.shape[1] - 1)).mean()),
         "samples without violators count as 0 in the batch mean": float(
             ((excess * strict).sum(1) / np.maximum(strict.sum(1), 1))[strict.any(1)].mean()) if strict.any() else 0.0,
+        FIXED_MARGIN: mean_of((fixed > 0) & others, fixed),
+        EXPERT_COLUMNS: mean_of((columns > 0) & others, columns),
     }
 
 
@@ -944,8 +1064,10 @@ def _margin_cases(rng):
             q[-1] = np.where(np.arange(a) == expert[-1], 2.0, -2.0)   # a sample without violators
             cases.append((q.tolist(), expert.tolist(), margin) if k == 0 else (q.tolist(), expert.tolist()))
             continue
+        if k == 2:  # as many samples as actions, each with its own expert action: q_values[:, expert] shows
+            b = a = int(rng.integers(2, 6))
         q = np.round(rng.normal(0.0, 0.2, size=(b, a)), 3)
-        expert = rng.integers(0, a, b)
+        expert = rng.permutation(a)[:b] if k == 2 else rng.integers(0, a, b)
         if rng.random() < 0.5:  # ties with the expert's value: they are violators too
             q[0, (expert[0] + 1) % a] = q[0, expert[0]]
         cases.append((q.tolist(), expert.tolist(), float(rng.choice([0.0, 0.05, 0.1, 0.3]))))
@@ -962,6 +1084,10 @@ def _margin_compare(got, expected):
                "compute new tensors instead"
     if got[0] == "shape":
         return f"should return a scalar (0-d) tensor, the batch mean; got a tensor of shape {tuple(got[1])}"
+    if got[0] == "sizes":
+        from leo_tutorial.checks.nb06 import EXPERT_COLUMNS
+
+        return f"strict_margin_loss raised RuntimeError ({got[1]}): {EXPERT_COLUMNS}"
     import math
 
     value, grad, changed = got
@@ -970,10 +1096,12 @@ def _margin_compare(got, expected):
     if not math.isclose(value, expected[0], rel_tol=1e-5, abs_tol=1e-6):
         if getattr(expected, "defaulted", False):
             return "wrong loss when called without a margin: the margin should default to 0.1"
-        for message, wrong in getattr(expected, "wrong_losses", {}).items():
-            if math.isclose(value, wrong, rel_tol=1e-5, abs_tol=1e-6):
-                return message
-        return "wrong loss"
+        named = [(message, wrong) for message, wrong in getattr(expected, "wrong_losses", {}).items()
+                 if math.isclose(value, wrong, rel_tol=1e-5, abs_tol=1e-6)]
+        if len(named) > 1 and grad is not None:  # two mistakes give this loss here: the gradient tells them apart
+            named = [(m, w) for m, w in named if getattr(w, "grad", None) is not None
+                     and np.allclose(grad, w.grad, atol=1e-6)] or named
+        return named[0][0] if named else "wrong loss"
     if grad is None:
         return "the loss is not connected to q_values: keep it differentiable (torch operations only)"
     if not np.allclose(grad, expected[1], atol=1e-6):
@@ -1049,13 +1177,16 @@ class _Reward(float):
 
 
 #: kernel-side: what the student's function raised becomes a value the judge can compare (an unknown
-#: scheme must raise ValueError); NotImplementedError still means "not done yet"
+#: scheme must raise ValueError); NotImplementedError still means "not done yet" where ``not_done`` (an
+#: input the exercise's function answers; for an unknown scheme it is the wrong error, not a stub)
 RAISED_PRELUDE_0809 = """
-def _leo_raised(fn, *args):
+def _leo_raised(fn, *args, not_done=True):
     try:
         return fn(*args)
-    except NotImplementedError:
-        raise
+    except NotImplementedError as exc:
+        if not_done:
+            raise
+        return {"raised": type(exc).__name__, "message": str(exc)[:200]}
     except Exception as exc:
         return {"raised": type(exc).__name__, "message": str(exc)[:200]}
 """
@@ -1193,82 +1324,26 @@ def _agreement_compare(got, expected):
 
 
 # --- notebook 09's configuration and finished runs: the course's run, in the grading mode.
-# The settings of solutions/09's parameter cell, full and quick (tests/test_grading_course.py
-# runs the notebook's cells in both modes and checks they give these configs). A student who
+# The settings of solutions/09's parameter cell, full and quick, are COURSE_RUN of leo_tutorial.checks.nb09
+# (tests/test_grading_course.py runs the notebook's cells in both modes and checks they give these configs),
+# so that notebook 09's check_config accepts exactly the runs these judges accept. A student who
 # switches to quick mode inside a notebook graded in full mode (or edits the run down) trains
 # another run than the course's: the judges compare the configs the notebook uses and the
 # config.json of the runs it trained with these, not the run's having finished.
-HB4_RUN = {
-    False: dict(task="HB4", agent="leo-sdqfd", demos=25, preset="cpu-film-wide", updates=25_000, eval_every=500,
-                eval_episodes=20, epsilon=0.0, tiny={}),
-    True: dict(task="HB4", agent="leo-sdqfd", demos=1, preset="cpu-film-wide", updates=4, eval_every=2,
-               eval_episodes=1, epsilon=0.0,
-               tiny=dict(heightmap_size=32, patch_size=8, in_hand_size=8, n_envs=2, max_steps=4, target_update=2)),
-}
-# left to the student (or to what the sandbox sees): which seeds, where, how fast, which abstractor
-FREE_FIELDS = ("seed", "out", "progress", "threads", "async_envs", "abstractor", "abstractor_path",
-               "outlier_detector")
+HB4_RUN = COURSE_RUN  # the course's run and the fields left free: leo_tutorial.checks.nb09, which the check uses
 
 # --- notebook 09 graded on the agent the student trained (leo_tutorial.course.agent_grade): the
 # run folders handed in beside the notebook (runs/hb4/seed<N>/), replayed and played by the grader
-# on held-out seeds it draws. The runs the course accepts and their points, in this one place: the
-# class option of the notebook (UPDATES = 1_000) and the full run (25,000). A held-out success of
+# on held-out seeds it draws. The runs the course accepts are the run lengths of leo_tutorial.checks.nb09
+# (RUN_LENGTHS: the class option of the notebook, UPDATES = 1_000, and the full run, 25,000), which
+# notebook 09's check_config accepts too; their points here. A held-out success of
 # at least `rate` earns `points` (the highest reached; the check cell's points are the most).
 # Measured (100 held-out episodes, results/runs/ and results/hb4/README.md): the committee agents at
 # 1,000 updates 0.85 / 0.83 (the task's current pair rule: eval100_step1000_pairrule.json), the expert-only ones at
 # 2,500-3,000 updates 0.83 / 0.82; the paper's
 # level is 0.8 (the authors' HB4 curve at its end 0.8-0.9).
-AGENT_OPTIONS = {
-    "full": AgentOption(updates=25_000, thresholds=((0.5, 1), (0.7, 2), (0.8, 3))),
-    "class": AgentOption(updates=1_000, thresholds=((0.4, 1), (0.6, 2), (0.75, 3))),
-}
-
-
-def course_config(seed, quick, updates=None):
-    """The course's TrainConfig for ``seed`` in the grading mode, as a dict (as notebook 09's make_config);
-    ``updates``: another run length the course accepts (an option of AGENT_OPTIONS, in full mode)."""
-    import dataclasses
-
-    from leo_tutorial.train import TrainConfig
-
-    run = HB4_RUN[bool(quick)]
-    updates = run["updates"] if updates is None else updates
-    config = TrainConfig(task=run["task"], agent=run["agent"], demos=run["demos"], seed=int(seed), preset=run["preset"],
-                         updates=updates, eval_every=run["eval_every"], eval_episodes=run["eval_episodes"],
-                         checkpoint_every=run["eval_every"], epsilon_start=run["epsilon"], epsilon_end=run["epsilon"],
-                         epsilon_decay_updates=max(updates // 2, 1), **run["tiny"])
-    return dataclasses.asdict(config)
-
-
-def course_configs(seed, quick):
-    """Every run the course accepts in the grading mode: the toy run in quick mode; in full mode the
-    full run first, then the other options (the class option)."""
-    if quick:
-        return [course_config(seed, True)]
-    lengths = [HB4_RUN[False]["updates"]] + sorted({o.updates for o in AGENT_OPTIONS.values()}
-                                                   - {HB4_RUN[False]["updates"]})
-    return [course_config(seed, False, u) for u in lengths]
-
-
-def _config_diff(got, expected, what, with_seed=True):
-    if not isinstance(got, dict):
-        return f"{what} should be a TrainConfig, got {getattr(got, 'name', type(got).__name__)}"
-    skip = set(FREE_FIELDS) - ({"seed"} if with_seed else set())
-    first = ("updates", "eval_every", "eval_episodes", "demos")  # the run's length first
-    keys = [*first, *(k for k in expected if k not in first)]
-    wrong = [f"{k}={got.get(k)!r} (the course's run: {expected[k]!r})" for k in keys
-             if k not in skip and got.get(k) != expected[k]]
-    more = f" and {len(wrong) - 4} more" if len(wrong) > 4 else ""
-    return f"{what} is not the course's run: {', '.join(wrong[:4])}{more}" if wrong else None
-
-
-def _closest_diff(got, candidates, what, with_seed=True):
-    """None when ``got`` is one of the accepted ``candidates``; else the differences from the closest
-    (the first on a tie: the course's full run)."""
-    whys = [_config_diff(got, want, what, with_seed) for want in candidates]
-    if any(why is None for why in whys):
-        return None
-    return min(whys, key=lambda why: why.count("(the course's run"))
+THRESHOLDS = {"full": ((0.5, 1), (0.7, 2), (0.8, 3)), "class": ((0.4, 1), (0.6, 2), (0.75, 3))}
+AGENT_OPTIONS = {name: AgentOption(updates=RUN_LENGTHS[name], thresholds=THRESHOLDS[name]) for name in THRESHOLDS}
 
 
 def configs_of_the_run(seeds, quick):
@@ -1280,13 +1355,13 @@ def _configs_compare(got, expected):
         return "no configs"
     made, used = got
     for seed_config, wants in zip(made, expected):
-        why = _closest_diff(seed_config, wants, f"make_config({wants[0]['seed']})")
+        why = closest_difference(seed_config, wants, f"make_config({wants[0]['seed']})")
         if why:
             return why
     if not used:
         return "configs is empty"
     for config in used:
-        why = _closest_diff(config, expected[0], "a config in configs", with_seed=False)
+        why = closest_difference(config, expected[0], "a config in configs", with_seed=False)
         if why:
             return why
     if len({c.get("seed") for c in used}) != len(used) or len({c.get("out") for c in used}) != len(used):
@@ -1306,23 +1381,21 @@ JUDGES = {
     "01_block_world:check_world_to_pixel": Judge("world_to_pixel", _points, _w2p_answer, compare=_pixel_pair),
     "02_expert_observations:check_construction_transitions": Judge(
         "construction_transitions", _deconstructions, construction_transitions, compare=_transitions_compare,
-        inputs_unchanged=True),
+        inputs_unchanged=True, prelude=CT_BUILD, adapt="lambda deconstruction: _leo_ct_output(fn, deconstruction)"),
     "03_symmetry:check_rotate_state_action": Judge("rotate_state_action", _rsa_cases, _rsa_answer,
                                                    compare=_rsa_compare, inputs_unchanged=True),
     "03_symmetry:check_equivariance_error": Judge(
         "equivariance_error", _ee_cases, _ee_answer, compare=_number_compare, prelude=EE_BUILD,
         adapt="lambda f, x, tin, tout: _leo_ee_call(fn, f, x, tin, tout)"),
     "04_state_abstractor:check_group_pool": Judge(
-        "group_pool", _pool_cases, group_pool, compare=_tensor_compare,
-        adapt="lambda x, n: (lambda out: out if isinstance(out, __import__('torch').Tensor) else type(out).__name__)("
-              "(lambda out: getattr(out, 'tensor', out))(fn(__import__('torch').tensor(x), n)))"),
+        "group_pool", _pool_cases, group_pool, compare=_tensor_compare, prelude=GRAPH_BUILD,
+        adapt="lambda x, n: _leo_with_graph(fn, [x], n)"),
     "04_state_abstractor:check_supervised_step": Judge(
         "supervised_step", _step_cases, supervised_step, compare=_step_compare, prelude=STEP_BUILD,
         adapt="lambda *args: _leo_step_output(fn, *args)"),
     "05_asr_q_networks:check_dynamic_conv3x3": Judge(
         "dynamic_conv3x3", _filter_cases, dynamic_conv3x3, compare=_filter_compare, inputs_unchanged=True,
-        adapt="lambda x, w: (lambda out: out if isinstance(out, __import__('torch').Tensor) else type(out).__name__)("
-              "fn(__import__('torch').from_numpy(x), __import__('torch').from_numpy(w)))"),
+        prelude=GRAPH_BUILD, adapt="lambda x, w: _leo_with_graph(fn, [x, w])"),
     "06_dqn_and_sdqfd:check_asr_td_target": Judge(
         "asr_td_target", _td_cases, asr_td_target, compare=_td_compare, prelude=TD_BUILD,
         adapt="lambda *args: _leo_td_output(fn, *args)"),
@@ -1332,7 +1405,8 @@ JUDGES = {
     "07_leo:check_leo_step": Judge("leo_step", _leo_step_cases, _leo_step_expected, compare=_leo_step_compare),
     "08_hierarchical_baseline:check_top_level_reward": Judge(
         "top_level_reward", _top_cases, _top_expected, compare=_top_compare, prelude=RAISED_PRELUDE_0809,
-        adapt="lambda env_reward, achieved, scheme: _leo_raised(fn, env_reward, achieved, scheme)"),
+        adapt="lambda env_reward, achieved, scheme: _leo_raised(fn, env_reward, achieved, scheme, "
+              "not_done=scheme in ('original', 'modified'))"),
     "08_hierarchical_baseline:check_q_learning_step": Judge("q_learning_step", _q_cases, _q_expected,
                                                             compare=_q_compare),
     "09_full_hb4_training:check_config": Judge(

@@ -10,64 +10,23 @@ a reason that names the mistake too.
 from __future__ import annotations
 
 import copy
-import json
-import textwrap
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
+from judging import Answer
+from judging import verdicts as hidden
 from leo_tutorial.checks import nb01, nb02, nb03
-from leo_tutorial.course import judge as judge_mod
-from leo_tutorial.course.judge import grader_module
 from solution_code import solution_function
 
-REPO = Path(__file__).resolve().parents[1]
 SEEDS = (0, 1, 2)
-
-
-def _judges():
-    return grader_module(REPO / "solutions" / "judges.py")
-
-
-JUDGES = _judges().JUDGES
-
-
-def _probe(judge, fn, case):
-    """One case as the probe runs it in the kernel: the args decoded from JSON, the answer encoded."""
-    args, kwargs = (case, {}) if isinstance(case, tuple) else ((), dict(case)) if isinstance(case, dict) else ((case,), {})
-    args, kwargs = judge_mod.decode(json.loads(json.dumps(judge_mod.encode([list(args), kwargs]))))
-    namespace: dict = {}
-    exec(textwrap.dedent(judge.prelude), namespace)  # noqa: S102 - the course's own prelude text
-    adapted = eval(f"lambda fn: ({judge.adapt})", namespace)(fn) if judge.adapt else fn  # noqa: S307
-    try:
-        result = {"out": judge_mod.encode(adapted(*args, **kwargs))}
-        if judge.inputs_unchanged:
-            result["inputs_after"] = judge_mod.encode(list(args) + [kwargs])
-    except NotImplementedError:
-        result = {"error": "NotImplementedError"}
-    except Exception as exc:  # noqa: BLE001 - the probe reports any error
-        result = {"error": f"{type(exc).__name__}: {str(exc)[:200]}"}
-    return json.loads(json.dumps(result))
-
-
-def hidden(key, fn, seed=0):
-    """(passed, reasons of the wrong cases) of the judge ``key`` on ``fn``, one draw of the grader."""
-    judge = JUDGES[key]
-    cases = judge.draw(np.random.default_rng(seed))
-    results = [_probe(judge, fn, case) for case in cases]
-    passed, reason = judge_mod.verdict(judge, cases, {"nonce": "n", "results": results}, "n")
-    each = [judge_mod.verdict(judge, [c], {"nonce": "n", "results": [r]}, "n")[1] for c, r in zip(cases, results)]
-    return passed, reason, [r for r in each if r]
 
 
 def assert_wrong(check, key, fn, check_words, judge_words):
     result = check(fn)
     assert not result.passed, result.message
     assert check_words in result.message, result.message
-    if judge_words is None:  # a contract the judge cannot see across the kernel boundary
-        return
     for seed in SEEDS:
         passed, reason, reasons = hidden(key, fn, seed)
         assert not passed and reason.startswith("hidden test: "), (seed, reason)
@@ -116,11 +75,16 @@ P2W_WRONG = {  # name -> (function, words of the check's message, words of the j
                                  pixel_to_world(row, col, size, workspace_size, center[::-1]),
                                  "center = (x, y)", "swapped center[0] and center[1]"),
     "x only": (lambda row, col, size=128, workspace_size=0.3, center=(0.5, 0.0):
-               pixel_to_world(row, col, size, workspace_size, center)[0], "return a pair of numbers",
-               "should return a pair of numbers"),
+               pixel_to_world(row, col, size, workspace_size, center)[0],
+               "the pixel centre (x, y) should be 2 floats", "the pixel centre (x, y) should be 2 floats"),
     "0-d tensors": (lambda row, col, size=128, workspace_size=0.3, center=(0.5, 0.0):
                     tuple(torch.tensor(v) for v in pixel_to_world(row, col, size, workspace_size, center)),
-                    "return a pair of numbers", "should return a pair of numbers"),
+                    "entry 0 of the pixel centre (x, y) should be a float, a Python float: you returned a 0-d",
+                    "entry 0 of the pixel centre (x, y) should be a float, a Python float: you returned a"),
+    "numpy float32s": (lambda row, col, size=128, workspace_size=0.3, center=(0.5, 0.0):
+                       tuple(np.float32(v) for v in pixel_to_world(row, col, size, workspace_size, center)),
+                       "should be a float, a Python float: you returned a numpy.float32",
+                       "should be a float, a Python float: you returned a numpy.float32"),
 }
 
 
@@ -137,7 +101,14 @@ W2P_KEY = "01_block_world:check_world_to_pixel"
 W2P_WRONG = {
     "np.floor's floats": (lambda x, y, size=128, workspace_size=0.3, center=(0.5, 0.0):
                           _w2p(x, y, size, workspace_size, center, to_int=np.floor),
-                          "floats, but pixel indices are integers", "returned floats"),
+                          "floats, but pixel indices are integers", "floats, but pixel indices are integers"),
+    "np.floor's float array": (lambda x, y, size=128, workspace_size=0.3, center=(0.5, 0.0):
+                               np.floor(np.array(_w2p(x, y, size, workspace_size, center, to_int=float))),
+                               "floats, but pixel indices are integers", "floats, but pixel indices are integers"),
+    "numpy ints": (lambda x, y, size=128, workspace_size=0.3, center=(0.5, 0.0):
+                   _w2p(x, y, size, workspace_size, center, to_int=lambda u: np.floor(u).astype(int)),
+                   "should be an int, a Python int: you returned a numpy.int64",
+                   "should be an int, a Python int: you returned a numpy.int64"),
     "round()": (lambda x, y, size=128, workspace_size=0.3, center=(0.5, 0.0):
                 _w2p(x, y, size, workspace_size, center, to_int=round), "round() sends it to 11", "round()"),
     "int() truncation": (lambda x, y, size=128, workspace_size=0.3, center=(0.5, 0.0):
@@ -157,8 +128,8 @@ W2P_WRONG = {
                                  world_to_pixel(x, y, size, workspace_size, center[::-1]), "center = (x, y)",
                                  "swapped center[0] and center[1]"),
     "row only": (lambda x, y, size=128, workspace_size=0.3, center=(0.5, 0.0):
-                 world_to_pixel(x, y, size, workspace_size, center)[0], "should return a pair (row, col)",
-                 "should return a pair (row, col)"),
+                 world_to_pixel(x, y, size, workspace_size, center)[0], "the pixel (row, col) should be 2 ints",
+                 "the pixel (row, col) should be 2 ints"),
 }
 
 
@@ -229,17 +200,29 @@ CT_WRONG = {
                                         "next_steps_left should be steps_left - 1", "steps_left - 1"),
     "reward on the first step": (_changed(reward=lambda t, k, *_: float(k == 0)), "The task's reward is sparse",
                                  "only on the step that finishes"),
-    "reward as a bool": (_changed(reward=lambda t, *_: t["done"]), "that is done's job", "should be a number"),
+    "reward as a bool": (_changed(reward=lambda t, *_: t["done"]), "that is done's job", "that is done's job"),
+    "reward as an int": (_changed(reward=lambda t, *_: int(t["reward"])),
+                         "the reward (1.0 or 0.0) should be a float, a Python float: you returned the int",
+                         "the reward (1.0 or 0.0) should be a float, a Python float: you returned the int"),
+    "labels numpy ints": (_changed(steps_left=lambda t, *_: np.int64(t["steps_left"])),
+                          "should be an int, a Python int: you returned a numpy.int64",
+                          "should be an int, a Python int: you returned a numpy.int64"),
+    "done a numpy bool": (_changed(done=lambda t, *_: np.bool_(t["done"])),
+                          "done should be a bool, a Python bool: you returned a numpy.bool",
+                          "done should be a bool, a Python bool: you returned a numpy.bool"),
+    "action of floats": (_changed(action=lambda t, *_: tuple(float(v) for v in t["action"])),
+                         "entry 0 of the action (row, col, rotation) should be an int",
+                         "entry 0 of the action (row, col, rotation) should be an int"),
     "done as an int": (_changed(done=lambda t, *_: int(t["done"])), "done should be a bool", "done should be a bool"),
     "done on every step": (_changed(done=lambda t, *_: True), "done should be False", "done is True only"),
-    "float labels": (_changed(steps_left=lambda t, *_: float(t["steps_left"])), "whole number", "whole numbers"),
+    "float labels": (_changed(steps_left=lambda t, *_: float(t["steps_left"])), "whole number", "whole number"),
     "a key missing": (_no_done, "exactly the keys", "exactly the keys"),
     "reversed in place": (_in_place, "it was reversed in place", "changed the arguments it was given"),
     "a new list assigned into the dict": (_rebinding, "you assigned a new list into the dict",
                                           "changed the arguments it was given"),
     "a key popped": (_popping, "its keys are now", "changed the arguments it was given"),
-    # the judge sees the answers through JSON: it cannot tell an observation from its copy
-    "copies of the observations": (_copies, "the observation objects themselves", None),
+    # the judge's kernel side hands the function observation objects and tells them from copies
+    "copies of the observations": (_copies, "the observation objects themselves", "the observation objects themselves"),
 }
 
 
@@ -296,7 +279,10 @@ RSA_WRONG = {
     "the angle a float (R / 2)": (lambda h, a, k, n=16: _rsa(h, a, k, n, angle=lambda r, q, R: (r + q * (R / 2)) % R),
                                   "R / 2 is a float", "R / 2 is a float"),
     "numpy ints": (lambda h, a, k, n=16: (lambda t, act: (t, tuple(np.int64(v) for v in act)))(
-        *rotate_state_action(h, a, k, n)), "numpy.int64 are not Python ints", "three Python ints"),
+        *rotate_state_action(h, a, k, n)), "should be an int, a Python int: you returned a numpy.int64",
+        "should be an int, a Python int: you returned a numpy.int64"),
+    "a float array action": (lambda h, a, k, n=16: (lambda t, act: (t, np.array(act, dtype=float)))(
+        *rotate_state_action(h, a, k, n)), "R / 2 is a float", "R / 2 is a float"),
     "the height where the width belongs": (
         lambda h, a, k, n=16: _rsa(h, a, k, n, pixel=lambda r, c, q, H, W: _turn_pixel(r, c, q, H, W, use_height=True)),
         "you used the height H", "you used H"),
@@ -322,13 +308,19 @@ def _ee(f, x, t_in, t_out, *, top=lambda d, y: d.abs().max() / y.abs().max().cla
 
 
 EE_KEY = "03_symmetry:check_equivariance_error"
+FLOAT_RULE = "the error should be a float, a Python float: you returned a"
 EE_WRONG = {
-    "a 0-d tensor": (lambda f, x, ti, to: torch.tensor(equivariance_error(f, x, ti, to)), "0-d tensor",
-                     "return a Python float with float(...)"),
-    "a NumPy array": (lambda f, x, ti, to: np.array(equivariance_error(f, x, ti, to)), "NumPy array",
-                      "return a Python float with float(...)"),
-    "a numpy float32": (lambda f, x, ti, to: np.float32(equivariance_error(f, x, ti, to)), "float32",
-                        "should return a Python float"),
+    "a 0-d tensor": (lambda f, x, ti, to: torch.tensor(equivariance_error(f, x, ti, to)),
+                     f"{FLOAT_RULE} 0-d torch.Tensor", FLOAT_RULE),
+    "a NumPy array": (lambda f, x, ti, to: np.array(equivariance_error(f, x, ti, to)),
+                      f"{FLOAT_RULE} 0-d numpy.ndarray", FLOAT_RULE),  # it crosses to the grader as an array (1,)
+    "a numpy float32": (lambda f, x, ti, to: np.float32(equivariance_error(f, x, ti, to)),
+                        f"{FLOAT_RULE} numpy.float32", f"{FLOAT_RULE} numpy.float32"),
+    "an int": (lambda f, x, ti, to: round(equivariance_error(f, x, ti, to)),
+               "the error should be a float, a Python float: you returned the int",
+               "the error should be a float, a Python float: you returned the int"),
+    "0.0 when f(x) = 0": (lambda f, x, ti, to: 0.0 if float(f(x).abs().max()) == 0 else equivariance_error(f, x, ti, to),
+                          "yet you returned 0.0", "do not return 0 when f(x) is zero"),
     "not relative": (lambda f, x, ti, to: _ee(f, x, ti, to, top=lambda d, y: d.abs().max()),
                      "the error should be relative", "the error should be relative"),
     "transform_in on the output": (lambda f, x, ti, to: _ee(f, x, ti, to, out=ti), "not with transform_in",
@@ -348,13 +340,20 @@ EXERCISES = {  # name -> (check, judge key, solution, equivalent right answers, 
                        [lambda *a, **k: np.array(pixel_to_world(*a, **k)), lambda *a, **k: list(pixel_to_world(*a, **k))],
                        P2W_WRONG),
     "world_to_pixel": (nb01.check_world_to_pixel, W2P_KEY, world_to_pixel,
-                       [lambda *a, **k: tuple(np.int64(v) for v in world_to_pixel(*a, **k))], W2P_WRONG),
+                       [lambda *a, **k: list(world_to_pixel(*a, **k)),
+                        lambda x, y, size=128, workspace_size=0.3, center=(0.5, 0.0):  # an int array
+                        np.floor((np.array([x, y]) - center + workspace_size / 2) / (workspace_size / size)).astype(int)],
+                       W2P_WRONG),
     "construction_transitions": (nb02.check_construction_transitions, CT_KEY, construction_transitions,
                                  [lambda d: tuple(construction_transitions(d)),
-                                  _changed(action=lambda t, *_: list(t["action"]), reward=lambda t, *_: int(t["reward"]))],
+                                  _changed(action=lambda t, *_: list(t["action"])),
+                                  _changed(action=lambda t, *_: np.array(t["action"]), reward=lambda t, *_: np.float64(
+                                      t["reward"]))],
                                  CT_WRONG),
     "rotate_state_action": (nb03.check_rotate_state_action, RSA_KEY, rotate_state_action,
-                            [lambda h, a, k, n=16: list(rotate_state_action(h, a, k, n))], RSA_WRONG),
+                            [lambda h, a, k, n=16: list(rotate_state_action(h, a, k, n)),
+                             lambda h, a, k, n=16: (lambda t, act: (t, np.array(act)))(*rotate_state_action(h, a, k, n))],
+                            RSA_WRONG),
     "equivariance_error": (nb03.check_equivariance_error, EE_KEY, equivariance_error,
                            [lambda f, x, ti, to: np.float64(equivariance_error(f, x, ti, to)),
                             lambda f, x, ti, to: (f(ti(x)) - to(f(x))).abs().max().item()
@@ -379,3 +378,10 @@ def test_each_wrong_answer_fails_the_check_and_the_judge_naming_the_mistake(exer
 def test_a_wrong_answer_fails_strictly():
     with pytest.raises(AssertionError, match="you swapped x and y"):
         nb01.check_pixel_to_world(P2W_WRONG["x and y swapped"][0], strict=True)
+
+
+ANSWERS = [Answer(f"{exercise}: {'the solution' if i == 0 else f'right answer {i}'}", key, check, fn, True)
+           for exercise, (check, key, solution, equivalents, _) in EXERCISES.items()
+           for i, fn in enumerate([solution, *equivalents])] + [
+    Answer(f"{exercise}: {name}", key, check, fn, False)
+    for exercise, (check, key, _, _, wrong) in EXERCISES.items() for name, (fn, _, _) in wrong.items()]

@@ -10,51 +10,21 @@ prelude and ``adapt`` on the kernel side, the values through the JSON codec, the
 from __future__ import annotations
 
 import copy
-import json
-import textwrap
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
 
+from judging import JUDGES, Answer, verdicts
 from leo_tutorial.checks import nb04, nb05, nb06
-from leo_tutorial.course.judge import decode, encode, grader_module, verdict
 from leo_tutorial.networks import crop_patch
 from solution_code import solution_function
-
-REPO = Path(__file__).resolve().parents[1]
-
-
-def _judges():
-    return grader_module(REPO / "solutions" / "judges.py")
-
-
-JUDGES = _judges().JUDGES
 
 
 def judged(key: str, fn, seed: int = 0) -> tuple[bool, str]:
     """(passed, reason) of the hidden judge ``key`` on ``fn``, run as the grader's probe runs it."""
-    judge = JUDGES[key]
-    cases = judge.draw(np.random.default_rng(seed))
-    kernel: dict = {"_ns": {}}
-    exec(textwrap.dedent(judge.prelude), kernel)  # noqa: S102 - the judge's own kernel-side code
-    student = eval(f"lambda fn: ({judge.adapt})" if judge.adapt else "lambda fn: fn", kernel)(fn)  # noqa: S307
-    results = []
-    for case in cases:
-        args, kwargs = (case, {}) if isinstance(case, tuple) else ((), case) if isinstance(case, dict) else ((case,), {})
-        args, kwargs = decode(json.loads(json.dumps(encode([list(args), kwargs]))))
-        try:
-            res = {"out": encode(student(*args, **kwargs))}
-            if judge.inputs_unchanged:
-                res["inputs_after"] = encode(list(args) + [kwargs])
-        except NotImplementedError:
-            res = {"error": "NotImplementedError"}
-        except Exception as exc:  # noqa: BLE001 - as the probe reports it
-            res = {"error": f"{type(exc).__name__}: {str(exc)[:200]}"}
-        results.append(json.loads(json.dumps(res)))
-    return verdict(judge, cases, {"nonce": "n", "results": results}, "n")
+    return verdicts(key, fn, seed)[:2]
 
 
 def assert_caught(check, key, wrong, check_words, judge_words):
@@ -63,8 +33,7 @@ def assert_caught(check, key, wrong, check_words, judge_words):
     assert check_words in result.message, result.message
     ok, why = judged(key, wrong)
     assert not ok, f"the judge passed a wrong answer ({check_words})"
-    if judge_words:
-        assert judge_words in why, why
+    assert judge_words in why, why
 
 
 # --------------------------------------------------------------------------- 04 · group pooling
@@ -79,7 +48,7 @@ def _fields(x, n):
     return x.reshape(b, n, 8, h, w)
 
 
-WRONG_POOLS = {  # name -> (wrong group_pool, words of the check, words of the judge or None: it cannot see it)
+WRONG_POOLS = {  # name -> (wrong group_pool, words of the check, words of the judge)
     "mean": (lambda x, n: _fields(x, n).mean(dim=2), "averaged", "averaged"),
     "min": (lambda x, n: _fields(x, n).amin(dim=2), "took the minimum", "minimum"),
     "sum": (lambda x, n: _fields(x, n).sum(dim=2), "summed", "summed"),
@@ -91,8 +60,17 @@ WRONG_POOLS = {  # name -> (wrong group_pool, words of the check, words of the j
     "torch.max pair": (lambda x, n: _fields(x, n).max(dim=2), "(values, indices)", "(values, indices)"),
     "float64": (lambda x, n: group_pool(x, n).double(), "keeps x's dtype", "float32 fields should give float32"),
     "float32 always": (lambda x, n: group_pool(x, n).float(), "keeps x's dtype", "float64 fields should give float64"),
-    "detached": (lambda x, n: group_pool(x, n).detach(), "not connected to x", None),
+    "detached": (lambda x, n: group_pool(x, n).detach(), "not connected to x", "not connected to x"),
+    "under no_grad": (lambda x, n: _no_grad(group_pool, x, n), "not connected to x", "not connected to x"),
+    "abs().amax": (lambda x, n: _fields(x, n).abs().amax(dim=2), "largest absolute value", "largest absolute value"),
+    "groups of n_fields channels": (lambda x, n: x.reshape(x.shape[0], 8, n, *x.shape[2:]).amax(dim=2),
+                                    "groups of n_fields", "groups of n_fields"),
 }
+
+
+def _no_grad(fn, *args):
+    with torch.no_grad():
+        return fn(*args)
 
 
 def test_group_pool_solution_passes_check_and_judge():
@@ -102,12 +80,7 @@ def test_group_pool_solution_passes_check_and_judge():
 
 @pytest.mark.parametrize("name", sorted(WRONG_POOLS))
 def test_group_pool_wrong_answers_are_named(name):
-    wrong, check_words, judge_words = WRONG_POOLS[name]
-    if judge_words is None:
-        result = nb04.check_group_pool(wrong)
-        assert not result.passed and check_words in result.message, result.message
-        return
-    assert_caught(nb04.check_group_pool, POOL, wrong, check_words, judge_words)
+    assert_caught(nb04.check_group_pool, POOL, *WRONG_POOLS[name])
 
 
 # --------------------------------------------------------------------------- 04 · the training step
@@ -124,6 +97,10 @@ def _step(kind):
             model.train()
         if kind == "in_place":
             heightmaps.mul_(0.5)
+        if kind == "rescaled_in_place":
+            heightmaps /= heightmaps.max()
+        if kind == "rescaled":
+            heightmaps = heightmaps / heightmaps.max()
         logits = model(heightmaps, in_hands)
         logits = logits.softmax(dim=1) if kind == "double_softmax" else logits
         target = (labels + 1) % logits.shape[1] if kind == "off_by_one" else labels
@@ -135,6 +112,8 @@ def _step(kind):
         loss.backward()
         if kind == "zero_between":
             optimizer.zero_grad()
+        if kind == "clipped":
+            torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
         optimizer.step()
         if kind == "loss_after":
             with torch.no_grad():
@@ -159,8 +138,13 @@ WRONG_STEPS = {
     "sum": ("you summed", "you summed"),
     "off_by_one": ("shifted by one", "shifted by one"),
     "loss_after": ("you returned the loss after it", "loss after the step"),
-    "tensor": ("0-d tensor; return the batch's loss as a Python float", "return the loss as a Python float"),
-    "numpy_float32": ("as a Python float", "as a Python float"),
+    "tensor": ("the returned loss should be a float, a Python float: you returned a 0-d torch.Tensor",
+               "the returned loss should be a float, a Python float"),
+    "numpy_float32": ("the returned loss should be a float, a Python float: you returned a numpy.float32",
+                      "the returned loss should be a float, a Python float: you returned a numpy.float32"),
+    "clipped": ("do not clip or rescale the gradients", "do not clip or rescale the gradients"),
+    "rescaled": ("you rescaled the heightmaps", "you rescaled the heightmaps"),
+    "rescaled_in_place": ("changed heightmaps in place", "changed heightmaps in place"),
 }
 
 
@@ -219,9 +203,11 @@ WRONG_CONVS = {
                                "its own filters"),
     "numpy array": (lambda x, w: dynamic_conv3x3(x, w).detach().numpy(), "should return a torch.Tensor",
                     "got ndarray"),
-    "through numpy": (lambda x, w: torch.from_numpy(dynamic_conv3x3(x, w).detach().numpy()), "autograd", None),
-    "filters detached": (lambda x, w: dynamic_conv3x3(x, w.detach()), "cut from the filters", None),
-    "features detached": (lambda x, w: dynamic_conv3x3(x.detach(), w), "cut from the features", None),
+    "through numpy": (lambda x, w: torch.from_numpy(dynamic_conv3x3(x, w).detach().numpy()),
+                      "does not depend on the filters for autograd", "does not depend on the filters for autograd"),
+    "filters detached": (lambda x, w: dynamic_conv3x3(x, w.detach()), "cut from the filters", "cut from the filters"),
+    "features detached": (lambda x, w: dynamic_conv3x3(x.detach(), w), "cut from the features",
+                          "cut from the features"),
 }
 
 
@@ -232,12 +218,7 @@ def test_dynamic_conv3x3_solution_passes_check_and_judge():
 
 @pytest.mark.parametrize("name", sorted(WRONG_CONVS))
 def test_dynamic_conv3x3_wrong_answers_are_named(name):
-    wrong, check_words, judge_words = WRONG_CONVS[name]
-    if judge_words is None:
-        result = nb05.check_dynamic_conv3x3(wrong)
-        assert not result.passed and check_words in result.message, result.message
-        return
-    assert_caught(nb05.check_dynamic_conv3x3, CONV, wrong, check_words, judge_words)
+    assert_caught(nb05.check_dynamic_conv3x3, CONV, *WRONG_CONVS[name])
 
 
 # --------------------------------------------------------------------------- 06 · the strict margin loss
@@ -251,9 +232,10 @@ def _margin(rule="right", margin_default=0.1, **options):
     """strict_margin_loss with one mistake: ``rule`` names which."""
     def loss(q_values, expert_index, margin=margin_default):
         index = expert_index.long()[:, None]
+        margin = 0.1 if rule == "fixed_margin" else margin
         if rule == "in_place":
             q_values = q_values.add_(0.0 * margin + 1.0)
-        expert = q_values.gather(1, index)
+        expert = q_values[:, expert_index] if rule == "expert_columns" else q_values.gather(1, index)
         expert = expert.detach() if rule == "expert_detached" else expert
         excess = q_values + (0.0 if rule == "no_margin" else margin) - expert
         others = torch.ones_like(excess, dtype=torch.bool).scatter_(1, index, False)
@@ -295,6 +277,9 @@ WRONG_MARGINS = {  # name -> (wrong loss, words of the check, words of the judge
     "default margin 0": (_margin(margin_default=0.0), "should use margin=0.1", "default to 0.1"),
     "expert value detached": (_margin("expert_detached"), "the gradient is not", "the gradient is not"),
     "detached": (_margin("detached"), "connected to q_values", "not connected to q_values"),
+    "q[:, expert]": (_margin("expert_columns"), "q_values[:, expert_index] is a B x B table",
+                     "q_values[:, expert_index] is a B x B table"),
+    "margin ignored": (_margin("fixed_margin"), "ignores its margin argument", "ignores its margin argument"),
 }
 
 
@@ -326,17 +311,19 @@ def _td(kind):
         maps, features = (nets.target if kind == "attribute_error" else xy)(heightmap, in_hand, goal)
         holding = batch["next_holding"].long()
         holding = 1 - holding if kind == "other_map" else holding
-        chosen = maps[torch.arange(len(holding)), holding].flatten(1)
+        chosen = (maps[:, holding] if kind == "all_samples" else maps[torch.arange(len(holding)), holding]).flatten(1)
         flat, width = chosen.argmax(dim=1), maps.shape[-1]
         rows, cols = (flat % width, flat // width) if kind == "swapped_axes" else (flat // width, flat % width)
         pixels = torch.stack([rows, cols], 1).float() if kind == "float_pixels" else torch.stack([rows, cols], 1)
         values = theta(crop_patch(heightmap, pixels, patch_size), in_hand, features, goal)
         value = values.mean(dim=1) if kind == "mean_angles" else values.amax(dim=1)
         value = chosen.amax(dim=1) if kind == "xy_value" else value
+        value = values.argmax(dim=1).float() if kind == "argmax_value" else value
         done = batch["done"]
         keep = 1.0 if kind == "no_done" else done if kind == "done_inverted" else 1.0 - done
         y = batch["reward"] + (-1.0 if kind == "wrong_sign" else 1.0) * (1.0 if kind == "no_gamma" else gamma) \
             * keep * value
+        y = y * (1.0 - done) if kind == "reward_masked" else y
         if kind == "in_place":
             batch["reward"].clamp_(min=0.0)
         if kind == "added_key":
@@ -354,7 +341,7 @@ def _td(kind):
 WRONG_TARGETS = {  # kind -> (words of the check, words of the judge)
     "online": ("online networks", "online networks"),
     "other_map": ("other primitive's map", "other primitive's map"),
-    "swapped_axes": ("row and column swapped", None),
+    "swapped_axes": ("row and column swapped", "row and column swapped"),
     "no_done": ("not bootstrapped", "not bootstrapped"),
     "done_inverted": ("other way round", "other way round"),
     "no_gamma": ("discounted", "discounted"),
@@ -372,6 +359,9 @@ WRONG_TARGETS = {  # kind -> (words of the check, words of the judge)
     "key_error": ("looked up 'next_state'", "KeyError"),
     "attribute_error": ("the target networks are nets.target_xy", "AttributeError"),
     "float_pixels": ("crop_patch refused the pixels", "integer tensor"),
+    "reward_masked": ("multiplies only the bootstrap term", "multiplies only the bootstrap term"),
+    "argmax_value": ("you used an argmax's index (which angle)", "you used an argmax's index (which angle)"),
+    "all_samples": ("maps[:, next_holding] takes, for every sample", "maps[:, next_holding] takes, for every sample"),
 }
 
 
@@ -394,3 +384,21 @@ def test_the_judges_name_mistakes_they_can_only_see_on_some_inputs():
     got = _conv(torch.tensor(x), torch.tensor(w)).numpy()
     assert "not symmetrised" in judge.compare(got, expected)
     assert judge.compare(dynamic_conv3x3(torch.tensor(x), torch.tensor(w)).numpy(), copy.deepcopy(expected)) is None
+
+
+ANSWERS = [
+    *(Answer(f"group_pool: {name}", POOL, nb04.check_group_pool, fn, False) for name, (fn, _, _) in WRONG_POOLS.items()),
+    *(Answer(f"supervised_step: {kind}", STEP, nb04.check_supervised_step, _step(kind), False) for kind in WRONG_STEPS),
+    *(Answer(f"dynamic_conv3x3: {name}", CONV, nb05.check_dynamic_conv3x3, fn, False)
+      for name, (fn, _, _) in WRONG_CONVS.items()),
+    *(Answer(f"strict_margin_loss: {name}", MARGIN, nb06.check_strict_margin_loss, fn, False)
+      for name, (fn, _, _) in WRONG_MARGINS.items()),
+    *(Answer(f"asr_td_target: {kind}", TD, nb06.check_asr_td_target, _td(kind), False) for kind in WRONG_TARGETS),
+    Answer("group_pool: the solution", POOL, nb04.check_group_pool, group_pool, True),
+    Answer("supervised_step: the solution", STEP, nb04.check_supervised_step, supervised_step, True),
+    Answer("dynamic_conv3x3: the solution", CONV, nb05.check_dynamic_conv3x3, dynamic_conv3x3, True),
+    Answer("strict_margin_loss: the solution", MARGIN, nb06.check_strict_margin_loss, strict_margin_loss, True),
+    Answer("strict_margin_loss: right answer 1", MARGIN, nb06.check_strict_margin_loss, _margin(), True),
+    Answer("asr_td_target: the solution", TD, nb06.check_asr_td_target, asr_td_target, True),
+    Answer("asr_td_target: right answer 1", TD, nb06.check_asr_td_target, _td(None), True),
+]

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from judging import Answer
 from leo_tutorial.checks import nb07, nb08, nb09
 from leo_tutorial.course.judge import grader_module
 from solution_code import solution_function
@@ -87,7 +88,8 @@ WRONG_STEPS = {  # name -> (function, words of the check's and the judge's messa
                           "'next_abstract_state' should be an int, a Python int"),
     "achieved a numpy bool": (_changed(achieved=lambda o, c: np.bool_(o["achieved"])),
                               "'achieved' should be a bool, a Python bool"),
-    "reset an int": (_changed(reset=lambda o, c: int(o["reset"])), "'reset' should be a bool, got int"),
+    "reset an int": (_changed(reset=lambda o, c: int(o["reset"])),
+                     "'reset' should be a bool, a Python bool: you returned the int"),
     "reward a float32": (_changed(reward=lambda o, c: np.float32(o["reward"])),
                          "'reward' should be a float, a Python float"),
     "reward a 0-d array": (_changed(reward=lambda o, c: np.array(o["reward"])), "convert it with float(...)"),
@@ -165,6 +167,12 @@ def _no_value_error(env_reward, achieved, scheme):
     return float(env_reward) if scheme == "original" else float(env_reward) + (0.0 if achieved else -1.0)
 
 
+def _not_implemented_scheme(env_reward, achieved, scheme):
+    if scheme not in ("original", "modified"):
+        raise NotImplementedError(f"scheme {scheme!r}")
+    return top_level_reward(env_reward, achieved, scheme)
+
+
 def _dict_lookup(env_reward, achieved, scheme):
     return float(env_reward) + {"original": 0.0, "modified": 0.0 if achieved else -1.0}[scheme]
 
@@ -174,9 +182,11 @@ def _any_case(env_reward, achieved, scheme):
 
 
 WRONG_REWARDS = {  # name -> (function, words of the check's message, words of the judge's reason)
-    "no float(...)": (_no_float, "you returned an int", "return a Python float with float(...)"),
+    "no float(...)": (_no_float, "the reward should be a float, a Python float: you returned the int", None),
     "a float32": (_reward_as(np.float32), "you returned a numpy.float32", None),
-    "a 0-d array": (_reward_as(np.array), "-d numpy.ndarray; return a Python float", None),
+    "a 0-d array": (_reward_as(np.array), "-d numpy.ndarray", None),
+    "NotImplementedError for an unknown scheme": (_not_implemented_scheme, "it raised NotImplementedError (the error "
+                                                  "of a function not written yet", None),
     "original pays -1 on a miss": (_original_pays_miss, "(that is the modified scheme)", None),
     "modified ignores achieved": (_modified_ignores_achieved, "your reward ignores achieved", None),
     "modified inverted": (_modified_inverted, "subtracts 1 for an achieved goal",
@@ -247,6 +257,8 @@ WRONG_Q = {  # name -> (function, words of the check's and the judge's message)
     "max over q[state]": (_q_with(lambda q, s, g, r, s2, over, gamma: r + (0 if over else gamma * q[s].max())),
                           "not max(q[state])"),
     "no gamma": (_q_with(lambda q, s, g, r, s2, over, gamma: r + (0 if over else q[s2].max())), "is discounted"),
+    "argmax as the value": (_q_with(lambda q, s, g, r, s2, over, gamma: r + (0 if over else gamma * q[s2].argmax())),
+                            "argmax(q[next_state])"),
     "no lr": (_q_with(lambda q, s, g, r, s2, over, gamma: r + (0 if over else gamma * q[s2].max()),
                       step=lambda old, target, lr: target), "all the way to the target"),
     "no - q": (_q_with(lambda q, s, g, r, s2, over, gamma: r + (0 if over else gamma * q[s2].max()),
@@ -309,8 +321,11 @@ def _assert_length(predicted, true, n_classes):
 
 
 WRONG_AGREEMENTS = {  # name -> (function, words of the check's and the judge's message)
-    "agreement a float32": (_agreement_as(lambda a, p, t, c: np.float32(a)), "agreement should be a Python float"),
-    "agreement a 0-d array": (_agreement_as(lambda a, p, t, c: np.array(a)), "you returned a numpy.ndarray"),
+    "agreement a float32": (_agreement_as(lambda a, p, t, c: np.float32(a)),
+                            "should be a float, a Python float: you returned a numpy.float32"),
+    "agreement a 0-d array": (_agreement_as(lambda a, p, t, c: np.array(a)),
+                              "should be a float, a Python float: you returned a"),
+    "divided by n_classes": (_agreement_as(lambda a, p, t, c: float(np.trace(c)) / c.shape[0]), "by n_classes"),
     "agreement a count": (_agreement_as(lambda a, p, t, c: float(np.trace(c))), "the number of states labelled right"),
     "the error rate": (_agreement_as(lambda a, p, t, c: 1.0 - a), "the error rate"),
     "the mean per class": (_agreement_as(_per_class), "averaged over the classes"),
@@ -348,3 +363,84 @@ def test_abstractor_agreement_wrong_answer(name):
     assert not result.passed and words in result.message, (name, result.message)
     ok, why = _judged("09_full_hb4_training:check_abstractor_agreement", wrong)
     assert not ok and why.startswith("hidden test:") and words in why, (name, why)
+
+
+# --------------------------------------------------------------------------- 09 the configuration (check_config)
+CONFIG = "09_full_hb4_training:check_config"
+
+
+def config_maker(quick, **change):
+    """notebook 09's make_config with the course's run of the mode ``quick`` (leo_tutorial.checks.nb09), changed."""
+    from leo_tutorial.train import TrainConfig
+
+    def make_config(seed):
+        return TrainConfig(**{**nb09.course_config(seed, quick), "out": f"runs/hb4/seed{seed}", **change})
+    return make_config
+
+
+CONFIG_RIGHT = {  # name -> (mode, changes): runs the course accepts in that grading mode
+    "the course's run (quick mode)": (True, {}),
+    "the course's run (full mode)": (False, {}),
+    "the class option (full mode)": (False, dict(updates=1_000, epsilon_decay_updates=500)),
+    "another abstractor, threads and folder": (False, dict(abstractor="cnn", threads=2, async_envs=False)),
+}
+CONFIG_WRONG = {  # name -> (mode, changes, words of the check's and the judge's message)
+    "AGENT = 'sdqfd'": (False, dict(agent="sdqfd"), "agent='sdqfd' (the course's run: 'leo-sdqfd')"),
+    "EPSILON = 0.1": (False, dict(epsilon_start=0.1, epsilon_end=0.1), "epsilon_start=0.1 (the course's run: 0.0)"),
+    "PRESET = 'cpu'": (False, dict(preset="cpu"), "preset='cpu' (the course's run: 'cpu-film-wide')"),
+    "AGENT = 'sdqfd' (quick mode)": (True, dict(agent="sdqfd"), "agent='sdqfd' (the course's run: 'leo-sdqfd')"),
+    "the full run graded in quick mode": (True, {k: v for k, v in nb09.course_config(0, False).items()
+                                                 if k not in nb09.FREE_FIELDS}, "updates=25000 (the course's run: 4)"),
+}
+
+
+def _config_verdicts(quick, make_config, monkeypatch):
+    """(the check's result on the configs of seeds 0 and 1, the judge's (passed, reason)) in the mode ``quick``."""
+    from judging import verdicts
+
+    monkeypatch.setenv("LEO_QUICK", "1" if quick else "0")
+    configs = [make_config(0), make_config(1)]
+    return nb09.check_config(configs), verdicts(CONFIG, make_config, namespace={"configs": configs}, quick=quick)[:2]
+
+
+@pytest.mark.parametrize("name", CONFIG_RIGHT)
+def test_the_courses_runs_pass_check_config_and_its_judge(name, monkeypatch):
+    quick, change = CONFIG_RIGHT[name]
+    result, (ok, why) = _config_verdicts(quick, config_maker(quick, **change), monkeypatch)
+    assert result.passed, result.message
+    assert ok, why
+
+
+@pytest.mark.parametrize("name", CONFIG_WRONG)
+def test_another_run_fails_check_config_and_its_judge_with_the_same_words(name, monkeypatch):
+    quick, change, words = CONFIG_WRONG[name]
+    result, (ok, why) = _config_verdicts(quick, config_maker(quick, **change), monkeypatch)
+    assert not result.passed and words in result.message, result.message
+    assert not ok and why.startswith("hidden test:") and words in why, why
+
+
+def _config_answer(name, quick, change, right):
+    make_config = config_maker(quick, **change)
+    configs = [make_config(0), make_config(1)]
+    return Answer(f"configs: {name}", CONFIG, lambda _: nb09.check_config(configs), make_config, right,
+                  {"configs": configs}, quick)
+
+
+TOP = "08_hierarchical_baseline:check_top_level_reward"
+Q = "08_hierarchical_baseline:check_q_learning_step"
+AGREEMENT = "09_full_hb4_training:check_abstractor_agreement"
+ANSWERS = [
+    *(Answer(f"leo_step: {name}", "07_leo:check_leo_step", nb07.check_leo_step, fn, False)
+      for name, (fn, _) in WRONG_STEPS.items()),
+    *(Answer(f"top_level_reward: {name}", TOP, nb08.check_top_level_reward, fn, False)
+      for name, (fn, _, _) in WRONG_REWARDS.items()),
+    *(Answer(f"q_learning_step: {name}", Q, nb08.check_q_learning_step, fn, False) for name, (fn, _) in WRONG_Q.items()),
+    *(Answer(f"abstractor_agreement: {name}", AGREEMENT, nb09.check_abstractor_agreement, fn, False)
+      for name, (fn, _) in WRONG_AGREEMENTS.items()),
+    *(_config_answer(name, quick, change, False) for name, (quick, change, _) in CONFIG_WRONG.items()),
+    *(_config_answer(name, quick, change, True) for name, (quick, change) in CONFIG_RIGHT.items()),
+    Answer("leo_step: the solution", "07_leo:check_leo_step", nb07.check_leo_step, leo_step, True),
+    Answer("top_level_reward: the solution", TOP, nb08.check_top_level_reward, top_level_reward, True),
+    Answer("q_learning_step: the solution", Q, nb08.check_q_learning_step, q_learning_step, True),
+    Answer("abstractor_agreement: the solution", AGREEMENT, nb09.check_abstractor_agreement, abstractor_agreement, True),
+]

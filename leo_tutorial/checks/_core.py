@@ -31,6 +31,11 @@ The grader (``leo grade``) does not rely on these checks alone: its judges call 
 student's functions on inputs drawn at grading time and compare with the references in its
 own process (:mod:`leo_tutorial.course.judge`).
 
+What an exercise's function may return follows one rule, the course's value rule (notebook 00 states it;
+:data:`VALUE_KINDS`): a single number or flag is a Python ``int``, ``float`` or ``bool``, a fixed group of
+numbers a tuple, a list or a 1-d NumPy array. Checks and the grader's judges ask :func:`value_problem` and
+:func:`sequence_problem`, so that they accept and refuse the same values, with the same words.
+
 Inside a check body, signal a student mistake by raising :class:`CheckFailure` (or use the
 helpers :func:`fail`, :func:`expect`, :func:`expect_close`, :func:`compare_on_cases`,
 :func:`for_all`, :func:`call`, which do); call the student's function through those helpers
@@ -63,6 +68,9 @@ __all__ = [
     "fail",
     "for_all",
     "is_strict",
+    "sequence_problem",
+    "type_name",
+    "value_problem",
 ]
 
 
@@ -175,6 +183,105 @@ def _size(value: Any) -> float:
     if isinstance(value, (list, tuple, set, frozenset)):
         return float(len(value)) + sum(_size(v) for v in value)
     return 1.0
+
+
+# --------------------------------------------------------------------------- the course's value rule
+#: The course's one rule for the values an exercise returns, stated in notebook 00 and enforced by every
+#: check and every judge through :func:`value_problem` and :func:`sequence_problem` (and by the library
+#: where it takes a student's values, e.g. the camera's conversions):
+#:
+#: * a single number or flag is a Python ``int``, ``float`` or ``bool``, the kind the exercise names
+#:   (``numpy.float64`` is a Python float: it counts). NumPy scalars (``numpy.int64``, ``numpy.float32``,
+#:   ``numpy.bool``), 0-d arrays and 0-d tensors are not: convert them with ``int(...)``, ``float(...)``,
+#:   ``bool(...)``. A bool is not a number, and an int is not a float;
+#: * a fixed group of numbers (a point, a pixel, an action) is a tuple, a list or a 1-d NumPy array of the
+#:   stated length: a tuple's or list's entries follow the first rule, an array's dtype is of the kind
+#:   (an integer array for pixel indices, a float array for coordinates).
+VALUE_KINDS = {"int": "an int", "float": "a float", "bool": "a bool"}
+_ARRAY_KINDS = {"int": "iu", "float": "f", "bool": "b"}
+
+
+def type_name(value: Any) -> str:
+    """``int``, ``numpy.int64``, ``torch.Tensor``: the type of ``value`` as a student would write it."""
+    kind = type(value)
+    return kind.__name__ if kind.__module__ == "builtins" else f"{kind.__module__.split('.')[0]}.{kind.__name__}"
+
+
+def is_python_value(value: Any, kind: str) -> bool:
+    """Whether ``value`` is a Python value of ``kind`` ("int", "float" or "bool"), the rule's first part."""
+    if kind == "bool":
+        return isinstance(value, bool)
+    if kind == "int":
+        return isinstance(value, int) and not isinstance(value, bool)
+    if kind == "float":
+        return isinstance(value, float)
+    raise ValueError(f"kind={kind!r}: use 'int', 'float' or 'bool'")
+
+
+def described(value: Any) -> str:
+    """How a returned value is named in a message: ``the int 1``, ``a numpy.int64``, ``a 0-d torch.Tensor``."""
+    if isinstance(value, (bool, int, float)) and type(value).__module__ == "builtins":
+        return f"the {type_name(value)} {value!r}"
+    shape = getattr(value, "shape", None)
+    if shape is not None and hasattr(value, "ndim") and not _is_numpy_scalar(value):
+        return f"a {value.ndim}-d {type_name(value)}" + (f" of shape {tuple(shape)}" if value.ndim else "")
+    return f"a {type_name(value)}"
+
+
+def _is_numpy_scalar(value: Any) -> bool:
+    try:
+        import numpy as np
+    except ImportError:  # pragma: no cover - numpy is a dependency
+        return False
+    return isinstance(value, np.generic)
+
+
+def _one_number(value: Any) -> bool:
+    """A NumPy scalar, or an array or tensor holding one number or flag: convertible with int / float / bool."""
+    if _is_numpy_scalar(value):
+        return getattr(value, "dtype", None) is not None and value.dtype.kind in "biuf"
+    size = value.numel() if callable(getattr(value, "numel", None)) else getattr(value, "size", None)
+    return size == 1 and str(getattr(value, "dtype", "")).split(".")[-1][:1] in "biuf"
+
+
+def value_problem(value: Any, kind: str, what: str = "the result") -> str | None:
+    """None when ``value`` is the Python ``kind`` the rule asks for; else what is wrong, in the student's words.
+
+    ``what`` names the value in the message (``"'goal'"``, ``"the loss"``): ``"'goal' should be an int, a
+    Python int: you returned a numpy.int64; convert it with int(...)"``.
+    """
+    if is_python_value(value, kind):
+        return None
+    head = f"{what} should be {VALUE_KINDS[kind]}, a Python {kind}"
+    if isinstance(value, bool) and kind != "bool":
+        return f"{head}: you returned the bool {value!r} (a bool is not a number)"
+    if _one_number(value) or isinstance(value, (int, float)):
+        return f"{head}: you returned {described(value)}; convert it with {kind}(...)"
+    return f"{head}, got {described(value)}"
+
+
+def sequence_problem(value: Any, length: int, kind: str, what: str = "the result") -> str | None:
+    """None when ``value`` is ``length`` values of ``kind`` as the rule allows (a tuple or a list of Python
+    values, or a 1-d NumPy array of that length with a dtype of the kind); else what is wrong, in words."""
+    import numpy as np
+
+    group = f"{length} {kind}s (a tuple, a list or a 1-d NumPy array)"
+    if isinstance(value, np.ndarray):
+        if value.shape != (length,):
+            return f"{what} should be {group}: you returned an array of shape {value.shape}"
+        if value.dtype.kind not in _ARRAY_KINDS[kind]:
+            hint = " (np.floor gives floats: convert with .astype(int))" if kind == "int" and value.dtype.kind == "f" else ""
+            return f"{what} should be {group}: you returned an array of dtype {value.dtype}{hint}"
+        return None
+    if not isinstance(value, (tuple, list)):
+        return f"{what} should be {group}, got {described(value)}"
+    if len(value) != length:
+        return f"{what} should be {group}: you returned {len(value)} values"
+    for i, entry in enumerate(value):
+        why = value_problem(entry, kind, f"entry {i} of {what}")
+        if why:
+            return why
+    return None
 
 
 # --------------------------------------------------------------------------- comparison

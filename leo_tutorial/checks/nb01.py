@@ -5,7 +5,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from leo_tutorial.checks._core import CheckFailure, _fmt, call, check, compare_on_table, expect, fail, for_all
+from leo_tutorial.checks._core import (CheckFailure, _fmt, call, check, compare_on_table, expect, fail,
+                                      sequence_problem)
 
 # Expected values of fixed cases. They were computed with the grader's reference implementation,
 # which lives in the grader-only solutions/judges.py and does not ship in this package (a student
@@ -56,12 +57,18 @@ PIXEL = 0.3 / 128  #: a pixel's side with the defaults (size 128, workspace_size
 CORNER = (0.35, -0.15)  #: the workspace's corner with the smallest x and y, with the default center (0.5, 0.0)
 
 
-def _is_number(value: object) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+#: what each conversion returns, as the course's value rule names it (leo_tutorial.checks._core): the camera's
+#: conversion hook (leo_tutorial.env.camera) and the judges accept exactly these
+CENTRE, PIXEL_PAIR = "the pixel centre (x, y)", "the pixel (row, col)"
 
 
-def _is_pair_of_numbers(out: object) -> bool:
-    return isinstance(out, (tuple, list, np.ndarray)) and len(out) == 2 and all(_is_number(v) for v in out)
+def pair_problem(out: object, kind: str) -> str | None:
+    """Why ``out`` is not what the conversion returns (2 floats for pixel_to_world, 2 ints for world_to_pixel)."""
+    if kind == "int" and isinstance(out, (tuple, list, np.ndarray)) and len(out) == 2 \
+            and all(isinstance(v, (float, np.floating)) for v in out):
+        return ("floats, but pixel indices are integers (np.floor gives a float such as 64.0): return "
+                "int(np.floor(...)) for each")
+    return sequence_problem(out, 2, kind, PIXEL_PAIR if kind == "int" else CENTRE)
 
 
 def _close(got: object, want: tuple, tol: float = 1e-9) -> bool:
@@ -120,8 +127,10 @@ def _p2w_parameters(pixel_to_world: Callable) -> None:
 @check(points=2)
 def check_pixel_to_world(pixel_to_world: Callable[..., tuple[float, float]]) -> str:
     """pixel_to_world(row, col, size, workspace_size, center) -> (x, y) metres of the pixel centre."""
-    for_all(pixel_to_world, [(0, 0), (10, 100)], lambda args, out: _is_pair_of_numbers(out),
-            "return a pair of numbers (x, y), the pixel centre's world coordinates in metres")
+    for args in ((0, 0), (10, 100)):
+        why = pair_problem(call(pixel_to_world, *args), "float")
+        if why:
+            fail(f"pixel_to_world{args}: {why}")
     _p2w_steps(pixel_to_world)
     _p2w_parameters(pixel_to_world)
     _p2w_origin(pixel_to_world)
@@ -137,13 +146,9 @@ def _w2p_types(world_to_pixel: Callable) -> None:
     """A pair (row, col) of integers: not np.floor's floats."""
     for args in ((0.5, 0.0), (0.2, -0.3)):
         out = call(world_to_pixel, *args)
-        expect(isinstance(out, (tuple, list, np.ndarray)) and len(out) == 2,
-               f"world_to_pixel{args} should return a pair (row, col), got {_fmt(out)}")
-        if all(isinstance(v, (float, np.floating)) for v in out):
-            fail(f"world_to_pixel{args} returned {_fmt(tuple(out))}: floats, but pixel indices are integers "
-                 "(np.floor gives a float such as 64.0): return int(np.floor(...)) for each")
-        expect(all(isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) for v in out),
-               f"world_to_pixel should return integer pixel indices, but world_to_pixel{args} returned {_fmt(out)}")
+        why = pair_problem(out, "int")
+        if why:
+            fail(f"world_to_pixel{args} returned {_fmt(out)}: {why}")
 
 
 def _w2p_probes(world_to_pixel: Callable) -> None:

@@ -6,7 +6,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from leo_tutorial.checks._core import _fmt, check, expect, fail
+from leo_tutorial.checks._core import _fmt, check, expect, fail, sequence_problem, value_problem
 
 KEYS = ("state", "steps_left", "action", "reward", "next_state", "next_steps_left", "done")
 
@@ -85,8 +85,22 @@ def _call_keeping_a_copy(fn, deconstruction: dict, given: dict | None = None):
     return got, _mutation_message(deconstruction, given, lists)
 
 
-def _is_whole(value) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+#: each field's kind under the course's value rule (leo_tutorial.checks._core), and its name in messages
+FIELDS = {"steps_left": ("int", "steps_left (a whole number, the abstract state)"),
+          "next_steps_left": ("int", "next_steps_left (a whole number, the abstract state)"),
+          "reward": ("float", "the reward (1.0 or 0.0)"), "done": ("bool", "done")}
+
+
+def field_problem(key: str, value: object) -> str | None:
+    """Why a transition's ``value`` for ``key`` is not of the kind the exercise states (the course's value
+    rule); None when it is. The check and the grader's judge both ask this."""
+    if key == "action":
+        return sequence_problem(value, 3, "int", "the action (row, col, rotation)")
+    if key == "reward" and isinstance(value, (bool, np.bool_)):
+        return (f"the reward should be the number 1.0 or 0.0, got the bool {value} (that is done's job): give 1.0 "
+                "on the finishing step, else 0.0")
+    kind, what = FIELDS[key]
+    return value_problem(value, kind, what)
 
 
 def _as_action(value):
@@ -123,9 +137,11 @@ def _compare_transition(k: int, n: int, got: dict, want: dict, deconstruction: d
              f"taken between the same two scenes, deconstruction action {right} = {want['action']}; got {action}"
              f"{which}." + (" That is one off: states and actions do not share indices (a trajectory has one "
                             "state more than actions)" if used and abs(used[0] - right) == 1 else ""))
+    why = field_problem("action", got["action"])
+    expect(why is None, f"{where}: {why}")
     for key in ("steps_left", "next_steps_left"):
-        expect(_is_whole(got[key]), f"{where}: {key} should be a whole number (a class label, int), got "
-                                    f"{_fmt(got[key])} of type {type(got[key]).__name__}")
+        why = field_problem(key, got[key])
+        expect(why is None, f"{where}: {why}")
     if got["steps_left"] != want["steps_left"]:
         hint = (" (one off: the first construction state, everything on the ground, needs all T steps, "
                 "the built structure needs 0)" if abs(got["steps_left"] - want["steps_left"]) == 1 else "")
@@ -137,19 +153,14 @@ def _compare_transition(k: int, n: int, got: dict, want: dict, deconstruction: d
     expect(got["next_steps_left"] == want["next_steps_left"],
            f"{where}: one step is done, so next_steps_left should be steps_left - 1 = {want['next_steps_left']}, "
            f"got {got['next_steps_left']}")
-    if isinstance(got["reward"], (bool, np.bool_)):
-        fail(f"{where}: the reward should be the number {want['reward']}, got the bool {got['reward']} (that is "
-             "done's job): give 1.0 on the finishing step, else 0.0")
-    expect(isinstance(got["reward"], (int, float, np.integer, np.floating)),
-           f"{where}: the reward should be a number ({want['reward']}), got {_fmt(got['reward'])} of type "
-           f"{type(got['reward']).__name__}")
+    why = field_problem("reward", got["reward"])
+    expect(why is None, f"{where}: {why}")
     reward = float(got["reward"])
     if reward != want["reward"]:
         fail(f"{where}: the reward should be {want['reward']}, got {reward}. The task's reward is sparse: 1 on the "
              "transition that finishes the structure (the last one, into o0) and 0 on every other")
-    expect(isinstance(got["done"], (bool, np.bool_)),
-           f"{where}: done should be a bool, True or False, got {_fmt(got['done'])} of type "
-           f"{type(got['done']).__name__} (k == T - 1 is already a bool)")
+    why = field_problem("done", got["done"])
+    expect(why is None, f"{where}: {why} (k == T - 1 is already a bool)")
     expect(bool(got["done"]) == want["done"],
            f"{where}: done should be {want['done']} (True only on the last transition, the one that finishes the "
            f"structure), got {_fmt(got['done'])}")

@@ -6,7 +6,8 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from leo_tutorial.checks._core import call, check, compare_on_table, expect, fail, for_all
+from leo_tutorial.checks._core import (call, check, compare_on_table, expect, fail, for_all, sequence_problem,
+                                      value_problem)
 
 
 # ------------------------------------------------------------------ exercise 1
@@ -41,7 +42,17 @@ def _as_result(out):
     expect(hasattr(turned, "shape"), f"the turned heightmap should be an array, got {type(turned).__name__}")
     expect(hasattr(action, "__len__") and len(action) == 3,
            f"the turned action should be three numbers (row, col, rot), got {action!r}")
-    return np.asarray(turned), tuple(action)
+    return np.asarray(turned), action
+
+
+def action_problem(action: object) -> str | None:
+    """Why the turned action is not three ints (the course's value rule); None when it is. The check and the
+    grader's judge both ask this."""
+    if isinstance(action, (tuple, list, np.ndarray)) and len(action) == 3 \
+            and any(isinstance(v, (float, np.floating)) for v in action):
+        return (f"the turned action should be three ints, got {tuple(action)}: in Python 3 R / 2 is a float; use "
+                "R // 2 (integer division)")
+    return sequence_problem(action, 3, "int", "the turned action (row, col, rot)")
 
 
 def _call_on(fn: Callable, *args: object) -> object:
@@ -62,13 +73,8 @@ def _check_action_types(rotate_state_action: Callable) -> None:
     expect(np.array_equal(given, hm),
            "rotate_state_action changed the heightmap it was given (it was turned or overwritten in place): "
            "return a new turned array (np.rot90 returns one) and leave the caller's heightmap as it was")
-    kinds = [type(v).__name__ for v in action]
-    if any(isinstance(v, float) for v in action):
-        fail(f"the turned action should be three Python ints, got {tuple(action)} ({', '.join(kinds)}): in Python 3 "
-             "R / 2 is a float; use R // 2 (integer division)")
-    expect(all(type(v) is int for v in action),
-           f"the turned action should be three Python ints, got {tuple(action)} of types ({', '.join(kinds)}): "
-           "convert with int(...) (NumPy integers such as numpy.int64 are not Python ints)")
+    why = action_problem(action)
+    expect(why is None, why)
 
 
 def _check_pixel_rule(rotate_state_action: Callable) -> None:
@@ -149,9 +155,8 @@ def check_rotate_state_action(rotate_state_action: Callable[..., tuple[np.ndarra
                f"rotate_state_action(heightmap of shape {shape}, {action}, quarter_turns={k}, n_rotations={n_rot}): "
                f"the turned heightmap should be np.rot90(heightmap, {k % 4}), shape {np.rot90(hm, k % 4).shape}; "
                f"got shape {turned.shape}" + ("" if turned.shape != np.rot90(hm, k % 4).shape else ", other values"))
-        expect(all(type(v) is int for v in got),
-               f"the turned action should be three Python ints, got {tuple(got)} of types "
-               f"({', '.join(type(v).__name__ for v in got)})")
+        why = action_problem(got)
+        expect(why is None, why)
         expect(tuple(int(v) for v in got) == want,
                f"rotate_state_action(heightmap of shape {shape}, {action}, quarter_turns={k}, n_rotations={n_rot}): "
                f"the turned action should be {want}, got {tuple(int(v) for v in got)}")
@@ -209,19 +214,8 @@ EE = [0.0, 0.0, 0.0, 0.576198518, 0.811467111, 0.893715441, 0.0, 0.97857666, 0.9
 
 
 def _float_problem(out: object) -> str | None:
-    """Why ``out`` is not the Python float the exercise asks for; None when it is one."""
-    if isinstance(out, float):  # numpy.float64 is a float subclass: a Python float too
-        return None
-    if isinstance(out, torch.Tensor):
-        return (f"you returned a {out.dim()}-d tensor (torch.Tensor, dtype {out.dtype}); return a Python float "
-                "with float(...)")
-    if isinstance(out, np.ndarray):
-        return f"you returned a NumPy array (shape {out.shape}); return a Python float with float(...)"
-    if isinstance(out, np.generic):
-        return f"you returned a {type(out).__name__}; return a Python float with float(...)"
-    if isinstance(out, (bool, int)):
-        return f"you returned the {type(out).__name__} {out!r}; return a Python float (e.g. {float(out)!r})"
-    return f"you returned a {type(out).__name__}; return a Python float"
+    """Why ``out`` is not the Python float the exercise asks for (the course's value rule); None when it is."""
+    return value_problem(out, "float", "the error")
 
 
 def _probe_error(equivariance_error: Callable, f: Callable, x: torch.Tensor, t_in: Callable, t_out: Callable) -> float:
@@ -264,6 +258,18 @@ def _check_error_formula(equivariance_error: Callable) -> None:
     expect(got == got and abs(got) < 1e-9,
            f"for f(x) = 0 everywhere the error is 0.0 (divide by 1e-12 instead of 0, as the exercise says); got "
            f"{got!r}")
+    corner = torch.zeros(1, 1, 3, 3)
+    corner[..., -1, -1] = 1.0  # f(x) = x[0, 0] = 0, but the half turn brings the 1 to (0, 0)
+    got = _probe_error(equivariance_error, _Named("top-left pixel", lambda t: t[..., 0, 0]), corner, _turn(2),
+                       _Named("identity", lambda t: t))
+    if abs(got) < 1e-9:
+        fail("with f the top-left pixel, x zero except its bottom-right pixel and transform_in a half turn, f(x) = 0 "
+             "everywhere but f(transform_in(x)) = 1: the function is not equivariant at all, yet you returned 0.0. "
+             "Do not return 0 when f(x) is zero: divide by max(max |f(x)|, 1e-12) (.clamp_min(1e-12)), which gives "
+             "1 / 1e-12 = 1e12 here")
+    expect(abs(got - 1e12) <= 1e-5 * 1e12,
+           f"with f the top-left pixel, x zero except its bottom-right pixel and transform_in a half turn, f(x) = 0 "
+           f"and f(transform_in(x)) = 1, so the error is 1 / 1e-12 = 1e12 (divide by 1e-12 instead of 0); got {got!r}")
 
 
 @check(points=2)

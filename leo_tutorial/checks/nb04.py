@@ -4,8 +4,9 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import torch
+from numpy.typing import ArrayLike
 
-from leo_tutorial.checks._core import call, check, expect, fail
+from leo_tutorial.checks._core import call, check, expect, fail, type_name, value_problem
 
 GROUP_ORDER = 8
 
@@ -28,6 +29,27 @@ def _as_tensor(got, what):
     return got
 
 
+#: what the usual wrong poolings are told (the check's and the grader's judge's words)
+ABS_MAX = ("you took the largest absolute value of each field's 8 channels (abs().amax): group pooling takes the "
+           "largest value itself, x.reshape(B, n_fields, 8, H, W).amax(dim=2)")
+NOT_CONNECTED = ("the pooled maps are not connected to x for autograd (the abstractor trains through your "
+                 "pooling): keep it in torch, without .detach(), .numpy() or torch.no_grad()")
+
+
+def wrong_shape_why(got_shape: tuple, b: int, n: int, h: int, w: int, over_fields: bool) -> str | None:
+    """The message for pooled maps of shape (B, 8, H, W) instead of (B, n_fields, H, W), n_fields != 8:
+    ``over_fields``: the values are the max over the fields (x.reshape(B, n, 8, H, W).amax(dim=1)), else over
+    groups of n_fields neighbouring channels (x.reshape(B, 8, n, H, W).amax(dim=2)). None for other shapes."""
+    if tuple(got_shape) != (b, GROUP_ORDER, h, w) or n == GROUP_ORDER:
+        return None
+    if over_fields:
+        return (f"the pooled maps have shape {tuple(got_shape)}: you took the max over the fields; take it over "
+                f"each field's 8 channels, giving {(b, n, h, w)}")
+    return (f"the pooled maps have shape {tuple(got_shape)}: you took the max over groups of n_fields = {n} "
+            "neighbouring channels (reshape(B, 8, n_fields, H, W)); a field is 8 neighbouring channels: "
+            f"reshape(B, n_fields, 8, H, W) and take the max over its 8, giving {(b, n, h, w)}")
+
+
 def _pool_values(got, x, n, shape):
     """Fails with what is wrong unless ``got`` holds the max over each field's 8 channels of ``x``."""
     b, _, h, w = shape
@@ -38,6 +60,8 @@ def _pool_values(got, x, n, shape):
                            (fields.sum(dim=2), "summed")]:
         if torch.allclose(got, value, atol=1e-5):
             fail(f"you {mistake} each field's 8 channels; group pooling here takes the maximum")
+    if torch.allclose(got, fields.abs().amax(dim=2), atol=1e-6):
+        fail(ABS_MAX)
     if torch.allclose(got, x.reshape(b, GROUP_ORDER, n, h, w).amax(dim=1), atol=1e-6):
         fail("you pooled channels k, k + n, k + 2n, ...: a regular field's 8 channels sit next to "
              "each other (field k is channels 8k .. 8k + 7)")
@@ -56,9 +80,7 @@ def _pool_differentiable(group_pool, gen):
 
     pooled.__name__ = "group_pool"
     out = _as_tensor(call(pooled), "group_pool")
-    expect(out.requires_grad, "the pooled maps are not connected to x for autograd (the abstractor trains "
-                              "through your pooling): keep it in torch, without .detach(), .numpy() or "
-                              "torch.no_grad()")
+    expect(out.requires_grad, NOT_CONNECTED)
     (grad,) = torch.autograd.grad(out.sum(), x, allow_unused=True)
     expect(grad is not None and float(grad.sum()) == float(out.numel()),
            "the gradient does not reach x as a max does (1 for each field's largest channel): take the max")
@@ -74,9 +96,11 @@ def check_group_pool(group_pool: Callable[[torch.Tensor, int], torch.Tensor]) ->
         x = torch.randn(*shape, generator=gen).to(dtype)
         got = _as_tensor(call(group_pool, x.clone(), n), "group_pool")
         want = (shape[0], n, shape[2], shape[3])
-        if tuple(got.shape) == (shape[0], GROUP_ORDER, shape[2], shape[3]) and n != GROUP_ORDER:
-            fail(f"group_pool(x of shape {shape}, n_fields={n}) has shape {tuple(got.shape)}: you took the max "
-                 f"over the fields; take it over each field's 8 channels, giving {want}")
+        b, _, h, w = shape
+        over_fields = tuple(got.shape) == (b, GROUP_ORDER, h, w) and torch.allclose(
+            got.to(x.dtype), x.reshape(b, n, GROUP_ORDER, h, w).amax(dim=1), atol=1e-6)
+        why = wrong_shape_why(got.shape, b, n, h, w, over_fields)
+        expect(why is None, f"group_pool(x of shape {shape}, n_fields={n}): {why}")
         expect(tuple(got.shape) == want,
                f"group_pool(x of shape {shape}, n_fields={n}) should have shape {want}; got {tuple(got.shape)}")
         expect(got.dtype == x.dtype, f"group_pool(x of dtype {x.dtype}) returned {got.dtype} maps: the max of a "
@@ -128,7 +152,9 @@ def step_case() -> tuple[list, list, torch.Tensor, torch.Tensor, torch.Tensor, f
     weight = (0.3 * torch.sin(1.7 * k + 0.4)).tolist()
     bias = [0.1, -0.2, 0.05]
     b = torch.arange(4 * 13, dtype=torch.float32).reshape(4, 13)
-    x = 0.5 * (1.0 + torch.cos(2.3 * b))  # heights (as the net sees them), 0 .. 1
+    # heights as the net sees them, 0 .. 3: not rescaled to a maximum of 1 (a step that rescales them, in place
+    # or not, shows), and large enough that the gradients' norm is over 1 (a step that clips them shows)
+    x = 1.5 * (1.0 + torch.cos(2.3 * b))
     heightmaps, in_hands = x[:, :9].reshape(4, 1, 3, 3), x[:, 9:].reshape(4, 1, 2, 2)
     return weight, bias, heightmaps, in_hands, torch.tensor([0, 2, 1, 2]), 0.5, 0.1
 
@@ -137,28 +163,52 @@ def step_case() -> tuple[list, list, torch.Tensor, torch.Tensor, torch.Tensor, f
 # supervised_step; tests/test_grading_course.py keeps them in step): the loss before the step,
 # the parameters after one SGD step (lr 0.5) with the gradients zeroed first, and the loss the
 # usual wrong answers give on the same batch.
-STEP_LOSS = 1.1208984
-STEP_BIAS = [0.02253456, -0.17796038, 0.1054258]
-STEP_WEIGHT_ROW0 = [0.14485043, 0.17146096, -0.22406036, -0.19926657, 0.133007, 0.1488744, -0.29891005,
-                    -0.17719698, 0.32107422, -0.06029949, -0.36723301, 0.10048606, 0.18416777]
-STEP_LOSS_AFTER = 0.9618112
+STEP_LOSS = 1.2576712
+STEP_BIAS = [0.00166967, -0.13276267, 0.08109303]
+STEP_WEIGHT_ROW0 = [0.17978936, -0.04774317, -0.32935587, -0.20220795, -0.12023546, 0.1268166, -0.37873238,
+                    -0.41122916, 0.35029942, -0.22766867, -0.53588778, 0.13013895, -0.04914883]
+STEP_LOSS_AFTER = 0.8289708
 WRONG_LOSSES = {
-    "nll_on_logits": [-0.0733537],              # F.nll_loss(logits, labels): no log-softmax
-    "double_softmax": [1.0964321],              # F.cross_entropy(logits.softmax(dim=1), labels)
-    "sum": [4.4835935],                         # reduction="sum"
-    "labels_off_by_one": [1.0756886, 1.2427956],  # labels + 1, labels - 1 (modulo n_classes)
+    "nll_on_logits": [-0.2200612],              # F.nll_loss(logits, labels): no log-softmax
+    "double_softmax": [1.1044035],              # F.cross_entropy(logits.softmax(dim=1), labels)
+    "sum": [5.0306849],                         # reduction="sum"
+    "labels_off_by_one": [1.1470418, 1.4983627],  # labels + 1, labels - 1 (modulo n_classes)
 }
+#: the loss on heightmaps / heightmaps.max() (the inputs rescaled, out of place)
+STEP_LOSS_RESCALED = 1.1707073
+RESCALED = ("you rescaled the heightmaps (heightmaps / heightmaps.max()): the model takes them as they are given, "
+            "heights in the units the data has; leave the inputs as they are")
+
+
+def step_scale_why(before: ArrayLike, got: ArrayLike, want: ArrayLike) -> str | None:
+    """When the parameters ``got`` after the step moved from ``before`` along the right step (to ``want``) but
+    not as far: the gradients clipped or rescaled, or another learning rate. None otherwise. The check and the
+    grader's judge both ask this (on the bias)."""
+    moved, right = torch.as_tensor(got) - torch.as_tensor(before), torch.as_tensor(want) - torch.as_tensor(before)
+    ratio = float(moved.norm() / right.norm().clamp_min(1e-12))
+    aligned = float(torch.nn.functional.cosine_similarity(moved, right, dim=0)) > 1 - 1e-4
+    if not aligned or abs(ratio - 1) < 1e-3:
+        return None
+    return (f"the step went the right way but {ratio:.2f} times as far as one plain step (lr times the gradient): "
+            "do not clip or rescale the gradients (clip_grad_norm_ shortens the step whenever their norm is over "
+            "its limit, as here), and keep the optimizer's own learning rate")
+
+
+def loss_problem(value: object) -> str | None:
+    """Why the returned loss is not the Python float the exercise asks for (the course's value rule); None when
+    it is. The check and the grader's judge both ask this."""
+    size = value.numel() if isinstance(value, torch.Tensor) else getattr(value, "size", 1)
+    if getattr(value, "ndim", 0) and size != 1:
+        return (f"supervised_step should return the batch's loss, one number; got a {type_name(value)} of shape "
+                f"{tuple(value.shape)} (take the mean over the batch)")
+    why = value_problem(value, "float", "the returned loss")
+    return why and f"{why} (float(loss.detach()), the batch's loss)"
 
 
 def _returned_loss(value):
-    if isinstance(value, torch.Tensor):
-        expect(value.numel() == 1, f"supervised_step should return the batch's loss, one number; got a tensor of "
-                                   f"shape {tuple(value.shape)} (take the mean over the batch)")
-        fail(f"supervised_step returned a {value.dim()}-d tensor; return the batch's loss as a Python float: "
-             "float(loss.detach())")
-    expect(isinstance(value, float),
-           f"supervised_step should return the batch's loss as a Python float (float(loss.detach())); got "
-           f"{type(value).__name__}")
+    why = loss_problem(value)
+    if why:
+        fail(why)
     return float(value)
 
 
@@ -214,6 +264,11 @@ def check_supervised_step(supervised_step: Callable[..., float]) -> str:
                       "labels_off_by_one": "your loss is the cross-entropy against labels shifted by one: the "
                                            "labels are the classes themselves (0 .. n_classes - 1), use them as "
                                            "they are"}[kind])
+        if abs(loss - STEP_LOSS_RESCALED) < 1e-4:
+            fail(RESCALED)
+        why = step_scale_why(before[1], b, want_b)
+        if why:
+            fail(why)
         fail(f"after one SGD step (lr {lr}) the bias should be {[round(v, 4) for v in STEP_BIAS]}, got "
              f"{[round(v, 4) for v in b.tolist()]}: the step should minimise F.cross_entropy(model(heightmaps, "
              "in_hands), labels)")

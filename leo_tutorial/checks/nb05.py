@@ -90,6 +90,26 @@ def _shape_message(got, features, filters):
     return f"the output should have shape (B, C_out, H, W) = {expected}; got {tuple(got)}"
 
 
+#: what an output cut from autograd is told (the check's and the grader's judge's words)
+NO_GRAPH = ("the output does not depend on the filters for autograd (it has no grad_fn): keep it in torch, "
+            "without .detach(), .numpy() or torch.no_grad()")
+CUT_FILTERS = ("the output is cut from the filters for autograd (their gradient is missing or zero): the network "
+               "learns the filters through your layer, so keep them in the graph (no .detach() on filters)")
+CUT_FEATURES = ("the output is cut from the features for autograd (their gradient is missing or zero): the layers "
+                "before this one learn through it, so keep the features in the graph (no .detach() on features)")
+
+
+def graph_why(connected: bool, features_reached: bool, filters_reached: bool) -> str | None:
+    """What is wrong with the output's autograd graph, in words; None when it reaches both inputs."""
+    if not connected:
+        return NO_GRAPH
+    return None if filters_reached and features_reached else CUT_FILTERS if not filters_reached else CUT_FEATURES
+
+
+def _reached(grad) -> bool:
+    return grad is not None and bool(torch.isfinite(grad).all()) and float(grad.abs().sum()) > 0
+
+
 def _differentiable(dynamic_conv3x3):
     """Fails unless the output carries gradients back to both the filters and the features."""
     features, filters = _random_case(2, 2, 2, 4, 4, seed=4)
@@ -100,17 +120,10 @@ def _differentiable(dynamic_conv3x3):
                         in_place="dynamic_conv3x3 changed features or filters in place, which autograd refuses on the "
                                  "network's tensors: build new tensors (torch.rot90(...), .flip(...)) instead of "
                                  "writing into them")
-    expect(isinstance(out, torch.Tensor) and out.requires_grad,
-           "the output does not depend on the filters for autograd (it has no grad_fn): keep it in torch, "
-           "without .detach(), .numpy() or torch.no_grad()")
-    grad_features, grad_filters = torch.autograd.grad(out.sum(), (features, filters), allow_unused=True)
-    expect(grad_filters is not None and torch.isfinite(grad_filters).all() and float(grad_filters.abs().sum()) > 0,
-           "the output is cut from the filters for autograd (their gradient is missing or zero): the network "
-           "learns the filters through your layer, so keep them in the graph (no .detach() on filters)")
-    expect(grad_features is not None and torch.isfinite(grad_features).all()
-           and float(grad_features.abs().sum()) > 0,
-           "the output is cut from the features for autograd (their gradient is missing or zero): the layers "
-           "before this one learn through it, so keep the features in the graph (no .detach() on features)")
+    connected = isinstance(out, torch.Tensor) and out.requires_grad
+    grads = torch.autograd.grad(out.sum(), (features, filters), allow_unused=True) if connected else (None, None)
+    why = graph_why(connected, _reached(grads[0]), _reached(grads[1]))
+    expect(why is None, why)
 
 
 @check(points=4)

@@ -35,6 +35,22 @@ GRADIENT = [[-1 / 3, 1 / 6, 1 / 6, 0.0], [-1 / 3, 0.0, 1 / 3, 0.0], [1 / 9, 1 / 
 _NO_MARGIN = object()  # strict_margin_loss called without a margin: its default
 
 
+#: what the usual wrong losses are told that the stored values cannot show (the check's and the judge's words)
+EXPERT_COLUMNS = ("q_values[:, expert_index] is a B x B table (every sample's values at every sample's expert "
+                  "action), not each sample's own expert value: take q_values.gather(1, expert_index[:, None]) or "
+                  "q_values[torch.arange(B), expert_index]")
+FIXED_MARGIN = ("your loss ignores its margin argument: it gives the loss with margin 0.1 whatever margin is given "
+                "(a fixed 0.1 where margin belongs)")
+
+
+def sizes_why(error: BaseException) -> str | None:
+    """The message for torch's refusal to combine tensors of different sizes, the trace of q_values[:, expert_index]
+    in a batch whose B differs from A; None for other errors."""
+    if isinstance(error, RuntimeError) and "must match the size of tensor" in str(error):
+        return f"strict_margin_loss raised RuntimeError ({str(error).splitlines()[0]}): {EXPERT_COLUMNS}"
+    return None
+
+
 def _wrap(student_fn):
     """Calls the student's function on tensors built from nested lists, returns a float.
 
@@ -42,7 +58,13 @@ def _wrap(student_fn):
     """
     def on_lists(q_values, expert_index, margin=_NO_MARGIN):
         q, index = torch.tensor(q_values, dtype=torch.float32), torch.tensor(expert_index)
-        out = student_fn(q, index) if margin is _NO_MARGIN else student_fn(q, index, margin)
+        try:
+            out = student_fn(q, index) if margin is _NO_MARGIN else student_fn(q, index, margin)
+        except RuntimeError as exc:
+            why = sizes_why(exc)
+            if why:
+                fail(why)
+            raise
         expect(q.shape == (len(q_values), len(q_values[0])) and torch.equal(q, torch.tensor(q_values))
                and torch.equal(index, torch.tensor(expert_index)),
                "strict_margin_loss changed q_values (or expert_index) in place: the agent uses its values "
@@ -79,6 +101,8 @@ def _margin_mistakes(wrapped) -> None:
         fail("strict_margin_loss([[1.0, 0.95, 0.5]], expert 0) should be 0.05 (one violator); you returned 0.025, "
              "the excess divided by A - 1 = 2 other actions: divide by the number of violators only")
     got = call(wrapped, [[0.0, 0.5, 1.0]], [1], 0.5)
+    if abs(got - 0.6) < 1e-6:
+        fail(f"strict_margin_loss([[0.0, 0.5, 1.0]], expert 1, margin 0.5) should be 1.0; you returned 0.6: {FIXED_MARGIN}")
     if abs(got - 0.5) < 1e-6:
         fail("strict_margin_loss([[0.0, 0.5, 1.0]], expert 1, margin 0.5) should be 1.0: action 0 is exactly l "
              "below the expert's, and Q(a) + l > Q(a_E) is a strict inequality, so it is not a violator (you "
@@ -87,6 +111,10 @@ def _margin_mistakes(wrapped) -> None:
     if abs(got) < 1e-6:
         fail("strict_margin_loss([[0.25, 0.25, 0.25]], expert 2, margin 0.5) should be 0.5: actions tied with the "
              "expert's value are violators (0.25 + 0.5 > 0.25); you returned 0")
+    got = call(wrapped, [[0.0, 0.3], [0.4, 0.1]], [0, 1], 0.1)
+    if abs(got - 0.1) < 1e-6:
+        fail(f"strict_margin_loss([[0.0, 0.3], [0.4, 0.1]], experts [0, 1], margin 0.1) should be 0.4 (each sample's "
+             f"other action leads its own expert action by 0.3); you returned 0.1: {EXPERT_COLUMNS}")
     got = call(wrapped, [[1.0, 0.0], [0.0, 0.3]], [0, 0], 0.1)
     if abs(got - 0.4) < 1e-6:
         fail("with a batch of two samples, one without violators (loss 0) and one with loss 0.4, the batch loss "
@@ -131,6 +159,34 @@ def check_strict_margin_loss(strict_margin_loss: Callable[[torch.Tensor, torch.T
     return f"{n} cases and the gradient match, ties and the expert's own action included"
 
 
+#: what an indexing maps[:, next_holding] is told (the check's and the grader's judge's words)
+ALL_SAMPLES = ("maps[:, next_holding] takes, for every sample, the maps of every sample's primitive (a B x B "
+               "selection): take each sample's own map, maps[torch.arange(B), next_holding] (pick map where "
+               "next_holding == 0, place map where it is 1)")
+
+
+def _indexes_all_samples(maps: torch.Tensor, index) -> bool:
+    """Whether ``maps[index]`` is ``maps[:, rows]`` with one row per sample: the B x B selection."""
+    if not isinstance(index, tuple) or len(index) < 2 or index[0] != slice(None):
+        return False
+    rows = index[1]
+    return isinstance(rows, (torch.Tensor, list, np.ndarray)) and len(rows) == maps.shape[0] > 1
+
+
+class _WatchedMaps(torch.Tensor):
+    """Q_xy's maps that note on their network (``owner.all_samples_indexed``) an indexing maps[:, next_holding];
+    everything computed from them is a plain tensor."""
+
+    @classmethod
+    def __torch_function__(cls, func, types, args=(), kwargs=None):
+        with torch._C.DisableTorchFunctionSubclass():
+            if func is torch.Tensor.__getitem__ and len(args) == 2 and _indexes_all_samples(args[0], args[1]):
+                owner = args[0].__dict__.get("owner")
+                if owner is not None:
+                    owner.all_samples_indexed = True
+            return func(*args, **(kwargs or {}))
+
+
 class FakeQXY(torch.nn.Module):
     """A stand-in for Q_xy whose values can be checked by hand: ``(maps (B, 2, H, W), features (B, 1))``.
 
@@ -142,13 +198,16 @@ class FakeQXY(torch.nn.Module):
     def __init__(self, a, c):
         super().__init__()
         self.a, self.c = float(a), float(c)
+        self.all_samples_indexed = False  # set when the maps are indexed maps[:, next_holding]
 
     def forward(self, heightmap: torch.Tensor, in_hand: torch.Tensor,
                 goal: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         h = heightmap[:, 0].float()
         goal_term = 0.0 if goal is None else 0.05 * goal[:, :1, None].float()
         columns = torch.arange(h.shape[-1], dtype=torch.float32)
-        maps = torch.stack([self.a * h + goal_term, self.a * (0.1 - h) + 0.01 * columns], dim=1)
+        maps = torch.stack([self.a * h + goal_term, self.a * (0.1 - h) + 0.01 * columns], dim=1).as_subclass(
+            _WatchedMaps)
+        maps.owner = self
         return maps, self.c * in_hand.flatten(1).float().sum(dim=1, keepdim=True)
 
 
@@ -176,6 +235,11 @@ class FakeNets:
     def __init__(self):
         self.q_xy, self.q_theta = FakeQXY(-1.0, 0.3), FakeQTheta(-2.0)
         self.target_xy, self.target_theta = FakeQXY(1.0, 0.1), FakeQTheta(1.5)
+
+    @property
+    def all_samples_indexed(self) -> bool:
+        """Whether a Q_xy's maps were indexed maps[:, next_holding] (see :data:`ALL_SAMPLES`)."""
+        return self.q_xy.all_samples_indexed or self.target_xy.all_samples_indexed
 
 
 def td_case(height: int, width: int, with_goal: bool) -> tuple[FakeNets, dict[str, torch.Tensor | None], float, int]:
@@ -239,6 +303,24 @@ TD_WRONG_MESSAGES = {
                 "not the largest value of the Q_xy' map",
     "no_goal": "pass batch['next_goal'] to both target networks (goal-conditioned networks need it)",
 }
+# more of the usual wrong answers, by the same rule (TD_WRONG's kinds are the ones tests/test_grading_course.py
+# rebuilds): what they give on the fixed batches, from the grader-only solutions/judges.py (its _td_variant;
+# tests/test_check_judge_agreement.py recomputes them)
+TD_WRONG_MORE = {
+    (6, 6, False): {"reward_masked": [0.679106, 0.0, -0.590985, 0.680085], "argmax_value": [0.9, 1.0, 1.7, 2.7],
+                    "argmax_pixel": [9.0, 1.0, 19.699999, 16.199999]},
+    (5, 7, True): {"reward_masked": [0.488689, 0.0, -0.416243, 0.532757], "argmax_value": [1.8, 1.0, -0.1, 1.8],
+                   "argmax_pixel": [13.5, 1.0, 17.0, 23.4]},
+}
+TD_MORE_MESSAGES = {
+    "reward_masked": "where done = 1 the target is the reward itself, y = r: (1 - done) multiplies only the "
+                     "bootstrap term gamma * next_value, not the reward",
+    "argmax_value": "you used an argmax's index (which angle) as the next state's value: the value is the largest "
+                    "Q_theta' value itself, .amax(dim=1) (or .max(dim=1).values), not .argmax",
+    "argmax_pixel": "you used the argmax pixel's flat index as the next state's value: the value is the target "
+                    "Q_theta' at that pixel's patch, at its best angle",
+}
+TD_MESSAGES = {**TD_WRONG_MESSAGES, **TD_MORE_MESSAGES}
 
 
 def _td_error(exc: CheckFailure, batch: dict) -> None:
@@ -257,11 +339,13 @@ def _td_error(exc: CheckFailure, batch: dict) -> None:
              "(torch.stack([k // W, k % W], dim=1))")
 
 
-def _student_target(run, batch):
+def _student_target(run, batch, nets):
     """The student's y (B,) from ``run()`` as a float64 array, after checking type, shape and dtype."""
     try:
         out = call(run)
     except CheckFailure as exc:
+        if nets.all_samples_indexed:
+            fail(f"{exc}: {ALL_SAMPLES}")
         _td_error(exc, batch)
         raise
     expect(isinstance(out, torch.Tensor), f"asr_td_target should return a torch tensor; got {type(out).__name__}")
@@ -300,14 +384,16 @@ def check_asr_td_target(asr_td_target: Callable[..., torch.Tensor]) -> str:
             return asr_td_target(nets, batch, gamma, patch_size)
 
         on_case.__name__ = "asr_td_target"
-        got = _student_target(on_case, batch)
+        got = _student_target(on_case, batch, nets)
         _batch_unchanged(batch, kept, given)
         want = np.array(TD_TARGET[key])
         if np.allclose(got, want, atol=1e-5):
             continue
-        for kind, values in TD_WRONG[key].items():
+        if nets.all_samples_indexed:
+            fail(f"on a batch of {key[0]} x {key[1]} next heightmaps: {ALL_SAMPLES}")
+        for kind, values in [*TD_WRONG[key].items(), *TD_WRONG_MORE[key].items()]:
             if np.allclose(got, np.array(values), atol=1e-5):
-                fail(f"on a batch of {key[0]} x {key[1]} next heightmaps: " + TD_WRONG_MESSAGES[kind])
+                fail(f"on a batch of {key[0]} x {key[1]} next heightmaps: " + TD_MESSAGES[kind])
         fail(f"on a batch of {key[0]} x {key[1]} next heightmaps (next_holding {batch['next_holding'].tolist()}, "
              f"done {batch['done'].tolist()}, gamma {gamma}) y should be {np.round(want, 5).tolist()}, got "
              f"{np.round(got, 5).tolist()}")

@@ -3,9 +3,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-import numpy as np
-
-from leo_tutorial.checks._core import call, check, compare_on_table, expect, fail
+from leo_tutorial.checks._core import call, check, compare_on_table, expect, fail, value_problem
 
 KEYS = ("abstract_state", "goal", "next_abstract_state", "reward", "done", "achieved", "reset")
 
@@ -28,34 +26,17 @@ LEO_STEP = [
 ]
 
 
-def _type_name(value) -> str:
-    kind = type(value)
-    return kind.__name__ if kind.__module__ == "builtins" else f"{kind.__module__.split('.')[0]}.{kind.__name__}"
+#: each value's kind under the course's value rule (leo_tutorial.checks._core)
+KINDS = {"abstract_state": "int", "goal": "int", "next_abstract_state": "int", "reward": "float", "done": "float",
+         "achieved": "bool", "reset": "bool"}
 
 
 def _wrong_type(got: dict) -> str | None:
     """None when every value of the student's dict has the stated Python type; else which one does not."""
-    for key in ("abstract_state", "goal", "next_abstract_state"):
-        value = got[key]
-        if isinstance(value, (np.integer, np.bool_)) or (isinstance(value, np.ndarray) and value.ndim == 0):
-            return (f"{key!r} should be an int, a Python int: you returned {_type_name(value)}; "
-                    f"convert it with int(...)")
-        if not isinstance(value, int) or isinstance(value, bool):
-            return f"{key!r} should be an int (an abstract state), got {_type_name(value)}"
-    for key in ("reward", "done"):
-        value = got[key]
-        if isinstance(value, (np.generic, np.ndarray)) and not isinstance(value, float):
-            return (f"{key!r} should be a float, a Python float (the replay buffer stores float32): you returned "
-                    f"{_type_name(value)}; convert it with float(...)")
-        if not isinstance(value, float):
-            return f"{key!r} should be a float (the replay buffer stores float32), got {_type_name(value)}"
-    for key in ("achieved", "reset"):
-        value = got[key]
-        if isinstance(value, (np.bool_, np.generic, np.ndarray)):
-            return (f"{key!r} should be a bool, a Python bool (True / False): you returned {_type_name(value)}; "
-                    f"convert it with bool(...)")
-        if not isinstance(value, bool):
-            return f"{key!r} should be a bool, got {_type_name(value)}"
+    for key in KEYS:
+        why = value_problem(got[key], KINDS[key], repr(key))
+        if why:
+            return why
     return None
 
 

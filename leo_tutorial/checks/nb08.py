@@ -5,7 +5,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from leo_tutorial.checks._core import call, check, compare_on_table, expect, expect_close, fail
+from leo_tutorial.checks._core import (call, check, compare_on_table, expect, expect_close, fail, type_name,
+                                      value_problem)
 
 
 # expected values of fixed cases, from the grader-only references in solutions/judges.py (which
@@ -20,6 +21,7 @@ TOP = [((0.0, True, "original"), 0.0), ((0.0, False, "original"), 0.0), ((1.0, T
 Q_STEP = [
     (([[0.0, 0.0], [0.0, 0.0]], 1, 0, 0.0, 0, False), 0.0),
     (([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]], 2, 1, -1.0, 2, False), -0.1),
+    (([[0.0, 0.5], [-1.0, 2.0]], 0, 1, 0.0, 1, False), 0.64),   # the best next goal is goal 1: its index is not its value
     (([[0.0, 1.0], [2.0, -1.0]], 0, 1, 0.0, 1, False), 1.09),
     (([[0.0, 1.0], [2.0, -1.0]], 0, 1, 1.0, 1, True), 1.0),
     (([[0.5, 0.0], [0.0, 0.0]], 1, 1, -1.0, 0, False), -0.0525),
@@ -40,23 +42,9 @@ def q_cases() -> list[tuple[dict, float]]:
 UNKNOWN_SCHEMES = ("best", "Original", "")
 
 
-def _type_name(value) -> str:
-    kind = type(value)
-    return kind.__name__ if kind.__module__ == "builtins" else f"{kind.__module__.split('.')[0]}.{kind.__name__}"
-
-
 def _reward_type(got) -> str | None:
-    """None when ``got`` is a Python float; else what the student returned instead, in words."""
-    if isinstance(got, float):
-        return None
-    if isinstance(got, np.ndarray) or type(got).__module__.startswith("torch"):
-        return (f"you returned a {getattr(got, 'ndim', '?')}-d {_type_name(got)}; return a Python float "
-                "with float(...)")
-    if isinstance(got, np.generic):
-        return f"you returned a {_type_name(got)}; return a Python float with float(...)"
-    if isinstance(got, (bool, int)):
-        return f"you returned an {_type_name(got)} ({got!r}); return a Python float with float(...)"
-    return f"should return a Python float (the reward), got {_type_name(got)}"
+    """None when ``got`` is a Python float (the course's value rule); else what the student returned, in words."""
+    return value_problem(got, "float", "the reward")
 
 
 def _reward_why(got: float, case: tuple, expected: float) -> str | None:
@@ -89,18 +77,19 @@ def _refusal_why(raised: str | None, returned, scheme) -> str | None:
     if raised == "ValueError":
         return None
     if raised is not None:
-        hint = " (a dict lookup's error): raise ValueError yourself" if raised == "KeyError" else ""
+        hint = {"KeyError": " (a dict lookup's error): raise ValueError yourself",
+                "NotImplementedError": " (the error of a function not written yet, as the exercise's stub): an "
+                                       "unknown scheme is a wrong value, raise ValueError"}.get(raised, "")
         return f"should raise ValueError for the unknown scheme {scheme!r}, it raised {raised}{hint}"
     return (f"should raise ValueError for the unknown scheme {scheme!r}, it returned a value "
             f"({returned!r}): only 'original' and 'modified' are schemes")
 
 
 def _raised(fn: Callable, *args) -> tuple[str | None, object]:
-    """(the name of the exception ``fn(*args)`` raised or None, what it returned)."""
+    """(the name of the exception ``fn(*args)`` raised or None, what it returned). Called once the known schemes
+    worked: a NotImplementedError here is the answer to an unknown scheme, not a function still to write."""
     try:
         return None, fn(*args)
-    except NotImplementedError:
-        raise
     except Exception as exc:  # noqa: BLE001 - any error is reported by its type
         return type(exc).__name__, None
 
@@ -114,9 +103,8 @@ def check_top_level_reward(top_level_reward: Callable[[float, bool, str], float]
         if why:
             fail(f"top_level_reward(env_reward={case[0]!r}, achieved={case[1]!r}, scheme={case[2]!r}): {why}")
     n = compare_on_table(top_level_reward, TOP, atol=1e-12)
-    got = call(top_level_reward, 0, True, "original")
-    expect(isinstance(got, float), f"returns a Python float (use float(...)), got {type(got).__name__} "
-           "for top_level_reward(0, True, 'original')")
+    why = _reward_type(call(top_level_reward, 0, True, "original"))
+    expect(why is None, f"top_level_reward(0, True, 'original'): {why}")
     for scheme in ("best", *UNKNOWN_SCHEMES[1:]):
         raised, returned = _raised(top_level_reward, 0.0, True, scheme)
         why = _refusal_why(raised, returned, scheme)
@@ -129,16 +117,20 @@ def _q_value_why(new: float, case: dict) -> str:
     """Which rule of the update a wrong new value of q[state, goal] breaks, in words (wrong variants only)."""
     q, s, g, s2 = np.asarray(case["q"], dtype=np.float64), case["state"], case["goal"], case["next_state"]
     r, lr, gamma, over = float(case["reward"]), case.get("lr", 0.1), case.get("gamma", 0.95), case["episode_over"]
-    old, best = q[s, g], q[s2].max()
+    old, best, index = q[s, g], q[s2].max(), int(q[s2].argmax())
     step = (lambda target, rate=lr: old + rate * (target - old))
     boot = 0.0 if over else gamma * best
     mistakes = [
+        (not over and index not in (0, best), step(r + gamma * index),
+         f"the bootstrap term is the best next value, max(q[next_state]) = {best:g}, not the index of the best next "
+         f"goal, argmax(q[next_state]) = {index}"),
         (over and best != 0, step(r + gamma * best),
          "episode_over=True: there is no bootstrap term, the target is just reward; you added "
          "gamma * max(q[next_state])"),
         (not over and best != 0, step(r),
          "episode_over=False: the target is reward + gamma * max(q[next_state]); your update left out the "
-         "bootstrap term"),
+         "bootstrap term" + (" (or used argmax(q[next_state]), the index of the best next goal, here 0, where its "
+                             "value max(q[next_state]) belongs)" if index == 0 else "")),
         (not over and q[s2, g] != best, step(r + gamma * q[s2, g]),
          "the bootstrap term is the best next value, max(q[next_state]) over every goal, not q[next_state, goal]"),
         (not over and q[s].max() != best, step(r + gamma * q[s].max()),
@@ -162,7 +154,7 @@ def _q_why(got, case: dict, value: float) -> str | None:
     before = np.asarray(case["q"], dtype=np.float64)
     s, g = case["state"], case["goal"]
     if not isinstance(got, np.ndarray):
-        return f"should return the updated table as a NumPy array (n, n); you returned {_type_name(got)}"
+        return f"should return the updated table as a NumPy array (n, n); you returned {type_name(got)}"
     if got.shape != before.shape:
         return f"returns the whole table, shape {before.shape}; got shape {got.shape}"
     if got.dtype.kind != "f":

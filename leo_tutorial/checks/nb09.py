@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -9,10 +10,78 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from leo_tutorial.checks._core import check, compare_on_table, expect, fail
+from leo_tutorial.checks._core import check, compare_on_table, expect, fail, type_name, value_problem
 
 if TYPE_CHECKING:
     from leo_tutorial.training.config import TrainConfig
+
+
+# --------------------------------------------------------------------------- the course's run
+#: The course's HB4 run, in this one place: the settings of notebook 09's parameter cell, full (False) and quick
+#: (True, ``LEO_QUICK=1``). :func:`check_config` and the grader (``solutions/judges.py``, which imports these as
+#: its ``HB4_RUN``, ``FREE_FIELDS`` and the run lengths of its ``AGENT_OPTIONS``) accept exactly these runs;
+#: tests/test_grading_course.py checks that the notebook's cells make them. To change the run for a class
+#: (e.g. ``UPDATES = 5_000``), change it here.
+COURSE_RUN = {
+    False: dict(task="HB4", agent="leo-sdqfd", demos=25, preset="cpu-film-wide", updates=25_000, eval_every=500,
+                eval_episodes=20, epsilon=0.0, tiny={}),
+    True: dict(task="HB4", agent="leo-sdqfd", demos=1, preset="cpu-film-wide", updates=4, eval_every=2,
+               eval_episodes=1, epsilon=0.0,
+               tiny=dict(heightmap_size=32, patch_size=8, in_hand_size=8, n_envs=2, max_steps=4, target_update=2)),
+}
+#: the run lengths the course accepts in full mode: the full run and the notebook's class option (UPDATES = 1_000)
+RUN_LENGTHS = {"full": 25_000, "class": 1_000}
+#: left to the student (or to what the sandbox sees): which seeds, where, how fast, which abstractor
+FREE_FIELDS = ("seed", "out", "progress", "threads", "async_envs", "abstractor", "abstractor_path",
+               "outlier_detector")
+
+
+def course_config(seed: int, quick: bool, updates: int | None = None) -> dict:
+    """The course's TrainConfig for ``seed`` in the mode ``quick``, as a dict (as notebook 09's make_config);
+    ``updates``: another run length the course accepts (one of :data:`RUN_LENGTHS`, in full mode)."""
+    import dataclasses
+
+    from leo_tutorial.training.config import TrainConfig
+
+    run = COURSE_RUN[bool(quick)]
+    updates = run["updates"] if updates is None else updates
+    config = TrainConfig(task=run["task"], agent=run["agent"], demos=run["demos"], seed=int(seed), preset=run["preset"],
+                         updates=updates, eval_every=run["eval_every"], eval_episodes=run["eval_episodes"],
+                         checkpoint_every=run["eval_every"], epsilon_start=run["epsilon"], epsilon_end=run["epsilon"],
+                         epsilon_decay_updates=max(updates // 2, 1), **run["tiny"])
+    return dataclasses.asdict(config)
+
+
+def course_configs(seed: int, quick: bool) -> list[dict]:
+    """Every run the course accepts in the mode ``quick``: the toy run in quick mode; in full mode the full run
+    first, then the other lengths of :data:`RUN_LENGTHS` (the class option)."""
+    if quick:
+        return [course_config(seed, True)]
+    full = COURSE_RUN[False]["updates"]
+    return [course_config(seed, False, u) for u in [full, *sorted(set(RUN_LENGTHS.values()) - {full})]]
+
+
+def config_difference(got: object, expected: dict, what: str, with_seed: bool = True) -> str | None:
+    """None when the config fields ``got`` (a dict) are the course's run ``expected`` in every field but the free
+    ones; else the differences in words (the run's length first)."""
+    if not isinstance(got, dict):
+        return f"{what} should be a TrainConfig, got {getattr(got, 'name', type(got).__name__)}"
+    skip = set(FREE_FIELDS) - ({"seed"} if with_seed else set())
+    first = ("updates", "eval_every", "eval_episodes", "demos")
+    keys = [*first, *(k for k in expected if k not in first)]
+    wrong = [f"{k}={got.get(k)!r} (the course's run: {expected[k]!r})" for k in keys
+             if k not in skip and got.get(k) != expected[k]]
+    more = f" and {len(wrong) - 4} more" if len(wrong) > 4 else ""
+    return f"{what} is not the course's run: {', '.join(wrong[:4])}{more}" if wrong else None
+
+
+def closest_difference(got: object, candidates: list[dict], what: str, with_seed: bool = True) -> str | None:
+    """None when ``got`` is one of the accepted ``candidates``; else the differences from the closest (the first
+    on a tie: the course's full run)."""
+    whys = [config_difference(got, want, what, with_seed) for want in candidates]
+    if any(why is None for why in whys):
+        return None
+    return min(whys, key=lambda why: why.count("(the course's run"))
 
 
 @check(points=1)
@@ -36,6 +105,13 @@ def check_config(configs: list[TrainConfig]) -> str:
         expect(config.epsilon_decay_updates is not None,
                "set epsilon_decay_updates (e.g. updates // 2): otherwise the exploration schedule would follow each "
                "chunk's target instead of the whole run's")
+    from leo_tutorial import quick
+
+    for i, config in enumerate(configs):  # the course's run, in this grading mode, as the grader's judge asks
+        why = closest_difference(dataclasses.asdict(config), course_configs(config.seed, quick.is_quick()),
+                                 f"configs[{i}]", with_seed=False)
+        expect(why is None, f"{why}. Keep the parameter cell's settings (the grader accepts the course's run"
+                            f"{'' if quick.is_quick() else ' or its class option, UPDATES = 1_000'})")
     seeds = [c.seed for c in configs]
     expect(len(set(seeds)) == len(seeds), f"seeds should differ, got {seeds}")
     outs = [str(c.out) for c in configs]
@@ -117,24 +193,19 @@ AGREEMENT_MORE = [
 MISMATCHED = [([2], [2, 2, 0], 3), ([0, 1, 2], [0, 1], 3), (np.array([1, 0]), np.array([1, 0, 0, 1]), 2)]
 
 
-def _type_name(value) -> str:
-    kind = type(value)
-    return kind.__name__ if kind.__module__ == "builtins" else f"{kind.__module__.split('.')[0]}.{kind.__name__}"
-
-
 def _agreement_why(agreement, expected: float, confusion: np.ndarray) -> str | None:
     """None when ``agreement`` is the Python float ``expected``; else what is wrong with it, in words."""
-    if isinstance(agreement, (np.ndarray, np.generic)) and not isinstance(agreement, float) \
-            or type(agreement).__module__.startswith("torch"):
-        return f"agreement should be a Python float: you returned a {_type_name(agreement)}; use float(...)"
-    if not isinstance(agreement, float):
-        return (f"agreement should be a float (the fraction of states labelled right), got "
-                f"{_type_name(agreement)} {agreement!r}")
+    why = value_problem(agreement, "float", "agreement (the fraction of states labelled right)")
+    if why:
+        return why
     if abs(agreement - expected) <= 1e-9:
         return None
-    total, right = int(confusion.sum()), int(np.trace(confusion))
+    total, right, n_classes = int(confusion.sum()), int(np.trace(confusion)), confusion.shape[0]
     if abs(agreement - right) <= 1e-9:
         return f"agreement is the number of states labelled right ({right}); divide by the number of states ({total})"
+    if abs(agreement - right / n_classes) <= 1e-9:
+        return (f"agreement divides the number of states labelled right ({right}) by n_classes ({n_classes}); "
+                f"divide by the number of states ({total})")
     if abs(agreement - (1.0 - expected)) <= 1e-9:
         return "agreement came out as the error rate: it is the fraction of states labelled right, not wrong"
     seen = confusion.sum(1) > 0
@@ -151,7 +222,7 @@ def _agreement_compare(got, expected):
     try:
         confusion = np.asarray(confusion)
     except Exception:  # noqa: BLE001 - a confusion that is no array is a wrong answer
-        return f"confusion should be an (n_classes, n_classes) integer array, got {_type_name(got[1])}"
+        return f"confusion should be an (n_classes, n_classes) integer array, got {type_name(got[1])}"
     want = np.asarray(expected[1])
     if confusion.shape != want.shape:
         return (f"confusion should have shape (n_classes, n_classes) = {want.shape}, got {confusion.shape}: use "

@@ -23,6 +23,34 @@ import pybullet as pb
 CAMERA_HEIGHT = 10.0  # m above the table
 
 
+def conversion_problem(out: object, kind: str) -> str | None:
+    """Why a student's conversion result ``out`` is not the pair the course's value rule asks for (two Python
+    ``kind`` -- "float" for pixel_to_world's (x, y), "int" for world_to_pixel's (row, col) -- in a tuple or a
+    list, or a 1-d NumPy array of two of that dtype's kind); None when it is. The rule is the course's
+    (``leo_tutorial.checks._core``, which this layer may not import), here for the one pair the environment
+    takes from a student; tests/test_accepted_answers_run.py keeps it the check's, to the word."""
+    what, kinds = ("the pixel (row, col)", "iu") if kind == "int" else ("the pixel centre (x, y)", "f")
+    group = f"{what} should be 2 {kind}s (a tuple, a list or a 1-d NumPy array)"
+    if isinstance(out, (tuple, list, np.ndarray)) and len(out) == 2 and kind == "int" \
+            and all(isinstance(v, (float, np.floating)) for v in out):
+        return ("floats, but pixel indices are integers (np.floor gives a float such as 64.0): return "
+                "int(np.floor(...)) for each")
+    if isinstance(out, np.ndarray):
+        if out.shape != (2,) or out.dtype.kind not in kinds:
+            return f"{group}: you returned an array of shape {out.shape} and dtype {out.dtype}"
+        return None
+    if not isinstance(out, (tuple, list)) or len(out) != 2:
+        return f"{group}, got {type(out).__name__}"
+    for i, v in enumerate(out):
+        python = isinstance(v, float) if kind == "float" else isinstance(v, int) and not isinstance(v, bool)
+        if not python:
+            got = (f"the {type(v).__name__} {v!r}" if type(v).__module__ == "builtins"
+                   else f"a {type(v).__module__.split('.')[0]}.{type(v).__name__}")
+            return (f"entry {i} of {what} should be {'an int' if kind == 'int' else 'a float'}, a Python {kind}: you "
+                    f"returned {got}; convert it with {kind}(...)")
+    return None
+
+
 class HeightmapCamera:
     """Renders heightmaps of one pybullet client.
 
@@ -58,7 +86,9 @@ class HeightmapCamera:
         ``w2p(x, y, size, workspace_size, center) -> (row, col)`` pixels), so that every action
         the environment executes goes through them; the camera's own are back afterwards. The
         results are checked as they are used: a conversion returning something else than two
-        numbers raises a TypeError that names it."""
+        numbers raises a TypeError that names it. What they may return is the course's value rule, as
+        notebook 01's checks apply it (:func:`conversion_problem`): an answer the check accepts drives the
+        gripper, and one it refuses is refused here with the check's words."""
         import contextlib
 
         camera = self
@@ -70,9 +100,11 @@ class HeightmapCamera:
 
         def adapter(name, fn):
             def one(a, b):
+                a, b = (v.item() if isinstance(v, np.generic) else v for v in (a, b))  # as the check calls it
                 out = fn(a, b, size=camera.size, workspace_size=camera.workspace_size, center=camera.center)
-                if not isinstance(out, (tuple, list)) or len(out) != 2:
-                    raise TypeError(f"your {name} returned {out!r} for ({a!r}, {b!r}): return two numbers")
+                why = conversion_problem(out, "int" if name == "world_to_pixel" else "float")
+                if why:
+                    raise TypeError(f"your {name} returned {out!r} for ({a!r}, {b!r}): {why}")
                 if name == "world_to_pixel":  # clipped to the map, as the camera's own
                     return (min(max(int(out[0]), 0), camera.size - 1), min(max(int(out[1]), 0), camera.size - 1))
                 return float(out[0]), float(out[1])

@@ -63,6 +63,25 @@ cells = [
 
     The reading times of 04–07 are those their headers state.
     """),
+    md("""
+    ## What your functions return
+
+    Each exercise says what its function returns. One rule says which Python values count, the same in
+    every check cell, in the grader and in the library cells that use your functions next:
+
+    * **a single number or flag** is a Python `int`, `float` or `bool`, the kind the exercise names.
+      NumPy's scalars (`np.int64`, `np.float32`, `np.bool_`), 0-d arrays and 0-d tensors are not: convert
+      them with `int(...)`, `float(...)` or `bool(...)`. (`np.float64` is a Python float, so it counts.)
+      A bool is not a number, and an int is not a float: a reward is `1.0`, not `1` or `True`;
+    * **a fixed group of numbers** (a point, a pixel, an action) is a tuple, a list or a 1-d NumPy array
+      of the stated length. In a tuple or a list each entry follows the first rule; an array's dtype is of
+      the kind (an integer array for pixel indices, a float array for coordinates).
+
+    Arrays and tensors an exercise asks for (a heightmap, a batch of maps, a loss to backpropagate) are as
+    it states them: their shape, their dtype, and whether they stay connected to autograd. What a check
+    accepts, the grader accepts and the cells after it can use: your functions drive the simulator and
+    train the networks there.
+    """),
     md("## Install check\nThe library, its simulator and its networks should import, and torch should be the CPU build pinned by the course."),
     code("""
     import platform
