@@ -1,6 +1,6 @@
 """Batch grading end to end: made-up course + submissions in tmp_path, real kernels.
 
-One module-scoped grading run (9 notebooks, 2 at a time) covers: complete, empty (student
+One module-scoped grading run (9 notebooks, 2 at a time, one folder per student) covers: complete, empty (student
 version unchanged), half done, raising, looping forever, printing megabytes, deleting the
 files in its working folder + importing a missing module, killing its kernel, and a
 missing notebook; another run covers a loop that ignores interrupts (killed at the
@@ -130,7 +130,7 @@ def graded(tmp_path_factory):
                  "square": "def square(x):\n    return 2 * x"})
     submit(nb1, subs / "erin" / "01_basics.ipynb",
            {**RIGHT, "mean": "def mean(xs):\n    while True:\n        pass"})
-    submit(nb1, subs / "frank__01_basics.ipynb",  # flat layout
+    submit(nb1, subs / "frank" / "01_basics.ipynb",
            {**RIGHT, "add": "print('x' * 10_000_000)\n" + RIGHT["add"]})
     submit(nb1, subs / "gina" / "01_basics.ipynb",
            {**RIGHT, "square": "def square(x):\n    import not_a_module_xyz\n    return x * x"},
@@ -222,22 +222,22 @@ def test_leo_grade_and_bad_input(graded, tmp_path, capsys):
     assert "leo grade: error: no submissions found" in capsys.readouterr().err
 
 
-def test_find_submissions_layouts(tmp_path):
+def test_find_submissions_layout(tmp_path):
+    """One folder per student (searched below it); files beside the folders are nobody's, listed and left alone."""
     (tmp_path / "ann" / "ps1").mkdir(parents=True)
     (tmp_path / "ann" / "ps1" / "01_a.ipynb").write_text("{}")
     (tmp_path / "ann" / ".ipynb_checkpoints").mkdir()
     (tmp_path / "ann" / ".ipynb_checkpoints" / "01_a-checkpoint.ipynb").write_text("{}")
     (tmp_path / "ben__02_b.ipynb").write_text("{}")
-    (tmp_path / "ben__99_x.ipynb").write_text("{}")
     (tmp_path / "loose.ipynb").write_text("{}")
+    (tmp_path / "notes.txt").write_text("not a notebook: not listed")
     found, ignored = find_submissions(tmp_path, ["01_a", "02_b"])
-    assert found == {"ann": {"01_a": tmp_path / "ann" / "ps1" / "01_a.ipynb"},
-                     "ben": {"02_b": tmp_path / "ben__02_b.ipynb"}}
-    why = {Path(i["path"]).name: i["why"] for i in ignored}
-    assert sorted(why) == ["01_a-checkpoint.ipynb", "ben__99_x.ipynb", "loose.ipynb"]
-    assert "another file for 01_a was graded" in why["01_a-checkpoint.ipynb"]
-    found, _ = find_submissions(tmp_path, ["01_a"])  # one-notebook course: STUDENT.ipynb works
-    assert found["loose"] == {"01_a": tmp_path / "loose.ipynb"}
+    assert found == {"ann": {"01_a": tmp_path / "ann" / "ps1" / "01_a.ipynb"}}
+    why = {Path(i["path"]).name: (i["student"], i["why"]) for i in ignored}
+    assert sorted(why) == ["01_a-checkpoint.ipynb", "ben__02_b.ipynb", "loose.ipynb"]
+    assert why["01_a-checkpoint.ipynb"][0] == "ann" and "another file for 01_a was graded" in why["01_a-checkpoint.ipynb"][1]
+    for name in ("ben__02_b.ipynb", "loose.ipynb"):
+        assert why[name][0] is None and "not in a student's folder: nobody's submission" in why[name][1]
 
 
 def test_uninterruptible_loop_is_killed_at_the_notebook_limit(graded, tmp_path):

@@ -131,7 +131,7 @@ def attacked(tmp_path_factory):
     raw["cells"].insert(0, {"cell_type": "markdown", "metadata": {}, "source": "broken SURROGATE_HERE text"})
     raw["cells"][1]["source"] = "def one():\n    return 1"
     _write_raw(subs / "surrogate" / "02_more.ipynb", raw, surrogate=True)
-    # rows: copy names, non-files, checkpoints only, an old blank copy, Unicode twins, a formula id
+    # rows: copy names, non-files, checkpoints only, an old blank copy, Unicode look-alikes, a formula id
     one = {"one": "def one():\n    return 1"}  # (the short notebook: fewer seconds per kernel)
     submit(nb2, subs / "copyname" / "02_more (1).ipynb", one)
     (subs / "dirname" / "01_basics.ipynb").mkdir(parents=True)
@@ -156,15 +156,21 @@ def attacked(tmp_path_factory):
 
 def test_every_student_found_gets_a_row(attacked):
     rows = attacked["rows"]
-    expected = {"alice", "copycat", *ATTACKS, "linker", "folderlink", "eve", "surrogate", "copyname", "dirname", "fifo",
-                "checkpointonly", "oldcopy", unicodedata.normalize("NFC", "zoë"), "'=HYPERLINK(1)"}
+    expected = {"alice", "copycat", *ATTACKS, "linker", "folderlink", "surrogate", "copyname", "dirname", "fifo",
+                "checkpointonly", "oldcopy", unicodedata.normalize("NFC", "zoë"), "zoe\\u0308", "'=HYPERLINK(1)"}
     assert set(rows) == expected
-    for name in ("linker", "folderlink", "eve", "dirname", "fifo"):
+    for name in ("linker", "folderlink", "dirname", "fifo"):
         assert rows[name]["total"] == "0" and rows[name]["reasons"].startswith("nothing graded:"), name
     assert "symbolic link" in rows["linker"]["reasons"] and "symbolic link" in rows["folderlink"]["reasons"]
     assert "not a regular file" in rows["fifo"]["reasons"] and "not a regular file" in rows["dirname"]["reasons"]
-    zoe = rows[unicodedata.normalize("NFC", "zoë")]
-    assert zoe["total"] == "0" and "student id collision" in zoe["reasons"]
+    # the link eve__01_basics.ipynb beside the folders is nobody's submission: listed, no row
+    eve = [i for i in attacked["summary"]["ignored"] if Path(i["path"]).name == "eve__01_basics.ipynb"]
+    assert len(eve) == 1 and eve[0]["student"] is None and "not in a student's folder" in eve[0]["why"]
+    # zoë typed two ways: two folders, two students, each graded on its own work
+    zoe, look_alike = rows[unicodedata.normalize("NFC", "zoë")], rows["zoe\\u0308"]
+    assert (zoe["total"], zoe["reasons"]) == ("5", "02_more:check_one: missing notebook")
+    assert (look_alike["01_basics:check_add"], look_alike["01_basics:check_mean"], look_alike["total"]) == ("0", "2", "2")
+    assert sorted(["zoe\\u0308", unicodedata.normalize("NFC", "zoë")]) in attacked["summary"]["look_alike_ids"]
 
 
 def test_copies_are_flagged_for_review(attacked):
@@ -301,11 +307,14 @@ def test_find_submissions_rows_for_everyone(tmp_path):
     assert found == {"ann": {}}
 
 
-def test_find_submissions_normalises_ids_to_nfc(tmp_path):
-    (tmp_path / unicodedata.normalize("NFD", "josé")).mkdir()
-    (tmp_path / unicodedata.normalize("NFD", "josé") / "01_a.ipynb").write_text("{}")
-    found, _ = find_submissions(tmp_path, ["01_a"])
-    assert list(found) == [unicodedata.normalize("NFC", "josé")]
+def test_find_submissions_keeps_ids_exact(tmp_path):
+    """A folder name is the id: not normalised, so the NFD josé is not the NFC one (shown with its mark escaped)."""
+    for form in ("NFD", "NFC"):
+        (tmp_path / unicodedata.normalize(form, "josé")).mkdir()
+        (tmp_path / unicodedata.normalize(form, "josé") / "01_a.ipynb").write_text("{}")
+    found, ignored = find_submissions(tmp_path, ["01_a"])
+    assert found == {"jose\\u0301": {"01_a": tmp_path / unicodedata.normalize("NFD", "josé") / "01_a.ipynb"},
+                     "josé": {"01_a": tmp_path / "josé" / "01_a.ipynb"}} and ignored == []
 
 
 def test_runner_reports_that_are_not_json_are_skipped():

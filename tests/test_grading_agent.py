@@ -3,8 +3,10 @@
 The good agent is the course's recorded committee agent at update 1,000 (its weights are in
 results/runs/), handed in as a student's run of an option that matches its settings; a
 test-local judges file accepts it (and does not list it as a recorded agent). The same folder
-with random weights, a hand-written log, or a checkpoint that is a link scores 0; the course's
-own judges refuse the recorded agent's weights as not the student's.
+with random weights, a hand-written log, or a checkpoint that is a link scores 0; a copy, byte
+for byte or with noise on its weights, keeps its points and is flagged; the course's own judges
+refuse the recorded agent's weights as not the student's (tests/test_grading_fingerprint.py
+grades that, and its noisy and re-saved copies, end to end).
 """
 from __future__ import annotations
 
@@ -43,6 +45,30 @@ def _judge(recorded=()):
     config = json.loads((RECORDED / "config.json").read_text())
     return ag.AgentJudge(config=config, options={"class": ag.AgentOption(1000, ((0.3, 1), (0.5, 2), (0.6, 3)))},
                          free=FREE, episodes=10, timeout=600, recorded=recorded)
+
+
+def perturb(run: Path, change) -> None:
+    """Apply ``change`` to every floating-point tensor of the checkpoint's agent weights (noise, another dtype)."""
+    import torch
+
+    path = run / "checkpoints" / "step_00001000" / "state.pt"
+    state = torch.load(path, weights_only=False)
+
+    def walk(value):
+        if isinstance(value, dict):
+            return {k: walk(v) for k, v in value.items()}
+        return change(value) if isinstance(value, torch.Tensor) and value.is_floating_point() else value
+
+    state["agent"] = walk(state["agent"])
+    torch.save(state, path)
+
+
+def noise(scale: float, seed: int = 0):
+    """A ``perturb`` change: Gaussian noise of standard deviation ``scale``, from a generator of ``seed``."""
+    import torch
+
+    generator = torch.Generator().manual_seed(seed)
+    return lambda t: t + scale * torch.randn(t.shape, generator=generator, dtype=t.dtype)
 
 
 def _random_weights(run: Path) -> None:
@@ -104,7 +130,8 @@ def test_leo_grade_scores_the_trained_agent_and_not_random_weights_a_forged_log_
     beside it. The trained agent scores on grader-drawn held-out episodes after its log's last
     evaluation replays; the same folder with random weights, or a hand-written log without weights,
     scores 0 with the reason; a classmate's copy is flagged for review; the course's own recorded
-    agent is known to the default judge (and refused there)."""
+    agent is known to the default judge (and refused there). A flat file beside the folders is nobody's;
+    a copy with 1e-6 noise on its weights is flagged with the others and keeps its points."""
     from leo_tutorial.course.authoring import check, code, new_notebook, write_notebook
     from leo_tutorial.course.grade import grade
 
@@ -123,11 +150,13 @@ def test_leo_grade_scores_the_trained_agent_and_not_random_weights_a_forged_log_
     subs = tmp_path / "subs"
     _hand_in(subs / "good")
     shutil.copytree(subs / "good", subs / "copier")
+    shutil.copytree(subs / "good", subs / "noisycopier")
+    perturb(subs / "noisycopier" / "runs" / "hb4" / "seed0", noise(1e-6))
     shutil.copytree(subs / "good", subs / "random")
     _random_weights(subs / "random" / "runs" / "hb4" / "seed0")
     _hand_in(subs / "forged", state=False)
     (subs / f"flat__{NAME}").write_text((sol / NAME).read_text())
-    for who in ("good", "copier", "random", "forged"):
+    for who in ("good", "copier", "noisycopier", "random", "forged"):
         shutil.copy(sol / NAME, subs / who / NAME)
     summary = grade(subs, tmp_path / "g.csv", solutions_dir=sol, timeout_per_notebook=120, jobs=2, progress=False,
                     seed=5)
@@ -137,15 +166,23 @@ def test_leo_grade_scores_the_trained_agent_and_not_random_weights_a_forged_log_
     assert ex["good"]["points"] == ag.points_for(ex["good"]["success_rate"], ((0.3, 1), (0.5, 2), (0.6, 3))) >= 2
     assert ex["copier"]["points"] == ex["good"]["points"]  # the same agent, the same seeds: the same play
     assert any("the same trained agent as good" in r for r in summary["students"]["copier"]["review"])
+    # a copy with noise on its weights: other bytes, the same agent -- flagged with both, its points stand
+    assert ex["noisycopier"]["points"] == ex["good"]["points"]
+    assert ex["noisycopier"]["runs"]["seed0"]["digest"] != ex["good"]["runs"]["seed0"]["digest"]
+    assert {"notebook": "09_full_hb4_training", "students": ["copier", "good", "noisycopier"]} in summary["same_agent"]
+    assert summary["students"]["good"]["review"] == ["09_full_hb4_training: the same trained agent as copier, "
+                                                     "noisycopier"]
+    assert summary["students"]["random"]["review"] == []
     assert ex["random"]["points"] == 0 and "does not replay the log" in ex["random"]["reason"]
     assert "held_out" not in ex["random"]["runs"]["seed0"]
     assert ex["forged"]["points"] == 0 and "no checkpoints/step_00001000/state.pt" in ex["forged"]["reason"]
-    assert ex["flat"]["points"] == 0 and "flat-file" in ex["flat"]["reason"]
+    assert "flat" not in summary["students"] and any(  # a notebook beside the folders is nobody's
+        i["student"] is None and i["path"].endswith(f"flat__{NAME}") for i in summary["ignored"])
     assert summary["exercises"]["09_full_hb4_training:check_trained_agent"]["judged"]
     complete = {who: summary["students"][who]["notebooks"]["09_full_hb4_training"]["exercises"]["check_run_complete"]
                 for who in summary["students"]}
-    assert {who: r["points"] for who, r in complete.items()} == {"good": 1, "copier": 1, "random": 0, "forged": 0,
-                                                                  "flat": 0}
+    assert {who: r["points"] for who, r in complete.items()} == {"good": 1, "copier": 1, "noisycopier": 1,
+                                                                  "random": 0, "forged": 0}
     assert complete["good"]["runs"] == ex["good"]["runs"]  # the same play (played once for both exercises)
     # the course's judges know the recorded agent's weights (a student handing them in scores 0)
     assert ex["good"]["runs"]["seed0"]["digest"] in ag.recorded_digests(_judge(recorded=ag.AgentJudge.recorded))

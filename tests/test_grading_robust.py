@@ -1,10 +1,10 @@
-"""``leo grade`` against files that break the batch, replace a classmate, or fool the terminal (issue #20).
+"""``leo grade`` against files that break the batch, replace a classmate, or fool the terminal.
 
 Most tests start no kernel: they read files with the grader's reading child
 (:mod:`leo_tutorial.course.reading`) or look for submissions. One module-scoped batch, run
 through ``leo grade``'s command line, grades a small course with a library twin: an honest
-student, pathological files, a flat file that claims a classmate's notebook, and students
-whose names carry terminal escapes and newlines; two kernels run in it.
+student, pathological files, a file beside a classmate's folder that claims their notebook, and
+students whose names carry terminal escapes and newlines; two kernels run in it.
 """
 from __future__ import annotations
 
@@ -24,6 +24,7 @@ import pytest
 from leo_tutorial import cli
 from leo_tutorial.course import reading, sandbox, twins
 from leo_tutorial.course.grade import course_exercises, find_submissions, printable, remove_tree
+from leo_tutorial.course.submissions import NOT_A_FOLDER
 
 from test_grading import submit
 from test_grading_adversarial import twin_course
@@ -182,7 +183,9 @@ def test_looking_for_submissions_is_bounded(tmp_path):
     assert ("many", f"more than {MAX_FOLDER_ENTRIES} files and folders: the rest is not searched") in why
 
 
-def test_a_flat_file_beside_a_folder_is_refused_for_both(tmp_path):
+def test_files_beside_a_folder_are_left_alone(tmp_path):
+    """A file in SUBMISSIONS that names a student (``victim__01_a.ipynb``, newer than the victim's own) is
+    nobody's submission: listed, never graded, never in the way of the victim's folder."""
     for name in ("victim/01_a.ipynb", "victim/02_b.ipynb", "victim__01_a.ipynb", "bob__01_a.ipynb",
                  "bob__01_a (1).ipynb", "carol/01_a.ipynb", "carol/01_a (1).ipynb"):
         (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
@@ -191,26 +194,27 @@ def test_a_flat_file_beside_a_folder_is_refused_for_both(tmp_path):
     os.utime(tmp_path / "victim" / "01_a.ipynb", (old, old))  # the attacker's file is newer: no matter
     os.utime(tmp_path / "carol" / "01_a.ipynb", (old, old))
     found, ignored = find_submissions(tmp_path, ["01_a", "02_b"])
-    assert found == {"victim": {"02_b": tmp_path / "victim" / "02_b.ipynb"}, "bob": {},
+    assert found == {"victim": {"01_a": tmp_path / "victim" / "01_a.ipynb", "02_b": tmp_path / "victim" / "02_b.ipynb"},
                      "carol": {"01_a": tmp_path / "carol" / "01_a (1).ipynb"}}  # one folder: its newest
-    refused = {Path(i["path"]).relative_to(tmp_path).as_posix(): i for i in ignored if i.get("refused")}
-    assert sorted(refused) == ["bob__01_a (1).ipynb", "bob__01_a.ipynb", "victim/01_a.ipynb", "victim__01_a.ipynb"]
-    why = refused["victim/01_a.ipynb"]["why"]
-    assert why == refused["victim__01_a.ipynb"]["why"] and refused["victim__01_a.ipynb"]["refused"] == "01_a"
-    assert why == ("two submissions for 01_a (victim/, victim__01_a.ipynb): neither is graded, whatever their "
-                   "times; find out which one is victim's, remove the other and grade again")
+    loose = {Path(i["path"]).name: i for i in ignored if i["student"] is None}
+    assert sorted(loose) == ["bob__01_a (1).ipynb", "bob__01_a.ipynb", "victim__01_a.ipynb"]
+    assert all("nobody's submission, not graded and left alone" in i["why"] for i in loose.values())
+    assert [i["student"] for i in ignored if i["student"] is not None] == ["carol"]  # its older copy, listed
 
 
-def test_student_ids_and_names_are_printable(tmp_path):
+def test_student_ids_are_exact_and_printable(tmp_path):
     evil = "ev\x1b[2K\ril: 42 of 42\nmallory"
     (tmp_path / evil).mkdir()
     (tmp_path / evil / "01_a.ipynb").write_text("{}")
     (tmp_path / "x\x1b]0;t\x07y__01_a.ipynb").write_text("{}")
     (tmp_path / "z").mkdir()
-    (tmp_path / "z\x1b[0m").mkdir()  # the same id once the escape is gone: both refused
+    (tmp_path / "z\x1b[0m").mkdir()  # looks like z on a terminal: another folder, another student
+    (tmp_path / "a\\x1b[0m").mkdir()  # a backslash in the name itself: escaped, so no label is another's
+    (tmp_path / "a\x1b[0m").mkdir()
     found, ignored = find_submissions(tmp_path, ["01_a"])
-    assert sorted(found) == ["ev\ufffdil: 42 of 42\ufffdmallory", "xy", "z"]
-    assert found["z"] == {} and any("student id collision" in i["why"] for i in ignored)
+    assert sorted(found) == ["a\\\\x1b[0m", "a\\x1b[0m", "ev\\x1b[2K\\ril: 42 of 42\\nmallory", "z", "z\\x1b[0m"]
+    assert found["z"] == {} and found["z\\x1b[0m"] == {} and not any("collision" in i["why"] for i in ignored)
+    assert [i["student"] for i in ignored] == [None]  # the file x...y__01_a.ipynb: nobody's
     for text in [*found, *(i["why"] for i in ignored)]:
         assert text == printable(text) and "\x1b" not in text and "\n" not in text
     assert printable("a\u202eb\tc\x1bd") == "a\ufffdb\ufffdc"
@@ -251,13 +255,13 @@ def batch(course, tmp_path_factory):
            {**HONEST, "double": "def double(x):\n    if x == 2:\n        return 4\n"
                                      "    raise ValueError('bad \\udcff' + chr(0xdc80) + ' \\x1b[2J')"})
     _deep_notebook(subs / "deep" / "01_goals.ipynb", "metadata")
-    _deep_notebook(subs / "deepflat__01_goals.ipynb", "source")
+    _deep_notebook(subs / "deepsource" / "01_goals.ipynb", "source")
     (subs / "garbage").mkdir()
     (subs / "garbage" / "01_goals.ipynb").write_bytes(b"\xff\xfe not json at all")
     (subs / "nothing").mkdir()
     (subs / "nothing" / "notes.txt").write_text("no notebook")
-    submit(student, subs / "victim" / "01_goals.ipynb", HONEST)  # 3 points, if it were graded
-    submit(student, subs / "victim__01_goals.ipynb", {})  # dropped by someone else: newer, blank
+    submit(student, subs / "victim" / "01_goals.ipynb", HONEST)  # 3 points
+    submit(student, subs / "victim__01_goals.ipynb", {})  # dropped by someone else: newer, blank; nobody's
     evil = "\x1b[2K\rmallory: 3 of 3\nfake"
     (subs / evil).mkdir()
     (subs / evil / "\x1b[31m01_goals.ipynb").write_text("{}")
@@ -285,8 +289,8 @@ def batch(course, tmp_path_factory):
             "stdout": stdout.getvalue(), "stderr": stderr.getvalue()}
 
 
-STUDENTS = {"honest", "flood", "surrogate", "magic", "deep", "deepflat", "garbage", "nothing", "victim",
-            "\ufffdmallory: 3 of 3\ufffdfake", "bad\ufffdname"}
+STUDENTS = {"honest", "flood", "surrogate", "magic", "deep", "deepsource", "garbage", "nothing", "victim",
+            "\\x1b[2K\\rmallory: 3 of 3\\nfake"}
 
 
 @needs_sandbox
@@ -308,7 +312,7 @@ def test_honest_marks_stand_beside_the_attacks(batch):
 @needs_sandbox
 def test_pathological_files_cost_their_own_points(batch):
     rows = batch["rows"]
-    for name in ("deep", "deepflat"):
+    for name in ("deep", "deepsource"):
         assert rows[name]["total"] == "0" and "unreadable notebook (nested too deeply)" in rows[name]["reasons"]
     assert "unreadable notebook (not valid JSON)" in rows["garbage"]["reasons"]
     assert rows["nothing"]["reasons"].startswith("nothing graded:")
@@ -324,22 +328,23 @@ def test_escapes_and_surrogates_in_a_reason_do_not_reach_the_csv(batch):
 
 
 @needs_sandbox
-def test_a_flat_file_cannot_replace_a_classmates_notebook(batch):
+def test_a_file_beside_a_folder_cannot_replace_or_block_a_classmates_notebook(batch):
     row = batch["rows"]["victim"]
-    assert row["total"] == "0" and "refused: two submissions for 01_goals (victim/, victim__01_goals.ipynb)" \
-        in row["reasons"] and "remove the other and grade again" in row["reasons"]
+    assert (row["01_goals:check_next_goal"], row["total"], row["reasons"], row["review"]) == ("2", "3", "", "")
     nb = batch["report"]["students"]["victim"]["notebooks"]["01_goals"]
-    assert nb["status"].startswith("refused: two submissions") and nb["seconds"] == 0.0  # nothing ran
-    assert "warning: victim/01_goals: refused: two submissions" in batch["stderr"]
+    assert nb["status"] == "graded" and nb["path"].endswith("victim/01_goals.ipynb")
+    assert batch["report"]["students"]["victim"]["notes"] == []
+    assert "victim__01_goals.ipynb: a file directly in the submissions folder" in batch["stderr"]
 
 
 @needs_sandbox
 def test_nothing_a_name_holds_reaches_the_terminal_raw(batch):
     out, err = batch["stdout"], batch["stderr"]
     assert "\x1b" not in out + err and "\r" not in out + err
-    assert "\ufffdmallory: 3 of 3\ufffdfake: 0/3" in out.splitlines()
+    assert "\\x1b[2K\\rmallory: 3 of 3\\nfake: 0/3" in out.splitlines()
     assert not any(line.startswith("mallory") or line.startswith("fake") for line in (out + err).splitlines())
-    assert "bad\ufffdname: 0/3" in out.splitlines()
+    assert any(line.startswith("ignored ") and line.endswith("bad\ufffdname__01_goals.ipynb: a file " + NOT_A_FOLDER)
+               for line in err.splitlines())
 
 
 

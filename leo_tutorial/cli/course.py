@@ -7,6 +7,9 @@ import sys
 from pathlib import Path
 
 _GIB_DEFAULTS = {"memory_limit": 6.0, "sandbox_memory": 8.0, "scratch": 2.0}
+#: ``course.reading.READ_TIMEOUT`` as ``leo grade --help`` shows it without importing nbformat
+#: (tests/test_cli_startup.py checks it still says so).
+READ_TIMEOUT_SHOWN = "60 s"
 
 
 def _cmd_build_students(args: argparse.Namespace) -> int:
@@ -49,7 +52,8 @@ def _grade_from_args(args: argparse.Namespace) -> dict:
         limits=sandbox.Limits(memory_bytes=int(args.memory_limit * (1 << 30)),
                               sandbox_memory_bytes=int(args.sandbox_memory * (1 << 30)),
                               scratch_bytes=int(args.scratch * (1 << 30))), judges_file=args.judges,
-        seed=args.seed, quick=not args.full, read_timeout=args.read_timeout,
+        seed=args.seed, quick=not args.full, roster=args.roster,
+        **({} if args.read_timeout is None else {"read_timeout": args.read_timeout}),
     )
 
 
@@ -87,10 +91,8 @@ def _print_summary(summary: dict, args: argparse.Namespace) -> int:
 
 
 def _add_grade_arguments(p: argparse.ArgumentParser) -> None:
-    """The ``leo grade`` arguments."""
-    from leo_tutorial.course.reading import READ_TIMEOUT
-
-    p.add_argument("submissions", help="folder of STUDENT/ folders or STUDENT__NN_name.ipynb files")
+    """The ``leo grade`` arguments (no library import: ``leo grade --help`` stays fast)."""
+    p.add_argument("submissions", help="folder of one folder per student, STUDENT/NN_name.ipynb")
     p.add_argument("--out", default="grades.csv", help="CSV to write; the JSON report goes next to it")
     p.add_argument("--solutions", default="solutions", help="instructor notebooks (with hidden tests)")
     p.add_argument("--timeout", type=float, default=120, help="seconds per notebook (wall clock)")
@@ -110,15 +112,19 @@ def _add_grade_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--judges", default=None, help="grader-only hidden tests (default: SOLUTIONS/judges.py)")
     p.add_argument("--seed", type=int, default=None, help="seed of the judges' inputs (default: fresh)")
     p.add_argument("--full", action="store_true", help="run notebooks in full mode (default: LEO_QUICK=1 for all)")
-    p.add_argument("--read-timeout", type=float, default=READ_TIMEOUT,
-                   help="seconds for the grader's own reading of one submission (parse, static checks)")
+    p.add_argument("--roster", default=None,
+                   help="CSV of the student ids to grade (a column 'id', or one per line): other folders are "
+                        "reported and left alone, an id without a folder gets a row saying 'no submission'")
+    p.add_argument("--read-timeout", type=float, default=None,
+                   help="seconds for the grader's own reading of one submission (parse, static checks); default: "
+                        f"leo_tutorial.course.reading.READ_TIMEOUT, {READ_TIMEOUT_SHOWN}")
 
 
 def add_parsers(sub: argparse._SubParsersAction) -> None:
     """Register ``leo build-students`` and ``leo grade``."""
     s = sub.add_parser("build-students", help="write notebooks/ from solutions/")
-    s.add_argument("--solutions", default="solutions")
-    s.add_argument("--out", default="notebooks")
+    s.add_argument("--solutions", default="solutions", help="the instructor notebooks (with solutions)")
+    s.add_argument("--out", default="notebooks", help="folder for the student notebooks (solutions taken out)")
     s.set_defaults(func=_cmd_build_students)
 
     g = sub.add_parser("grade", help="grade a folder of student submissions into a CSV")

@@ -17,6 +17,10 @@ What this script adds to nbclient:
 * the kernel is this interpreter's ``ipykernel``, started through the sandbox launcher,
   talking ZMQ over IPC sockets in a folder bound into the sandbox (the sandbox has no
   network), interrupted by message (a signal could not cross into the sandbox);
+* the kernel's connection file (its ZMQ keys) is ``job["connection_file"]`` in the grader's
+  scratch folder, removed when the run ends (and by the grader when this process is killed),
+  never one of jupyter_client's in ``$TMPDIR``; the kernel's stdout and stderr are this process's,
+  a pipe the grader reads and caps (``execute.RUNNER_LOG_CAP``), never a file on its disk;
 * a cell that runs past ``cell_timeout`` is interrupted and recorded as ename
   ``LeoCellTimeout``; execution goes on with the next cell (``allow_errors=True``);
 * every message the kernel sends on IOPub that nbclient would keep -- stream text, display
@@ -78,8 +82,10 @@ class GradingClient(NotebookClient):
     """An nbclient NotebookClient that reports progress on a pipe, caps output, sandboxes the kernel."""
 
     def __init__(self, nb, *, progress_fd: int, launcher_argv: list[str] | None, ipc_path: str | None,
-                 max_output_bytes: int, probes: list[dict], original_index: dict[int, int], **kw):
+                 max_output_bytes: int, probes: list[dict], original_index: dict[int, int],
+                 connection_file: str | None = None, **kw):
         super().__init__(nb, **kw)
+        self.connection_file = connection_file
         self.original_index = original_index
         self.progress_fd = progress_fd
         self.launcher_argv = launcher_argv
@@ -99,6 +105,8 @@ class GradingClient(NotebookClient):
         km = super().create_kernel_manager()
         if self.launcher_argv:
             km.kernel_spec.argv = list(self.launcher_argv)
+        if self.connection_file:  # the grader's scratch folder, not $TMPDIR (jupyter_client's default)
+            km.connection_file = self.connection_file
         km.kernel_spec.interrupt_mode = "message"
         import functools
 
@@ -240,6 +248,7 @@ def run(job: dict) -> int:
         max_output_bytes=int(job["max_output_bytes"]),
         probes=probes,
         original_index=original,
+        connection_file=job.get("connection_file"),
         kernel_name=job.get("kernel_name", "python3"),
         timeout=max(1, math.ceil(float(job["cell_timeout"]))),  # nbclient wants whole seconds
         interrupt_on_timeout=True,
@@ -258,6 +267,12 @@ def run(job: dict) -> int:
         client.record({"index": client.current_index, "status": "runner_error",
                        "ename": type(exc).__name__, "evalue": _cap(exc)})
         code = 3
+    finally:  # the kernel's keys (the grader removes them too, when this process is killed)
+        if job.get("connection_file"):
+            try:
+                os.remove(job["connection_file"])
+            except OSError:
+                pass
     nb.cells = [c for c in nb.cells if "leo_probe" not in c.get("metadata", {})]
     nbformat.write(nb, job["executed"])
     return code

@@ -26,9 +26,14 @@ For each seed folder (at most :data:`MAX_RUNS`), the grader
    replayed on its own seeds and must come out within :data:`REPLAY_TOLERANCE` of the logged
    success (a log written by hand or weights swapped in after training do not), and then the
    agent plays ``episodes`` greedy episodes on held-out seeds drawn at grading time;
-4. refuses weights that are one of the course's own recorded agents (``recorded`` patterns)
-   and reports the weights' digest, so that two students with the same agent are flagged for
-   review.
+4. refuses the course's own recorded agents (``recorded`` patterns), recognised by what they do,
+   not by their bytes: the player takes the agent's *fingerprint* -- its Q-maps and greedy actions
+   on a fixed set of probe scenes (:func:`leo_tutorial.course.play_run.fingerprint`) -- and an agent
+   whose fingerprint matches a recorded agent's (:data:`~leo_tutorial.course.play_run.SAME_AGENT`)
+   scores 0 on both run exercises, whatever was done to its bytes (noise added to the weights, a
+   re-save in float64); the weights' digest is checked as well. The fingerprints (and digests) of
+   every student's runs go to the report, where two students with the same agent are flagged for
+   review (:func:`similar_agents`); their points stand.
 
 Points: the mean held-out success over the student's seed folders, read against the option's
 ``thresholds`` (the highest one reached). Every failure is a reason in the student's row, never
@@ -51,14 +56,16 @@ from typing import Iterable
 
 from leo_tutorial.course import sandbox
 from leo_tutorial.course.execute import start_session, wait_then_kill
+from leo_tutorial.course.play_run import SAME_AGENT, best_match, similarity
 
-__all__ = ["AgentJudge", "AgentOption", "MAX_RUNS", "REPLAY_TOLERANCE", "grade_agent", "load_agent_judges",
-           "points_for", "read_run"]
+__all__ = ["AgentJudge", "AgentOption", "MAX_RUNS", "REPLAY_TOLERANCE", "SAME_AGENT", "grade_agent",
+           "load_agent_judges", "points_for", "read_run", "recorded_fingerprints", "similar_agents"]
 
 MAX_RUNS = 3                      # seed folders graded per student (the rest are named in the reason)
 REPLAY_TOLERANCE = 0.1            # |replayed - logged| success of the log's last evaluation
 MAX_BYTES = {"config.json": 64 << 10, "log.jsonl": 4 << 20, "latest.json": 4 << 10, "state.pt": 256 << 20}
 REPO = Path(__file__).resolve().parents[2]
+ANSWER_BYTES = 4 << 20            # the end of the player's output read for its answer (fingerprints included)
 
 
 @dataclass(frozen=True)
@@ -246,42 +253,130 @@ def recorded_digests(judge: AgentJudge) -> frozenset[str]:
         return _RECORDED[judge.recorded]
 
 
+_RECORDED_FP: dict[tuple, tuple[list[dict], str]] = {}
+
+
+def _recorded_agents(judge: AgentJudge) -> list[dict]:
+    """The recorded checkpoints of ``judge`` for its task: ``{"name", "config", "state"}`` each (trusted files)."""
+    agents = []
+    for pattern in judge.recorded:
+        for path in sorted(REPO.glob(pattern)):
+            run_dir = path.parents[2] if path.name == "state.pt" else path.parents[1]
+            try:
+                config = json.loads((run_dir / "config.json").read_text(encoding="utf-8"))
+            except (OSError, ValueError):
+                continue
+            if not isinstance(config, dict) or str(config.get("task", "")).upper() != str(
+                    judge.config.get("task", "")).upper():
+                continue
+            step = path.parent.name if path.name == "state.pt" else path.stem
+            agents.append({"name": f"{run_dir.parent.name} ({step})", "config": config, "state": str(path)})
+    return agents
+
+
+def recorded_fingerprints(judge: AgentJudge, sandboxed: bool = True, limits: sandbox.Limits | None = None,
+                          uid: int | None = None) -> tuple[list[dict], str]:
+    """The fingerprints of the course's recorded agents of ``judge``'s task, ``[{"name", "fingerprint"}]``,
+    and "" (or why some or all could not be taken): taken once per batch by the grader's player (a
+    minute for the course's dozen agents), in the sandbox like a student's."""
+    key = (judge.recorded, str(judge.config.get("task")), sandboxed)
+    with _RECORDED_LOCK:
+        if key not in _RECORDED_FP:
+            agents = _recorded_agents(judge)
+            if not agents:
+                _RECORDED_FP[key] = ([], "")
+            else:
+                folders = sorted({str(Path(a["state"]).parent) for a in agents})
+                answer = _run_player({"agents": agents}, {}, folders, judge.timeout, sandboxed,
+                                     limits or sandbox.Limits(), uid)
+                found = answer.get("fingerprints") if isinstance(answer.get("fingerprints"), dict) else {}
+                errors = answer.get("errors") if isinstance(answer.get("errors"), dict) else {}
+                why = answer.get("error") or "; ".join(f"{n}: {e}" for n, e in errors.items())
+                _RECORDED_FP[key] = ([{"name": n, "fingerprint": fp} for n, fp in sorted(found.items())],
+                                     str(why)[:500])
+        return _RECORDED_FP[key]
+
+
+def similar_agents(runs: dict[tuple[str, str], tuple[list[str], list[dict]]]) -> list[dict]:
+    """Groups of students who handed in the same trained agent, for review.
+
+    ``runs``: (student, notebook stem) -> (the weights' digests, the fingerprints) of the runs the
+    grader played. Two students are linked when a run of one has the digest of a run of the other,
+    or a fingerprint with a :func:`~leo_tutorial.course.play_run.similarity` of at least
+    :data:`SAME_AGENT`; a group is a connected set. Who trained it cannot be told from the files
+    (and two students who train the same seed with the same settings may get the same agent), so
+    nobody loses points for it here.
+    """
+    keys = sorted(k for k, (digests, fps) in runs.items() if digests or fps)
+    parent = {k: k for k in keys}
+
+    def root(k):
+        while parent[k] != k:
+            parent[k] = parent[parent[k]]
+            k = parent[k]
+        return k
+
+    for i, a in enumerate(keys):
+        for b in keys[i + 1:]:
+            if a[1] != b[1] or a[0] == b[0] or root(a) == root(b):
+                continue
+            (da, fa), (db, fb) = runs[a], runs[b]
+            if set(da) & set(db) or any((similarity(x, y) or 0.0) >= SAME_AGENT for x in fa for y in fb):
+                parent[root(a)] = root(b)
+    groups: dict[tuple, list[str]] = {}
+    for k in keys:
+        groups.setdefault(root(k), []).append(k[0])
+    return [{"notebook": r[1], "students": sorted(names)} for r, names in sorted(groups.items(), key=lambda g: g[0])
+            if len(names) > 1]
+
+
 # --------------------------------------------------------------------------- playing (in the sandbox)
 _PLAYED: dict[tuple, dict] = {}  # one play per run folder, checkpoint and job (two judges of one folder)
 
 
 def _play(found: dict, judge: AgentJudge, seed: int, sandboxed: bool, limits: sandbox.Limits,
-          uid: int | None) -> dict:
-    """:func:`_play_once`, remembered for the same checkpoint file and the same job (an exercise
+          uid: int | None, recorded: list[dict]) -> dict:
+    """:func:`_run_player` on the checked run, remembered for the same checkpoint file and the same job (an exercise
     and the next one judging the same folder play it once)."""
     info = os.lstat(found["state"])
     key = (str(found["state"]), info.st_mtime_ns, info.st_size, info.st_ino, seed, judge.episodes,
-           json.dumps(found["config"], sort_keys=True), json.dumps(found["logged"], sort_keys=True), sandboxed)
+           json.dumps(found["config"], sort_keys=True), json.dumps(found["logged"], sort_keys=True), sandboxed,
+           judge.recorded)
     if key not in _PLAYED:
-        _PLAYED[key] = _play_once(found, judge, seed, sandboxed, limits, uid)
+        job = {"config": found["config"], "logged": found["logged"], "tolerance": REPLAY_TOLERANCE,
+               "episodes": judge.episodes, "seed": seed, "recorded": recorded}
+        _PLAYED[key] = _run_player(job, {"state": found["state"]}, [str((REPO / judge.abstractors).resolve())],
+                                   judge.timeout, sandboxed, limits, uid)
     return dict(_PLAYED[key])
 
 
-def _play_once(found: dict, judge: AgentJudge, seed: int, sandboxed: bool, limits: sandbox.Limits,
-               uid: int | None) -> dict:
-    """Run :mod:`play_run` on the checked run in a sandbox; its JSON answer, or ``{"error": ...}``."""
+def _run_player(job: dict, files: dict[str, Path], folders: list[str], timeout: float, sandboxed: bool,
+                limits: sandbox.Limits, uid: int | None) -> dict:
+    """Run :mod:`play_run` on ``job`` in a sandbox; its JSON answer, or ``{"error": ...}``.
+
+    ``files``: job key -> a file copied into the sandbox's read-only ``/graded`` (a student's
+    checkpoint: a copy, never the student's own path); ``folders``: trusted folders bound read-only
+    where they are (the course's abstractors, its recorded runs)."""
     scratch = Path(tempfile.mkdtemp(prefix="leo-agent-"))
     try:
         graded, work = scratch / "graded", scratch / "work"
         graded.mkdir(mode=0o755), work.mkdir()
         os.chmod(graded, 0o755)
-        shutil.copyfile(found["state"], graded / "state.pt", follow_symlinks=False)
-        os.chmod(graded / "state.pt", 0o644)
         inside = "/graded" if sandboxed else str(graded)
-        job = {"config": found["config"], "state": f"{inside}/state.pt", "logged": found["logged"],
-               "tolerance": REPLAY_TOLERANCE, "episodes": judge.episodes, "seed": seed}
+        job = dict(job)
+        for key, path in files.items():
+            shutil.copyfile(path, graded / f"{key}.pt", follow_symlinks=False)
+            os.chmod(graded / f"{key}.pt", 0o644)
+            job[key] = f"{inside}/{key}.pt"
         (graded / "job.json").write_text(json.dumps(job))
         os.chmod(graded / "job.json", 0o644)
         if uid is not None:
             os.chown(work, uid, uid)
-        binds = sandbox.sandbox_binds() + [(str(graded), "/graded")]
-        folder = str((REPO / judge.abstractors).resolve())
-        binds.append((folder, folder))
+        binds = sandbox.sandbox_binds()
+        bound = {dst for _, dst in binds}
+        binds += [(f, f) for f in folders if os.path.isdir(f)
+                  and not any(f == d or f.startswith(d.rstrip("/") + "/") for d in bound)]
+        binds.append((str(graded), "/graded"))
         config = {"sandbox": sandboxed, "work_dir": str(work), "ipc_dir": None, "uid": uid if sandboxed else None,
                   "binds": binds if sandboxed else [], "env": sandbox.kernel_env(),
                   "limits": dataclasses.asdict(limits), "chown_connection_file": None,
@@ -290,7 +385,7 @@ def _play_once(found: dict, judge: AgentJudge, seed: int, sandboxed: bool, limit
         config["cgroups"] = cgroups
         (scratch / "sandbox.json").write_text(json.dumps(config))
         try:
-            return _wait(scratch, judge.timeout, uid)
+            return _wait(scratch, timeout, uid)
         finally:
             sandbox.remove_cgroup(cgroups)
     finally:
@@ -306,7 +401,7 @@ def _wait(scratch: Path, timeout: float, uid: int | None) -> dict:
     if ended.over_time:
         return {"error": f"playing it ran over the grader's {timeout:g} s"}
     with open(scratch / "out.txt", "rb") as fh:
-        fh.seek(max(0, os.path.getsize(scratch / "out.txt") - (64 << 10)))
+        fh.seek(max(0, os.path.getsize(scratch / "out.txt") - ANSWER_BYTES))
         tail = fh.read().decode("utf-8", "replace").splitlines()
     for line in reversed(tail):
         if line.startswith("{"):
@@ -326,14 +421,17 @@ def grade_agent(judge: AgentJudge, notebook: Path, student_folder: Path | None, 
                 *, sandboxed: bool = True, limits: sandbox.Limits | None = None, uid: int | None = None) -> dict:
     """The exercise's result for the runs handed in beside ``notebook``: ``points``, ``reason``
     (empty when full marks), ``runs`` (per seed folder: option, replay, held-out success or the
-    reason it was refused) and ``digests`` of the weights. ``student_folder``: the student's own
-    submission folder (None for a flat-file submission, which cannot carry a run)."""
+    reason it was refused), and, of every run the grader played, the weights' ``digests`` and the
+    ``fingerprints`` (for :func:`similar_agents`) and the ``recorded`` agents it matched.
+    ``student_folder``: the student's own submission folder (None for a notebook outside one,
+    which cannot carry a run)."""
     limits = limits or sandbox.Limits()
-    result = {"points": 0, "max_points": max_points, "reason": "", "judged": True, "runs": {}, "digests": []}
+    result = {"points": 0, "max_points": max_points, "reason": "", "judged": True, "runs": {}, "digests": [],
+              "fingerprints": [], "recorded": []}
     where = f"{judge.folder}/seed<N>/"
     if student_folder is None:
-        result["reason"] = (f"no trained agent: a flat-file submission cannot carry a run; hand in your folder with "
-                            f"the notebook and {where} beside it")
+        result["reason"] = (f"no trained agent: a notebook outside a student's folder cannot carry a run; hand in "
+                            f"your folder with the notebook and {where} beside it")
         return result
     parent = Path(notebook).parent
     top = parent / judge.folder
@@ -362,12 +460,27 @@ def grade_agent(judge: AgentJudge, notebook: Path, student_folder: Path | None, 
             result["runs"][name] = {"refused": str(exc)}
             continue
         held_seed = 10_000_000 + 1_000 * rng.randrange(10 ** 6)
-        answer = _play(found, judge, held_seed, sandboxed, limits, uid)
+        recorded, recorded_why = recorded_fingerprints(judge, sandboxed, limits, uid)
+        answer = _play(found, judge, held_seed, sandboxed, limits, uid, recorded)
+        fp = answer.pop("fingerprint", None)
         record = {"option": found["option"], "logged": found["logged"], **answer}
+        if isinstance(fp, dict):
+            record["fingerprint"] = {"probe": fp.get("probe"), "states": fp.get("states")}
+            result["fingerprints"].append(fp)
+        if recorded_why:
+            record["recorded_check"] = f"incomplete: {recorded_why}"
+        if isinstance(answer.get("digest"), str):
+            result["digests"].append(answer["digest"])
+        match = best_match(fp, recorded) if isinstance(fp, dict) else None
         if "error" in answer:
             record["refused"] = f"could not be played: {answer['error']}"
-        elif answer.get("digest") in recorded_digests(judge):
-            record["refused"] = "these are the weights of one of the course's recorded agents, not yours"
+        elif match is not None or answer.get("digest") in recorded_digests(judge):
+            which = match["name"] if match else "the same weights, byte for byte"
+            record["recorded"] = match or {"name": which, "similarity": 1.0}
+            result["recorded"].append(which)
+            record["refused"] = ("this is one of the course's recorded agents, not yours (" + which +
+                                 (f": its Q-maps on the grader's probe scenes correlate {match['similarity']:.2f} "
+                                  "with it" if match else "") + ")")
         elif "held_out" not in answer:
             record["refused"] = (f"the checkpoint does not replay the log: its last evaluation (update "
                                  f"{found['logged']['update']}) logged {found['logged']['success_rate']:.2f}, the "
@@ -375,7 +488,6 @@ def grade_agent(judge: AgentJudge, notebook: Path, student_folder: Path | None, 
         else:
             successes.append(answer["held_out"]["success_rate"])
             option = found["option"] if option in (None, found["option"]) else "mixed"
-            result["digests"].append(answer["digest"])
         result["runs"][name] = record
     refused = {n: r["refused"] for n, r in result["runs"].items() if "refused" in r}
     extra = f"; {len(folders) - MAX_RUNS} more seed folders not graded" if len(folders) > MAX_RUNS else ""

@@ -147,6 +147,16 @@ def wait_then_kill(proc: subprocess.Popen, timeout: float, uid: int | None = Non
     return Ended(code, over, left)
 
 
+def _copy_capped(fd: int, path: Path, cap: int) -> None:
+    """Read the pipe ``fd`` to its end; write its first ``cap`` bytes to ``path`` and drop the rest."""
+    kept = 0
+    with os.fdopen(fd, "rb", buffering=0) as src, open(path, "wb") as out:
+        while chunk := src.read(1 << 16):
+            part = chunk[: max(cap - kept, 0)]
+            out.write(part)
+            kept += len(part)
+
+
 # --------------------------------------------------------------------------- the runner's reports
 def _read_pipe(fd: int, lines: list[str], cap: int = 64 << 20) -> None:
     """Collect JSON lines from the runner's pipe until it closes (at most ``cap`` bytes kept)."""
@@ -223,7 +233,18 @@ def execute(nb_path: Path, scratch: Path, settings: RunSettings, *, uid: int | N
         run.cgroup_left = sandbox.remove_cgroup(cgroups)
         if ipc.parent != scratch:
             sandbox.remove_tree(ipc)
+        # the kernel's keys: gone however the runner ended (a runner killed at the time limit cleans up nothing)
+        sandbox.remove_tree(runtime)
     return run
+
+
+#: The kernel's connection file (its ZMQ keys), in the scratch folder's ``runtime/``: never in $TMPDIR,
+#: where jupyter_client would put it, and where a runner killed at the time limit would leave it.
+CONNECTION_FILE = "kernel.json"
+#: Bytes of what the runner and the kernel print on their own stdout and stderr (not the notebook's
+#: output, which comes over IOPub) that the grader keeps in ``runner.log``; the rest is read and
+#: dropped. Both write into a pipe the grader reads: no file of the grader's is open in the sandbox.
+RUNNER_LOG_CAP = 1 << 20
 
 
 #: Longest path of the kernel's IPC sockets (``<ipc>/kernel-<port>``): a unix socket's path holds
@@ -278,6 +299,7 @@ def _write_job(scratch: Path, nb_path: Path, settings: RunSettings, probes: list
         "ipc_path": str(ipc / "kernel") if settings.sandboxed else None,
         "probes": probes,
         "memory_bytes": settings.limits.memory_bytes,
+        "connection_file": str(scratch / "runtime" / CONNECTION_FILE),
     }
     (scratch / "job.json").write_text(json.dumps(job), encoding="utf-8")
 
@@ -290,20 +312,23 @@ def _launch_and_wait(run: Run, scratch: Path, nb_path: Path, cgroups: list[str],
     _write_job(scratch, nb_path, settings, probes, write_fd, ipc)
     env = dict(os.environ)
     env.update({"JUPYTER_RUNTIME_DIR": str(scratch / "runtime"), "JUPYTER_PLATFORM_DIRS": "1",
-                "PYDEVD_DISABLE_FILE_VALIDATION": "1"})
+                "PYDEVD_DISABLE_FILE_VALIDATION": "1", "TMPDIR": str(scratch / "runtime")})
     lines: list[str] = []
     start = time.monotonic()
-    with open(scratch / "runner.log", "wb") as log:
-        try:
-            proc = start_session([sys.executable, str(_RUNNER), str(scratch / "job.json")], cwd=scratch, env=env,
-                                 stdout=log, stderr=subprocess.STDOUT, pass_fds=(write_fd,))
-        finally:
-            os.close(write_fd)
-        reader = threading.Thread(target=_read_pipe, args=(read_fd, lines), daemon=True)
-        reader.start()
-        ended = wait_then_kill(proc, settings.notebook_timeout, uid)
+    log_read, log_write = os.pipe()  # what the runner prints, capped here: no file of the grader's is written by it
+    try:
+        proc = start_session([sys.executable, str(_RUNNER), str(scratch / "job.json")], cwd=scratch, env=env,
+                             stdout=log_write, stderr=subprocess.STDOUT, pass_fds=(write_fd,))
+    finally:
+        os.close(write_fd)
+        os.close(log_write)
+    reader = threading.Thread(target=_read_pipe, args=(read_fd, lines), daemon=True)
+    logger = threading.Thread(target=_copy_capped, args=(log_read, scratch / "runner.log", RUNNER_LOG_CAP), daemon=True)
+    reader.start(), logger.start()
+    ended = wait_then_kill(proc, settings.notebook_timeout, uid)
     run.over_time, run.left_alive = ended.over_time, ended.left_alive
     reader.join(timeout=10)
+    logger.join(timeout=10)
     run.seconds = time.monotonic() - start
     _take_entries(run, lines)
     if ended.returncode not in (0, None) and not run.failure:

@@ -3,8 +3,8 @@
 ``grade(submissions_dir, out_csv)`` (CLI: ``leo grade SUBMISSIONS --out grades.csv``, in
 :mod:`leo_tutorial.cli.course`). This module runs the batch; the steps live in
 
-* :mod:`~leo_tutorial.course.submissions` -- the two layouts of SUBMISSIONS (one folder per
-  student, or ``STUDENT__NN_name.ipynb`` files), which file is graded, student ids;
+* :mod:`~leo_tutorial.course.submissions` -- the layout of SUBMISSIONS (one folder per student;
+  anything else is reported and left alone), the optional roster, which file is graded, student ids;
 * :mod:`~leo_tutorial.course.reading` -- the grader's own reading of a submission, in a child
   process with a time and memory budget;
 * :mod:`~leo_tutorial.course.execute` -- the run in a sandboxed kernel, with its time limits;
@@ -63,7 +63,8 @@ from leo_tutorial.course.sandbox import remove_tree
 from leo_tutorial.course.score import (NOT_DONE, Exercise, course_exercises, draw_probes, failed, refuse_twin_uses,
                                        score_agents, score_notebook, twin_checks)
 from leo_tutorial.course.twin_stubs import TwinStub, make_twin_stub
-from leo_tutorial.course.submissions import MAX_FOLDER_DEPTH, MAX_FOLDER_ENTRIES, find_submissions, printable
+from leo_tutorial.course.submissions import (MAX_FOLDER_DEPTH, MAX_FOLDER_ENTRIES, find_submissions, look_alike_ids,
+                                             printable, read_roster, student_label)
 
 # grade() and SandboxRefused live here; the other names are re-exported from their modules for the callers
 # that import them from here (the tests, the instructor guide).
@@ -232,14 +233,13 @@ def _safe_grade_one(batch: _Batch, student: str, stem: str, path: Path | None, k
 
 
 # --------------------------------------------------------------------------- the batch
-def _grade_all(batch: _Batch, students: dict[str, dict[str, Path]], ignored: list[dict], jobs: int,
+def _grade_all(batch: _Batch, students: dict[str, dict[str, Path]], jobs: int,
                progress: bool) -> dict[tuple[str, str], dict]:
     """(student, notebook stem) -> report, for every student and every notebook with exercises."""
     course = batch.course.exercises
     tasks = [(s, nb) for s in sorted(students) for nb in course if course[nb]]
     uid_base = 300_000 + (os.getpid() % 1000) * 10_000 if os.geteuid() == 0 and batch.settings.sandboxed else None
     reports: dict[tuple[str, str], dict] = {}
-    refused = {(item["student"], item["refused"]): item["why"] for item in ignored if item.get("refused")}
 
     from tqdm.auto import tqdm
 
@@ -250,12 +250,8 @@ def _grade_all(batch: _Batch, students: dict[str, dict[str, Path]], ignored: lis
             futures = {
                 pool.submit(_safe_grade_one, batch, s, nb, students[s].get(nb), k,
                             None if uid_base is None else uid_base + k % 10_000): (s, nb)
-                for k, (s, nb) in enumerate(tasks) if (s, nb) not in refused
+                for k, (s, nb) in enumerate(tasks)
             }
-            for s, nb in tasks:
-                if (s, nb) in refused:
-                    reports[(s, nb)] = failed(None, course[nb], f"refused: {refused[(s, nb)]}")
-                    bar.update(1)
             for fut in as_completed(futures):
                 student, stem = futures[fut]
                 try:
@@ -302,6 +298,7 @@ def grade(
     seed: int | None = None,
     quick: bool = True,
     read_timeout: float = reading.READ_TIMEOUT,
+    roster: str | Path | list[str] | None = None,
 ) -> dict:
     """Grade every submission in ``submissions_dir``; write ``out_csv`` and its ``.json`` report.
 
@@ -322,6 +319,10 @@ def grade(
     ``read_timeout``: seconds for the grader's own reading of one submission (parse, check
     cells put back, static twin check, copy fingerprint), done in a child process with a
     memory budget; a file that takes longer scores 0 for that notebook ("unreadable notebook").
+    ``roster``: the instructor's student ids (a file for
+    :func:`~leo_tutorial.course.submissions.read_roster`, or the ids): only the folders named
+    like one are graded, the rest of ``submissions_dir`` is reported under ``"ignored"``, and an
+    id without a folder gets a row saying "no submission".
 
     Returns the JSON report (also written next to ``out_csv``).
     """
@@ -329,7 +330,8 @@ def grade(
                        progress, unsafe_no_sandbox, limits, judges_file, seed, quick, read_timeout)
     checked = options.checked_limits()
     course = _load_course(options)
-    students, ignored = find_submissions(submissions_dir, list(course.exercises))
+    ids = read_roster(roster) if isinstance(roster, (str, Path)) else None if roster is None else list(roster)
+    students, ignored = find_submissions(submissions_dir, list(course.exercises), ids)
     if not options.unsafe_no_sandbox:
         _refuse_without_sandbox()
     out_csv = Path(out_csv)
@@ -342,7 +344,7 @@ def grade(
         batch = _Batch(course, settings, None if options.feedback_dir is None else Path(options.feedback_dir),
                        Path(submissions_dir), secrets.randbits(63) if options.seed is None else options.seed,
                        _twin_stubs(course, stubs_dir) if settings.sandboxed else {})
-        reports = _grade_all(batch, students, ignored, options.jobs, options.progress)
+        reports = _grade_all(batch, students, options.jobs, options.progress)
     finally:
         remove_tree(stubs_dir)
     summary, rows = build_summary(
@@ -351,5 +353,9 @@ def grade(
                   "seed": batch.seed,
                   "sandbox_cgroup": f"none: {no_cgroup}" if no_cgroup else "memory and processes limited"},
         judged=set(course.judges) | set(course.agent_judges))
+    summary["roster"] = None if ids is None else str(roster) if isinstance(roster, (str, Path)) else len(ids)
+    summary["look_alike_ids"] = look_alike_ids([p.name for p in Path(submissions_dir).iterdir()
+                                                if p.is_dir() and not p.name.startswith(".")
+                                                and student_label(p.name) in students])
     write_grades(out_csv, summary, rows, [e.column for nb in course.exercises for e in course.exercises[nb]])
     return summary

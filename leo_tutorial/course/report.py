@@ -3,8 +3,8 @@
 ``grades.csv`` has one row per student -- ``student``, one column per exercise
 (``NN_name:grade_id``), ``total``, ``max_total``, ``reasons`` (``;``-joined, one per exercise
 that lost points), ``review`` (``;``-joined: notebooks whose answer cells are identical to
-another student's, or that hand in the same trained agent, with whose; the points stand, the
-instructor decides). Every cell is one line of printable text, and a cell a spreadsheet would
+another student's, or that hand in the same trained agent, with whose -- the points stand, the
+instructor decides --, and runs that are one of the course's recorded agents). Every cell is one line of printable text, and a cell a spreadsheet would
 take for a formula starts with ``'``. ``grades.json`` (same stem) has every detail: per
 exercise the reason and the error's traceback tail, per notebook the run time and what
 happened, the settings, the skipped files. The feedback folder keeps each executed notebook.
@@ -16,6 +16,7 @@ import json
 import os
 from pathlib import Path
 
+from leo_tutorial.course.agent_grade import similar_agents
 from leo_tutorial.course.execute import Run, RunSettings
 from leo_tutorial.course.reading import MAX_NOTEBOOK_BYTES
 from leo_tutorial.course.score import Exercise
@@ -45,6 +46,8 @@ def record_run(report: dict, run: Run, settings: RunSettings) -> None:
     report["seconds"] = round(run.seconds, 2)
     if run.over_time:
         report["status"] = f"timeout (notebook ran over {settings.notebook_timeout:g} s)"
+        if run.running is not None:
+            report["running_cell"] = run.running  # the cell it was in (none: the kernel had not started)
     elif run.dead and run.oom_kills:
         report["status"] = (f"kernel died (out of memory: the sandbox's limit is "
                             f"{settings.limits.sandbox_memory_bytes / (1 << 30):g} GiB)")
@@ -89,13 +92,17 @@ def identical_answers(digests: dict[tuple[str, str], str | None]) -> list[dict]:
 
 
 def _review(summary: dict) -> dict[str, list[str]]:
-    """Student -> the review notes of the groups they are in (identical answers, the same agent)."""
+    """Student -> the review notes of the groups they are in (identical answers, the same agent), and of
+    the course's recorded agents they handed in."""
     review: dict[str, list[str]] = {}
     for key, what in (("identical_answers", "identical answers to"), ("same_agent", "the same trained agent as")):
         for group in summary[key]:
             for student in group["students"]:
                 others = ", ".join(o for o in group["students"] if o != student)
                 review.setdefault(student, []).append(f"{group['notebook']}: {what} {others}")
+    for entry in summary["recorded_agent"]:
+        review.setdefault(entry["student"], []).append(
+            f"{entry['notebook']}: hands in the course's recorded agent {', '.join(entry['agents'])}")
     return review
 
 
@@ -140,7 +147,8 @@ def build_summary(course: dict[str, list[Exercise]], students: dict[str, dict[st
 
     ``students`` and ``ignored``: what :func:`leo_tutorial.course.submissions.find_submissions`
     found; ``reports``: (student, notebook stem) -> that notebook's report (its copy
-    fingerprints are taken out of it into the review groups). ``solutions`` and
+    fingerprints -- of the answer cells, of the trained agents -- are taken out of it into the
+    review groups). ``solutions`` and
     ``submissions``: the folders as given; ``settings``: the report's ``settings``;
     ``judged``: the exercise columns that have a judge or an agent judge.
     """
@@ -153,10 +161,13 @@ def build_summary(course: dict[str, list[Exercise]], students: dict[str, dict[st
         "ignored": ignored,
         "identical_answers": identical_answers({key: rep.pop("answers_sha256", None)
                                                 for key, rep in sorted(reports.items())}),
-        "same_agent": identical_answers({key: ",".join(sorted(set(d))) if (d := rep.pop("agent_sha256", None))
-                                         else None for key, rep in sorted(reports.items())}),
         "students": {},
     }
+    runs = {key: rep.pop("agent_runs", None) or {} for key, rep in sorted(reports.items())}
+    summary["same_agent"] = similar_agents({key: (r.get("digests", []), r.get("fingerprints", []))
+                                            for key, r in runs.items()})
+    summary["recorded_agent"] = [{"notebook": stem, "student": student, "agents": sorted(set(r["recorded"]))}
+                                 for (student, stem), r in runs.items() if r.get("recorded")]
     review, notes = _review(summary), _notes(ignored)
     rows = []
     for student in sorted(students):

@@ -5,8 +5,8 @@
 * lives in its own mount, PID, network, IPC and UTS namespaces (bubblewrap, ``bwrap``, from
   Debian's ``bubblewrap`` package; no container daemon): it sees a fresh ``/proc`` with only
   its own processes, a private ``/tmp`` and ``/dev/shm``, no network, and of the file system
-  only the Python installation, the virtual environment and the ``leo_tutorial`` package
-  (all read-only), a fresh, size-limited, in-memory ``/submission`` (read-write, its working
+  only the Python installation, the virtual environment, the ``leo_tutorial`` package and the
+  course's shipped results the given cells read (:data:`COURSE_RESULTS`; all read-only), a fresh, size-limited, in-memory ``/submission`` (read-write, its working
   folder; ``/tmp`` and ``/dev/shm`` the same), its kernel connection file (read-only) and the
   folder of its ZMQ IPC sockets. Other
   submissions, ``solutions/``, the grader's output folder and the rest of ``/etc`` are not
@@ -56,6 +56,12 @@ _CONNECTION_FILE = "/run/kernel.json"
 #: The package the grader runs with (for an editable install, the source tree's ``leo_tutorial/``).
 PACKAGE_DIR = Path(__file__).resolve().parents[1]
 _ETC_KEEP = ("ld.so.cache", "alternatives", "fonts", "localtime", "mime.types")
+#: The folders of the course's shipped ``results/`` (beside the package) that the given cells read --
+#: notebook 04 the abstractors, 07 the recorded runs, sweeps and the shipped checkpoint, 09 the runs,
+#: abstractors and the authors' curves -- bound read-only into every sandbox, at the path the package
+#: finds them (``Path(leo_tutorial.__file__).resolve().parents[1] / "results"``). Nothing else of the
+#: repository is there.
+COURSE_RESULTS = ("abstractors", "authors", "checkpoints", "runs", "sweeps")
 
 
 class SandboxUnavailable(RuntimeError):
@@ -104,7 +110,8 @@ class Limits:
 
 
 def sandbox_binds(python_prefixes: list[str] | None = None, package_dir: str | None = None) -> list[tuple[str, str]]:
-    """The read-only paths a kernel needs: ``/usr``, the Python installation, the venv, the package.
+    """The read-only paths a kernel needs: ``/usr``, the Python installation, the venv, the package
+    and the course's shipped results (:data:`COURSE_RESULTS`).
 
     ``python_prefixes`` default to this interpreter's ``sys.base_prefix`` and ``sys.prefix``;
     ``package_dir`` to the folder of the ``leo_tutorial`` package being graded with (for an
@@ -121,6 +128,11 @@ def sandbox_binds(python_prefixes: list[str] | None = None, package_dir: str | N
     for name in _ETC_KEEP:
         if os.path.exists(f"/etc/{name}"):
             binds.append((f"/etc/{name}", f"/etc/{name}"))
+    results = os.path.join(os.path.dirname(os.path.realpath(package)), "results")
+    for name in COURSE_RESULTS:
+        folder = os.path.join(results, name)
+        if os.path.isdir(folder) and not os.path.islink(folder):
+            binds.append((folder, folder))
     return binds
 
 

@@ -217,7 +217,9 @@ def score_agents(report: dict, path: Path, exercises: list[Exercise], agent_judg
     in beside the notebook (:mod:`leo_tutorial.course.agent_grade`), whatever the check cell did.
 
     ``seed``: the batch's seed (one set of held-out scenes for the class). The results replace
-    those exercises in ``report["exercises"]``; the weights' digests go to ``report["agent_sha256"]``.
+    those exercises in ``report["exercises"]``; what the grader's player measured of the runs --
+    the weights' ``digests``, the agents' ``fingerprints`` and the ``recorded`` agents they are -- goes to
+    ``report["agent_runs"]``, for :func:`leo_tutorial.course.report.build_summary`.
     """
     for ex in exercises:
         judge = agent_judges.get(ex.column)
@@ -231,5 +233,7 @@ def score_agents(report: dict, path: Path, exercises: list[Exercise], agent_judg
             result = {"points": 0, "max_points": ex.points, "judged": True,
                       "reason": f"grader error in the agent judge ({type(exc).__name__}: {first_line(exc)})"}
         result["reason"] = printable(result.get("reason", ""))[:800]
-        report.setdefault("agent_sha256", []).extend(result.pop("digests", []))
+        runs = report.setdefault("agent_runs", {"digests": [], "fingerprints": [], "recorded": []})
+        for key, found in runs.items():
+            found.extend(x for x in result.pop(key, []) if x not in found)
         report["exercises"][ex.grade_id] = result
