@@ -15,6 +15,7 @@ import ast
 import re
 from pathlib import Path
 
+import nbformat
 import pytest
 
 import test_contracts_nb01_03
@@ -44,14 +45,35 @@ def test_the_check_and_the_judge_agree(answer, monkeypatch, capsys):
     assert (result.passed, passed) == (answer.right, answer.right), (result.message, reason)
     for why in reasons:  # each wrong case's reason says what is wrong in words
         assert not BARE.search(why), why
+    notebook, grade_id = answer.key.split(":")
+    student = {JUDGES[answer.key].function: answer.fn, **(answer.namespace or {})}
     if answer.right:  # the check cell's own hidden tests, put back by the grader, pass it too
-        notebook, grade_id = answer.key.split(":")
-        run_hidden_tests(notebook, grade_id, {JUDGES[answer.key].function: answer.fn, **(answer.namespace or {})})
+        run_hidden_tests(notebook, grade_id, student)
+        return
+    try:  # a wrong answer the hidden tests refuse is told in words, not a bare AssertionError
+        run_hidden_tests(notebook, grade_id, student)
+    except AssertionError as refused:
+        assert str(refused).strip(), f"a hidden test of {answer.key} refuses {answer.name!r} without words"
+    except Exception:  # noqa: BLE001 - the answer's own error (its message is the student's code's)
+        pass
 
 
-def test_no_assert_of_the_checks_or_the_judges_lacks_a_message():
+def _hidden_tests() -> list[tuple[str, str]]:
+    """(where, source) of the hidden tests of every check cell of the solution notebooks."""
+    out = []
+    for path in sorted((REPO / "solutions").glob("[0-9][0-9]_*.ipynb")):
+        for cell in nbformat.read(path, as_version=4).cells:
+            if cell.cell_type == "code" and "### BEGIN HIDDEN TESTS" in cell.source:
+                hidden = cell.source.split("### BEGIN HIDDEN TESTS", 1)[1].split("### END HIDDEN TESTS", 1)[0]
+                out.append((f"{path.name}:{cell.metadata['nbgrader']['grade_id']}", hidden))
+    return out
+
+
+def test_no_assert_of_the_checks_the_judges_or_the_hidden_tests_lacks_a_message():
     """A failing ``assert`` without a message would reach a student as the bare "AssertionError"."""
     files = [REPO / "solutions" / "judges.py", *sorted((REPO / "leo_tutorial" / "checks").glob("*.py"))]
-    bare = [f"{path.name}:{node.lineno}" for path in files for node in ast.walk(ast.parse(path.read_text()))
+    sources = [(path.name, path.read_text()) for path in files] + _hidden_tests()
+    assert len(sources) > len(files), "no hidden tests found in solutions/"
+    bare = [f"{where}:{node.lineno}" for where, text in sources for node in ast.walk(ast.parse(text))
             if isinstance(node, ast.Assert) and node.msg is None]
     assert bare == []

@@ -115,8 +115,12 @@ cells = [
     """, grade_id="pixel_to_world"),
     check("checks.nb01.check_pixel_to_world(pixel_to_world)", grade_id="check_pixel_to_world", points=2,
           hidden="""
-          assert abs(pixel_to_world(127, 0)[0] - 0.6488281) < 1e-6
-          assert abs(pixel_to_world(0, 127, size=128)[1] - 0.1488281) < 1e-6
+          _x = pixel_to_world(127, 0)[0]
+          assert abs(_x - 0.6488281) < 1e-6, \\
+              f"pixel_to_world(127, 0) should have x = 0.6488281 (the centre of the last row's pixels), got {_x!r}"
+          _y = pixel_to_world(0, 127, size=128)[1]
+          assert abs(_y - 0.1488281) < 1e-6, \\
+              f"pixel_to_world(0, 127) should have y = 0.1488281 (the centre of the last column's pixels), got {_y!r}"
           """),
     md("""
     ## Exercise 2 · world → pixel
@@ -136,8 +140,11 @@ cells = [
     """, grade_id="world_to_pixel"),
     check("checks.nb01.check_world_to_pixel(world_to_pixel)", grade_id="check_world_to_pixel", points=2,
           hidden="""
-          assert tuple(world_to_pixel(0.5, 0.0)) == (64, 64)
-          assert tuple(world_to_pixel(0.3501, -0.1499)) == (0, 0)
+          _pixel = tuple(world_to_pixel(0.5, 0.0))
+          assert _pixel == (64, 64), f"world_to_pixel(0.5, 0.0), the workspace's centre, should be (64, 64), got {_pixel}"
+          _pixel = tuple(world_to_pixel(0.3501, -0.1499))
+          assert _pixel == (0, 0), \\
+              f"world_to_pixel(0.3501, -0.1499), just inside the corner with the smallest x and y, should be (0, 0), got {_pixel}"
           """),
     md("""
     ## Your conversions drive the gripper

@@ -90,11 +90,18 @@ cells = [
     """, grade_id="construction_transitions"),
     check("checks.nb02.check_construction_transitions(construction_transitions)",
           grade_id="check_construction_transitions", points=4, hidden="""
-          got = construction_transitions({"observations": ["a", "b", "c"], "actions": [(1, 2, 3), (4, 5, 6)]})
-          assert [t["state"] for t in got] == ["c", "b"] and [t["next_state"] for t in got] == ["b", "a"]
-          assert [tuple(t["action"]) for t in got] == [(4, 5, 6), (1, 2, 3)]
-          assert [(t["steps_left"], t["next_steps_left"]) for t in got] == [(2, 1), (1, 0)]
-          assert [float(t["reward"]) for t in got] == [0.0, 1.0] and [t["done"] for t in got] == [False, True]
+          _got = construction_transitions({"observations": ["a", "b", "c"], "actions": [(1, 2, 3), (4, 5, 6)]})
+          _seen = ([t["state"] for t in _got], [t["next_state"] for t in _got])
+          assert _seen == (["c", "b"], ["b", "a"]), ("for observations ['a', 'b', 'c'] the states should be "
+                                                     f"['c', 'b'] and the next states ['b', 'a'], got {_seen}")
+          _seen = [tuple(t["action"]) for t in _got]
+          assert _seen == [(4, 5, 6), (1, 2, 3)], \\
+              f"for actions [(1, 2, 3), (4, 5, 6)] the transitions' actions should be [(4, 5, 6), (1, 2, 3)], got {_seen}"
+          _seen = [(t["steps_left"], t["next_steps_left"]) for t in _got]
+          assert _seen == [(2, 1), (1, 0)], f"(steps_left, next_steps_left) should be [(2, 1), (1, 0)], got {_seen}"
+          _seen = ([float(t["reward"]) for t in _got], [t["done"] for t in _got])
+          assert _seen == ([0.0, 1.0], [False, True]), \\
+              f"the rewards should be [0.0, 1.0] and done [False, True], got {_seen}"
           """),
     md("""
     ## Your transitions, step by step

@@ -252,9 +252,12 @@ cells = [
     """, grade_id="rotate_state_action"),
     check("checks.nb03.check_rotate_state_action(rotate_state_action)", grade_id="check_rotate_state_action",
           points=3, hidden="""
-          hm = np.arange(12.0).reshape(3, 4)
-          t, a = rotate_state_action(hm, (0, 3, 1), 1, 16)
-          assert np.array_equal(np.asarray(t), np.rot90(hm)) and tuple(a) == (0, 0, 9)
+          _hm = np.arange(12.0).reshape(3, 4)
+          _turned, _action = rotate_state_action(_hm, (0, 3, 1), 1, 16)
+          assert np.array_equal(np.asarray(_turned), np.rot90(_hm)), \\
+              "a quarter turn of a 3 x 4 heightmap should be np.rot90(heightmap), a 4 x 3 map"
+          assert tuple(_action) == (0, 0, 9), \\
+              f"a quarter turn of the 3 x 4 map should take action (0, 3, 1) to (0, 0, 9), got {tuple(_action)}"
           """),
     md("""
     Your function in the simulator: turn the expert-style pick of the first cube by each
@@ -346,10 +349,13 @@ cells = [
     """, grade_id="equivariance_error"),
     check("checks.nb03.check_equivariance_error(equivariance_error)", grade_id="check_equivariance_error",
           points=2, hidden="""
-          x = torch.arange(16.0).reshape(1, 1, 4, 4)
-          turn = lambda t: torch.rot90(t, 1, (-2, -1))
-          assert abs(equivariance_error(lambda t: 2 * t, x, turn, turn)) < 1e-9
-          assert equivariance_error(lambda t: t, x, turn, lambda t: t) > 0.1
+          _x = torch.arange(16.0).reshape(1, 1, 4, 4)
+          _turn = lambda t: torch.rot90(t, 1, (-2, -1))
+          _err = equivariance_error(lambda t: 2 * t, _x, _turn, _turn)
+          assert abs(_err) < 1e-9, f"f(x) = 2x is equivariant to a quarter turn: its error should be 0, got {_err!r}"
+          _err = equivariance_error(lambda t: t, _x, _turn, lambda t: t)
+          assert _err > 0.1, ("f(x) = x with transform_out left out (the identity) is not equivariant to a quarter "
+                              f"turn: its error should be over 0.1, got {_err!r}")
           """),
     md("""
     Now use it. Which of these layers commute with a quarter turn of a 32 × 32 heightmap?

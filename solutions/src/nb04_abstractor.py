@@ -104,8 +104,9 @@ cells = [
         ### END SOLUTION
     """, grade_id="group_pool"),
     check("checks.nb04.check_group_pool(group_pool)", grade_id="check_group_pool", points=2, hidden="""
-          x = torch.arange(16.0).reshape(1, 16, 1, 1)
-          assert group_pool(x, 2).flatten().tolist() == [7.0, 15.0]
+          _pooled = group_pool(torch.arange(16.0).reshape(1, 16, 1, 1), 2).flatten().tolist()
+          assert _pooled == [7.0, 15.0], ("group_pool of channels 0, 1, ..., 15 in 2 fields should be [7.0, 15.0], the "
+                                          f"largest of each field's 8 channels, got {_pooled}")
           """),
     md("""
     ## One equivariant [conv + max-pool] stage, in escnn
@@ -217,8 +218,12 @@ cells = [
           _m = checks.nb04.TinyAbstractor([[0.0] * 13] * 3, [0.0, 0.0, 0.0])   # zero logits: loss ln 3
           _loss = supervised_step(_m, torch.optim.SGD(_m.parameters(), lr=1.0), torch.ones(2, 1, 3, 3),
                                   torch.ones(2, 1, 2, 2), torch.tensor([0, 0]))
-          assert abs(float(_loss) - float(np.log(3.0))) < 1e-6
-          assert torch.allclose(_m.linear.bias.detach(), torch.tensor([2 / 3, -1 / 3, -1 / 3]), atol=1e-6)
+          assert abs(float(_loss) - float(np.log(3.0))) < 1e-6, ("with zero logits over 3 classes the loss returned "
+                                                                 f"should be ln 3 = 1.0986 (before the step), got {_loss!r}")
+          _bias = _m.linear.bias.detach().tolist()
+          assert np.allclose(_bias, [2 / 3, -1 / 3, -1 / 3], atol=1e-6), (
+              "after one SGD step at lr 1.0 the bias should be [0.667, -0.333, -0.333], one plain step of lr times the "
+              f"gradient of the mean cross-entropy (not clipped, not rescaled), got {[round(b, 3) for b in _bias]}")
           """),
     md("""
     ## Training both on the same small data, with your step

@@ -279,11 +279,14 @@ cells = [
           _g = torch.Generator().manual_seed(11)
           _x, _w = torch.randn(2, 3, 5, 7, generator=_g), torch.randn(2, 4, 3, 3, 3, generator=_g)
           _y = dynamic_conv3x3(_x, _w)
-          assert _y.shape == (2, 4, 5, 7) and _y.dtype == torch.float32
+          assert _y.shape == (2, 4, 5, 7) and _y.dtype == torch.float32, \\
+              f"features (2, 3, 5, 7) and filters (2, 4, 3, 3, 3) should give float32 (2, 4, 5, 7), got {_y.dtype} {tuple(_y.shape)}"
           assert torch.allclose(dynamic_conv3x3(torch.rot90(_x, 1, dims=(-2, -1)), _w), torch.rot90(_y, 1, dims=(-2, -1)),
-                                atol=1e-5)
-          assert torch.allclose(dynamic_conv3x3(_x.flip(-1), _w), _y.flip(-1), atol=1e-5)
-          assert torch.allclose(dynamic_conv3x3(_x[1:], _w[1:]), _y[1:], atol=1e-5)
+                                atol=1e-5), "turning the features a quarter turn should turn the output with them"
+          assert torch.allclose(dynamic_conv3x3(_x.flip(-1), _w), _y.flip(-1), atol=1e-5), \\
+              "mirroring the features should mirror the output with them"
+          assert torch.allclose(dynamic_conv3x3(_x[1:], _w[1:]), _y[1:], atol=1e-5), \\
+              "each sample should be convolved with its own filters: sample 1 alone gives another output"
           """),
     md("""
     ### Your layer inside Q_xy

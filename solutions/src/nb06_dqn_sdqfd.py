@@ -190,10 +190,11 @@ cells = [
     check("checks.nb06.check_strict_margin_loss(strict_margin_loss)",
           grade_id="check_strict_margin_loss", points=4, hidden="""
           _t = lambda rows: torch.tensor(rows, dtype=torch.float32)
-          assert abs(float(strict_margin_loss(_t([[1.0, 0.95, 0.5]]), torch.tensor([0]), 0.1)) - 0.05) < 1e-6
-          assert abs(float(strict_margin_loss(_t([[0.0, 0.3, 0.2]]), torch.tensor([0]), 0.1)) - 0.35) < 1e-6
-          assert float(strict_margin_loss(_t([[1.0, 0.0]]), torch.tensor([0]), 0.5)) == 0.0
-          assert abs(float(strict_margin_loss(_t([[0.0, 0.5, 1.0]]), torch.tensor([1]), 0.5)) - 1.0) < 1e-6
+          for _q, _expert, _margin, _want in [([[1.0, 0.95, 0.5]], 0, 0.1, 0.05), ([[0.0, 0.3, 0.2]], 0, 0.1, 0.35),
+                                              ([[1.0, 0.0]], 0, 0.5, 0.0), ([[0.0, 0.5, 1.0]], 1, 0.5, 1.0)]:
+              _loss = float(strict_margin_loss(_t(_q), torch.tensor([_expert]), _margin))
+              assert abs(_loss - _want) < 1e-6, \\
+                  f"strict_margin_loss({_q}, expert {_expert}, margin {_margin}) should be {_want}, got {_loss:.4g}"
           """),
     md("""
     **Why "strict" helps**, in one picture: the gradient of each loss with respect to the
@@ -277,7 +278,9 @@ cells = [
                 "next_in_hand": torch.zeros(2, 1, 2, 2), "next_holding": torch.tensor([0, 1]), "next_goal": None}
           # pick map h peaks at (1, 2): patch 1, values (2, 3) -> 0 + 0.5 * 3; place map -h peaks at (2, 0):
           # patch -1, values (-2, -3) -> 1 + 0.5 * (-2)
-          assert torch.allclose(asr_td_target(_nets, _b, 0.5, 1).float(), torch.tensor([1.5, 0.0]))
+          _y = asr_td_target(_nets, _b, 0.5, 1).float()
+          assert torch.allclose(_y, torch.tensor([1.5, 0.0])), \\
+              f"on two 3 x 3 next heightmaps (gamma 0.5) the targets should be [1.5, 0.0], got {_y.tolist()}"
           """),
     md("""
     ## 4 · Training with your target

@@ -156,12 +156,15 @@ cells = [
         ### END SOLUTION
     """, grade_id="leo_step"),
     check("checks.nb07.check_leo_step(leo_step)", grade_id="check_leo_step", points=4, hidden="""
-          assert leo_step(6, 5, 0.0, False, False)["goal"] == 5 and leo_step(0, 0, 0.0, False, False)["goal"] == 0
-          assert leo_step(3, 2, 0.0, False, False)["reward"] == 0.0 and not leo_step(3, 2, 0.0, False, False)["reset"]
-          assert leo_step(3, 3, 0.0, False, False)["reward"] == -1.0 and leo_step(3, 3, 0.0, False, False)["reset"]
-          assert leo_step(3, 2, 0.0, False, True)["achieved"] is False
-          assert leo_step(1, 0, 1.0, True, True)["achieved"] is True and leo_step(1, 0, 1.0, True, True)["reward"] == 1.0
-          assert all(leo_step(s, n, 0.0, False, False)["done"] == 1.0 for s, n in [(4, 3), (4, 4), (0, 0)])
+          for _args, _key, _want in [((6, 5, 0.0, False, False), "goal", 5), ((0, 0, 0.0, False, False), "goal", 0),
+                                     ((3, 2, 0.0, False, False), "reward", 0.0), ((3, 2, 0.0, False, False), "reset", False),
+                                     ((3, 3, 0.0, False, False), "reward", -1.0), ((3, 3, 0.0, False, False), "reset", True),
+                                     ((3, 2, 0.0, False, True), "achieved", False), ((1, 0, 1.0, True, True), "achieved", True),
+                                     ((1, 0, 1.0, True, True), "reward", 1.0), ((4, 3, 0.0, False, False), "done", 1.0),
+                                     ((4, 4, 0.0, False, False), "done", 1.0), ((0, 0, 0.0, False, False), "done", 1.0)]:
+              _got = leo_step(*_args)[_key]
+              assert (_got is _want) if isinstance(_want, bool) else (_got == _want), \\
+                  f"leo_step{_args}[{_key!r}] should be {_want!r}, got {_got!r}"
           """),
     md("""
     ## Your step on one episode

@@ -104,8 +104,9 @@ cells = [
     """, grade_id="top_level_reward"),
     check("checks.nb08.check_top_level_reward(top_level_reward)", grade_id="check_top_level_reward", points=2,
           hidden="""
-          assert top_level_reward(1.0, False, "modified") == 0.0
-          assert top_level_reward(0.0, False, "original") == 0.0
+          for _args in [(1.0, False, "modified"), (0.0, False, "original")]:
+              _got = top_level_reward(*_args)
+              assert _got == 0.0, f"top_level_reward{_args} should be 0.0, got {_got!r}"
           """),
     md("""
     ## Exercise 2 · one Q-learning step of the top level
@@ -130,8 +131,10 @@ cells = [
     """, grade_id="q_learning_step"),
     check("checks.nb08.check_q_learning_step(q_learning_step)", grade_id="check_q_learning_step", points=2,
           hidden="""
-          out = q_learning_step(np.zeros((2, 2)), 0, 1, -1.0, 1, False, lr=0.5, gamma=0.9)
-          assert np.allclose(out, [[0.0, -0.5], [0.0, 0.0]])
+          _table = q_learning_step(np.zeros((2, 2)), 0, 1, -1.0, 1, False, lr=0.5, gamma=0.9)
+          assert np.allclose(_table, [[0.0, -0.5], [0.0, 0.0]]), (
+              "q_learning_step(zeros (2, 2), state 0, goal 1, reward -1.0, next_state 1, episode_over False, lr 0.5, "
+              f"gamma 0.9) should be [[0.0, -0.5], [0.0, 0.0]], got {np.asarray(_table).tolist()}")
           """),
     md("""
     ## Why the Original fails: a simulation
