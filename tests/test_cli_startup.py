@@ -104,6 +104,8 @@ def test_argument_errors_come_before_any_heavy_import(tmp_path):
     for args, words in ((["train", "--agent", "led"], "--agent led: choose one of dqn"),
                         (["train", "--updates", "many"], "'many': give a whole number"),
                         (["train", "--abstractor", "cnn"], "--abstractor cnn needs --abstractor-path"),
+                        (["train", "--updates", "0", "--out", str(tmp_path / "r")], "updates=0 must be a positive int"),
+                        (["train", "--epsilon-end", "0.9", "--out", str(tmp_path / "r")], "need 0 <= epsilon_end"),
                         (["eval", str(tmp_path / "nothing.pt")], "nothing.pt does not exist")):
         result = subprocess.run([sys.executable, "-X", "importtime", "-m", "leo_tutorial.cli", *args], cwd=REPO,
                                 capture_output=True, text=True, timeout=300)

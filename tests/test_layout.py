@@ -84,12 +84,13 @@ def test_results_holds_no_code():
 #: times the expert).
 LAYERS = {
     "atomic": set(),
+    "names": set(),
     "env": {"atomic", "planner"},
     "planner": {"atomic", "env"},
     "networks": {"env"},
     "abstractor": {"atomic", "env", "planner", "networks"},
-    "agent": {"atomic", "env", "planner", "networks", "abstractor"},
-    "training": {"atomic", "env", "planner", "networks", "abstractor", "agent"},
+    "agent": {"atomic", "names", "env", "planner", "networks", "abstractor"},
+    "training": {"atomic", "names", "env", "planner", "networks", "abstractor", "agent"},
 }
 COURSE_API = {"train", "probe", "figure", "plots", "pictures", "widgets", "diagram", "quick", "demo"}
 

@@ -27,6 +27,8 @@ import numpy as np
 import torch
 from numpy.typing import ArrayLike
 
+from leo_tutorial.names import ABSTRACTOR_KINDS  # the torch-free list, re-exported
+
 if TYPE_CHECKING:
     from leo_tutorial.networks.presets import Preset
 
@@ -158,7 +160,6 @@ class CommitteeAbstractState:
         return np.where(agreed, votes[0], self.outlier_class).astype(np.int64)
 
 
-ABSTRACTOR_KINDS = ("invariant", "cnn", "true")
 
 
 def abstractor_paths(path: str | Path | list[str | Path] | tuple[str | Path, ...] | None) -> list[str]:

@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-HDQN_REWARDS = ("original", "modified")
+from leo_tutorial.names import HDQN_REWARDS  # the torch-free list, re-exported
 
 
 def top_reward(env_reward: float, achieved: bool, scheme: str) -> float:

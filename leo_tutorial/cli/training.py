@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from leo_tutorial import names
 from leo_tutorial.cli._common import check_exists, flag, positive_int, write_text
 
 if TYPE_CHECKING:
@@ -73,14 +74,14 @@ TRAIN_FLAG_HELP = {
     "progress": "show a progress bar",
 }
 
-#: Values of TrainConfig fields whose library lists live in modules that import torch
-#: (agent.AGENT_NAMES, agent.ABSTRACTOR_KINDS, agent.HDQN_REWARDS, networks.PRESETS), kept here
+#: Values of TrainConfig fields, from the torch-free ``leo_tutorial.names`` and, for the presets
+#: (``networks.PRESETS`` lives in a module that imports torch), copied here
 #: so that ``leo train`` refuses a misspelt one at once; tests/test_cli_startup.py checks that
 #: they match. ``FLAT_AGENTS``: the agents without goals, which use no abstractor.
 TORCH_FREE_CHOICES = {
-    "agent": ("dqn", "sdqfd", "leo-dqn", "leo-sdqfd", "hdqn", "hsdqfd"),
-    "abstractor": ("invariant", "cnn", "true"),
-    "hdqn_reward": ("original", "modified"),
+    "agent": names.AGENT_NAMES,
+    "abstractor": names.ABSTRACTOR_KINDS,
+    "hdqn_reward": names.HDQN_REWARDS,
     "preset": ("paper", "cpu", "cpu-wide", "cpu-128", "cpu-film", "cpu-film-wide"),
 }
 FLAT_AGENTS = ("dqn", "sdqfd")
@@ -169,8 +170,7 @@ def _checked_config(options: dict) -> TrainConfig:
     """The TrainConfig of ``leo train``'s flags, once what can be told wrong before torch is
     imported or anything is built is refused: a value outside a field's choices, a checkpoint or
     detector file that does not exist, a learned abstractor without its checkpoint, an --out
-    that already holds a run. The rest is :meth:`TrainConfig.validate`'s (``train`` runs it
-    before it builds the agent)."""
+    that already holds a run, and then everything :meth:`TrainConfig.validate` checks."""
     from leo_tutorial.env.tasks import TASKS
     from leo_tutorial.training.config import FP32_WORDS, LEO_MISS_RULES, TrainConfig
 
@@ -189,6 +189,7 @@ def _checked_config(options: dict) -> TrainConfig:
     if (Path(config.out) / "config.json").exists():
         raise ValueError(f"{config.out} already holds a run: resume it with `leo train --resume {config.out}` "
                          "or choose another --out")
+    config.validate()  # ranges and the rest, still without torch (leo_tutorial.names)
     return config
 
 

@@ -73,9 +73,8 @@ class TrainConfig:
     progress: bool = True
 
     def validate(self) -> None:
-        from leo_tutorial.agent import AGENT_NAMES, HDQN_REWARDS
-        from leo_tutorial.agent.goals import ABSTRACTOR_KINDS
         from leo_tutorial.env import TASK_NAMES
+        from leo_tutorial.names import ABSTRACTOR_KINDS, AGENT_NAMES, HDQN_REWARDS
 
         if self.task.upper() not in TASK_NAMES:
             raise ValueError(f"task={self.task!r}: choose one of {list(TASK_NAMES)}")

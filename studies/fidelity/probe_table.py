@@ -2,7 +2,8 @@
 
     .venv/bin/python studies/fidelity/probe_table.py            # writes results/fidelity/probes.{md,json}
 
-One row per probe of ``results/fidelity/probes.toml`` that has a log under
+One row per probe of ``results/fidelity/probes_first.toml`` and ``probes.toml`` (numbered by their
+``# P<n>.`` comments) that has a log under
 ``results/fidelity/probes/``: what the probe changes from the sweep's protocol, its eval success
 at each logged update (50 greedy episodes on the eval seeds 1,000,000 + i), the largest drop
 between two evaluations, the training episodes per 250 updates and the seconds per update.
@@ -12,6 +13,7 @@ beside it (``results/sweeps/paper_figure_2core``, ``results/authors``).
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 from leo_tutorial.atomic import atomic_write_text
@@ -19,7 +21,8 @@ from leo_tutorial.training import read_log
 from leo_tutorial.training.sweep import load_spec
 
 ROOT = Path(__file__).resolve().parents[2]
-SPEC = ROOT / "results" / "fidelity" / "probes.toml"
+#: the sweep files of the probes, in the order they ran (each ``[[trials]]`` block is one probe)
+SPECS = (ROOT / "results" / "fidelity" / "probes_first.toml", ROOT / "results" / "fidelity" / "probes.toml")
 RUNS = ROOT / "results" / "fidelity" / "probes"
 #: what each probe's options say, in words (keys: options that differ from the sweep file's defaults)
 WORDS = {
@@ -38,6 +41,8 @@ def describe(config) -> str:
     parts = [f"{config.task} {config.agent}-{config.demos}", f"seed {config.seed}"]
     if config.agent.startswith("leo"):
         parts.append(WORDS["abstractor"](config.abstractor))
+        if config.abstractor_path and "wrongpicks" in str(config.abstractor_path):
+            parts[-1] += " retrained on wrong-pick scenes"
         parts.append(WORDS["leo_miss"](config.leo_miss))
     if config.epsilon_start == config.epsilon_end:
         parts.append(f"epsilon {config.epsilon_start:g}")
@@ -54,11 +59,24 @@ def describe(config) -> str:
     return ", ".join(parts)
 
 
+def numbered_trials() -> list[tuple[int, object]]:
+    """``(n, trial)`` for every probe of :data:`SPECS`: ``n`` is the number its ``# P<n>.`` comment gives."""
+    out = []
+    for spec in SPECS:
+        numbers = [int(n) for n in re.findall(r"^# P(\d+)\.", spec.read_text(), flags=re.M)]
+        trials = load_spec(spec)
+        if len(numbers) != len(trials):
+            raise ValueError(f"{spec}: {len(trials)} trials but {len(numbers)} '# P<n>.' comments; give each "
+                             "[[trials]] block one")
+        out += list(zip(numbers, trials))
+    return sorted(out, key=lambda item: item[0])
+
+
 def probe_rows(runs: Path = RUNS) -> list[dict]:
     """One dict per probe with a log in ``runs``: its number in the sweep file, name, settings,
     curve, largest drop, episodes, s/update."""
     rows = []
-    for number, trial in enumerate(load_spec(SPEC), 1):
+    for number, trial in numbered_trials():
         run_dir = runs / trial.name
         if not (run_dir / "log.jsonl").exists():
             continue
