@@ -4,7 +4,8 @@ The right answers of the contract tests' sets (``ANSWERS`` of tests/test_contrac
 answers that are right but return another accepted kind of value -- a list or an int array where the solution
 returns a tuple, a NumPy float64 where it returns a float, ...) each go through what the lesson does with them
 next: the camera's conversions replaying an expert episode (01), the notebook's plots and comparisons (02),
-an environment step (03), the agent's update (06), a validated TrainConfig (09). And what the check refuses
+an environment step (03), the abstractor's training (04), the agent's update (06), the expert's transitions
+labelled by LEO's step (07), the tabular top level's learning (08), a validated TrainConfig (09). And what the check refuses
 for its type, the camera refuses with the check's words.
 """
 from __future__ import annotations
@@ -21,6 +22,8 @@ import test_contracts_nb04_06 as nb04_06  # noqa: E402
 import test_contracts_nb07_09 as nb07_09  # noqa: E402
 from leo_tutorial import planner  # noqa: E402
 from leo_tutorial.env import make_env  # noqa: E402
+
+TINY = {"heightmap": (1, 2, 2, 4, 4), "in_hand": (4, 8, 8), "fc": (32, 32)}  # the abstractor's smallest widths
 
 
 def _right(key: str) -> list:
@@ -132,6 +135,25 @@ def test_accepted_errors_print_as_the_lesson_prints_them(answer):
     assert f"{err:9.2e}".strip() == "0.00e+00"
 
 
+# ------------------------------------------------------------------ 04: the abstractor trains with the student's pooling and step
+@pytest.fixture(scope="module")
+def hb1_data(tmp_path_factory):
+    from leo_tutorial import abstractor
+
+    return abstractor.class_dataset("HB1", 3, 0, 64, 12, cache_dir=tmp_path_factory.mktemp("data"), progress=False)
+
+
+@pytest.mark.parametrize("answer", _right(nb04_06.POOL) + _right(nb04_06.STEP))
+def test_accepted_pooling_and_steps_train_the_abstractor(answer, hb1_data):
+    from leo_tutorial import abstractor
+
+    pool, step = (answer.fn, nb04_06.supervised_step) if answer.key == nb04_06.POOL \
+        else (nb04_06.group_pool, answer.fn)
+    _, report = abstractor.train_abstractor("HB1", invariant=True, data=hb1_data, steps=3, seed=0, progress=False,
+                                            eval_every=1, widths=TINY, training_step=step, pool_fn=pool)  # 04's cell
+    assert all(np.isfinite(h["train_loss"]) for h in report["history"]), report["history"]
+
+
 # ------------------------------------------------------------------ 06: the agent updates with the student's functions
 @pytest.fixture(scope="module")
 def agent_and_batch():
@@ -159,6 +181,31 @@ def test_accepted_targets_and_margin_losses_train_the_agent(answer, agent_and_ba
     finally:
         setattr(agent.learner, hook, own)
     assert all(np.isfinite(v) for v in out.values()), out
+
+
+# ------------------------------------------------------------------ 07: the expert's episodes labelled with the student's step
+@pytest.mark.parametrize("answer", _right(nb07_09.LEO_STEP))
+def test_accepted_leo_steps_label_the_expert_transitions(answer, demo):
+    from leo_tutorial.agent import make_agent
+
+    agent = make_agent("leo-sdqfd", "HB1", "cpu", demos=1)
+    yours = agent.expert_transitions([demo], leo_step_fn=answer.fn)  # notebook 07's cell
+    library = agent.expert_transitions([demo])
+    assert all(np.array_equal(yours[k], library[k]) for k in library)
+
+
+# ------------------------------------------------------------------ 08: the top level learns with the student's functions
+@pytest.mark.parametrize("answer", _right(nb07_09.TOP) + _right(nb07_09.Q))
+def test_accepted_rewards_and_updates_teach_the_top_level(answer):
+    from leo_tutorial.agent import TabularTopLevel
+
+    reward, update = (answer.fn, nb07_09.q_learning_step) if answer.key == nb07_09.TOP \
+        else (nb07_09.top_level_reward, answer.fn)
+    top = TabularTopLevel(3, "modified", reward_fn=reward, update_fn=update)  # notebook 08's cell
+    library = TabularTopLevel(3, "modified")
+    for step in [(2, 1, 0.0, True, 1, False), (1, 0, 1.0, True, 0, True), (2, 0, 0.0, False, 2, False)]:
+        assert top.learn(*step) == pytest.approx(library.learn(*step))
+    assert np.allclose(top.q, library.q)
 
 
 # ------------------------------------------------------------------ 09: the configs the check accepts are valid runs

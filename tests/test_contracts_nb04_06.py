@@ -127,6 +127,16 @@ def _step(kind):
     return step
 
 
+def _step_item(model, optimizer, heightmaps, in_hands, labels):
+    """supervised_step written another way: a loss module, zero_grad(set_to_none=True), .item()."""
+    model.train()
+    optimizer.zero_grad(set_to_none=True)
+    loss = torch.nn.CrossEntropyLoss()(model(heightmaps, in_hands), labels)
+    loss.backward()
+    optimizer.step()
+    return loss.item()
+
+
 WRONG_STEPS = {
     "no_train": ("call model.train() first", "call model.train() first"),
     "in_place": ("changed heightmaps in place", "changed heightmaps in place"),
@@ -401,4 +411,9 @@ ANSWERS = [
     Answer("strict_margin_loss: right answer 1", MARGIN, nb06.check_strict_margin_loss, _margin(), True),
     Answer("asr_td_target: the solution", TD, nb06.check_asr_td_target, asr_td_target, True),
     Answer("asr_td_target: right answer 1", TD, nb06.check_asr_td_target, _td(None), True),
+    Answer("group_pool: right answer 1", POOL, nb04.check_group_pool,
+           lambda x, n: x.view(x.shape[0], n, 8, *x.shape[2:]).max(dim=2).values, True),
+    Answer("group_pool: right answer 2", POOL, nb04.check_group_pool,
+           lambda x, n: torch.stack([x[:, 8 * k:8 * k + 8].amax(dim=1) for k in range(n)], dim=1), True),
+    Answer("supervised_step: right answer 1", STEP, nb04.check_supervised_step, _step_item, True),
 ]

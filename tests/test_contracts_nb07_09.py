@@ -426,11 +426,47 @@ def _config_answer(name, quick, change, right):
                   {"configs": configs}, quick)
 
 
+LEO_STEP = "07_leo:check_leo_step"
 TOP = "08_hierarchical_baseline:check_top_level_reward"
 Q = "08_hierarchical_baseline:check_q_learning_step"
 AGREEMENT = "09_full_hb4_training:check_abstractor_agreement"
+def _leo_step_numpy_floats(abstract_state, next_abstract_state, env_reward, terminated, truncated):
+    """leo_step with its reward and done as NumPy float64s (a float64 is a Python float: the rule lets it count)."""
+    out = leo_step(abstract_state, next_abstract_state, env_reward, terminated, truncated)
+    return {**out, "reward": np.float64(out["reward"]), "done": np.float64(out["done"])}
+
+
+def _top_reward_arithmetic(env_reward, achieved, scheme):
+    if scheme not in ("original", "modified"):
+        raise ValueError(f"no scheme {scheme!r}")
+    return np.float64(env_reward) - (scheme == "modified" and not achieved)
+
+
+def _q_step_copy(q, state, goal, reward, next_state, episode_over, lr=0.1, gamma=0.95):
+    new = np.array(q, dtype=float, copy=True)
+    bootstrap = 0.0 if episode_over else gamma * np.max(new[next_state])
+    new[state, goal] = (1 - lr) * new[state, goal] + lr * (reward + bootstrap)
+    return new
+
+
+def _agreement_bincount(predicted, true, n_classes):
+    predicted, true = np.asarray(predicted).astype(int), np.asarray(true).astype(int)
+    if len(predicted) != len(true):
+        raise ValueError("one predicted label per true one")
+    confusion = np.bincount(true * n_classes + predicted, minlength=n_classes * n_classes).reshape(n_classes, n_classes)
+    return np.float64(np.mean(predicted == true)) if len(true) else float("nan"), confusion
+
+
+#: (judge key, check, answers that are right but written differently from the solution)
+RIGHT_BUT_DIFFERENT = [
+    (LEO_STEP, nb07.check_leo_step, [_leo_step_numpy_floats]),
+    (TOP, nb08.check_top_level_reward, [_top_reward_arithmetic]),
+    (Q, nb08.check_q_learning_step, [_q_step_copy]),
+    (AGREEMENT, nb09.check_abstractor_agreement, [_agreement_bincount]),
+]
+
 ANSWERS = [
-    *(Answer(f"leo_step: {name}", "07_leo:check_leo_step", nb07.check_leo_step, fn, False)
+    *(Answer(f"leo_step: {name}", LEO_STEP, nb07.check_leo_step, fn, False)
       for name, (fn, _) in WRONG_STEPS.items()),
     *(Answer(f"top_level_reward: {name}", TOP, nb08.check_top_level_reward, fn, False)
       for name, (fn, _, _) in WRONG_REWARDS.items()),
@@ -439,8 +475,10 @@ ANSWERS = [
       for name, (fn, _) in WRONG_AGREEMENTS.items()),
     *(_config_answer(name, quick, change, False) for name, (quick, change, _) in CONFIG_WRONG.items()),
     *(_config_answer(name, quick, change, True) for name, (quick, change) in CONFIG_RIGHT.items()),
-    Answer("leo_step: the solution", "07_leo:check_leo_step", nb07.check_leo_step, leo_step, True),
+    Answer("leo_step: the solution", LEO_STEP, nb07.check_leo_step, leo_step, True),
     Answer("top_level_reward: the solution", TOP, nb08.check_top_level_reward, top_level_reward, True),
     Answer("q_learning_step: the solution", Q, nb08.check_q_learning_step, q_learning_step, True),
     Answer("abstractor_agreement: the solution", AGREEMENT, nb09.check_abstractor_agreement, abstractor_agreement, True),
+    *(Answer(f"{key.split(':')[1].removeprefix('check_')}: right answer {i}", key, check, fn, True)
+      for key, check, fns in RIGHT_BUT_DIFFERENT for i, fn in enumerate(fns, 1)),
 ]

@@ -229,7 +229,8 @@ cells = [
       negative k turns the other way).
 
     Return `(turned_heightmap, (row', col', rot'))` with the turned heightmap as an (H, W) or
-    (W, H) array and three Python ints such that `turned_heightmap[row', col'] ==
+    (W, H) array and the turned action as three ints (notebook 00's rule: Python ints in a tuple
+    or a list, or an integer array) such that `turned_heightmap[row', col'] ==
     heightmap[row, col]`, and `rot'` the rotation index turned by the same angle. Use NumPy
     only (no library helpers, and not `turn_action` above, which calls them: the grader scores an
     answer that reaches them 0): work out where a pixel goes under one quarter turn first.
