@@ -56,6 +56,8 @@ def describe(config) -> str:
         parts.append(f"preset {preset.name}")
     if config.target_update != 100:
         parts.append(f"target every {config.target_update}")
+    if config.eval_episodes != 50:
+        parts.append(f"{config.eval_episodes} evaluation episodes")
     return ", ".join(parts)
 
 
@@ -107,6 +109,78 @@ def markdown(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+FIDELITY = ROOT / "results" / "fidelity"
+FIGURE_SWEEP = ROOT / "results" / "sweeps" / "paper_figure_authors.toml"
+#: the idle seconds per update that scale the plan from this machine's probes to a bf16 CPU and to HB4
+BENCH = {"fp32": (FIDELITY / "bench_train_speed_HB2_cpu-film_2core-epyc-fp32.json", "sync_envs_s_per_update"),
+         "bf16": (ROOT / "results" / "bench_train_speed_HB2_cpu-film_2core-epyc-bf16.json", "sync_envs"),
+         "hb4_bf16": (ROOT / "results" / "bench_train_speed_HB4_cpu-film-wide_2core-epyc-bf16.json", "async_envs")}
+
+
+def _bench(name: str) -> float:
+    path, key = BENCH[name]
+    value = json.loads(path.read_text())[key]
+    return float(value["seconds_per_update"] if isinstance(value, dict) else value)
+
+
+def wrong_pick_table() -> str:
+    """One row per ``wrong_picks_<TASK>.json``: the shipped and the retrained abstractor on held-out scenes."""
+    lines = ["| task | abstractor | trained on | held-out wrong-pick scenes read as nothing built | what it reads instead | held-out expert accuracy |",
+             "|---|---|---|---|---|---|"]
+    for path in sorted(FIDELITY.glob("wrong_picks_*.json")):
+        record = json.loads(path.read_text())
+        for key in ("shipped", "retrained"):
+            part = record[key]
+            reads = part["wrong_picks"]
+            others = ", ".join(f"{n} x {k}" for k, n in sorted(reads["readings"].items())
+                               if int(k) != record["held_out_scenes"]["label"]) or "-"
+            lines.append(f"| {record['task']} | `{Path(part['checkpoint']).name}` | {part['trained_on']} "
+                         f"| {round(reads['read_as_nothing_built'] * reads['n'])} of {reads['n']} | {others} "
+                         f"| {part['held_out_expert_accuracy']:.3f} |")
+    return "\n".join(lines) + "\n"
+
+
+def plan_text(rows: list[dict]) -> str:
+    """The figure's compute plan: its trials and updates (the sweep file), seconds per update measured by
+    the probes here, scaled to a bf16 CPU and to HB4's wider networks by the idle benchmarks."""
+    if not FIGURE_SWEEP.exists():
+        return "(the figure's sweep file is not written yet)\n"
+    trials = load_spec(FIGURE_SWEEP)
+    hb4 = sum(t.config.updates for t in trials if t.config.task == "HB4")
+    other = sum(t.config.updates for t in trials) - hb4
+    measured = [r["seconds_per_update_with_evals"] for r in rows if r["finished"] and "preset" not in r["settings"]]
+    if not measured:
+        return "(no finished probe to measure seconds per update on yet)\n"
+    fp32 = sorted(measured)[len(measured) // 2]
+    bf16 = fp32 * _bench("bf16") / _bench("fp32")
+    hb4_factor = _bench("hb4_bf16") / _bench("bf16")
+    lines = [f"`{FIGURE_SWEEP.relative_to(ROOT)}`: {len(trials)} trials, {other + hb4:,} updates "
+             f"({hb4:,} of them HB4 with `cpu-film-wide`).", "",
+             "| CPU | s / update, `cpu-film`, with evaluations | core-hours | wall hours, 2 at a time | 3-hour sittings |",
+             "|---|---|---|---|---|"]
+    for kind, seconds in (("no native bf16 (fp32), measured by the probes above (median)", fp32),
+                          ("native bf16, scaled by the idle benchmarks", bf16)):
+        core_h = (other + hb4 * hb4_factor) * seconds / 3600
+        lines.append(f"| {kind} | {seconds:.2f} | {core_h:.0f} | {core_h / 2:.0f} | {core_h / 2 / 3:.0f} |")
+    lines += ["", f"HB4's update costs {hb4_factor:.1f} times a `cpu-film` one (the bf16 benchmarks, "
+              "`benchmarks/train_speed.py`). The probes' seconds include whatever else ran on the machine "
+              "while they trained; on an idle one they are lower."]
+    return "\n".join(lines) + "\n"
+
+
+def fill_readme(rows: list[dict]) -> None:
+    """Write the three generated parts of ``results/fidelity/README.md`` between their markers."""
+    readme = FIDELITY / "README.md"
+    text = readme.read_text()
+    for marker, body in (("probe table", markdown(rows)), ("wrong-pick table", wrong_pick_table()),
+                         ("plan", plan_text(rows))):
+        start = text.index(f"<!-- {marker}: written by")
+        start = text.index("-->", start) + 3
+        end = text.index(f"<!-- end of {marker} -->")
+        text = text[:start] + "\n" + body + text[end:]
+    atomic_write_text(readme, text)
+
+
 def main() -> None:
     import argparse
 
@@ -115,6 +189,7 @@ def main() -> None:
     rows = probe_rows(parser.parse_args().runs)
     atomic_write_text(ROOT / "results" / "fidelity" / "probes.json", json.dumps(rows, indent=2))
     atomic_write_text(ROOT / "results" / "fidelity" / "probes.md", markdown(rows))
+    fill_readme(rows)
     print(markdown(rows))
 
 
