@@ -68,24 +68,33 @@ needs_sandbox = pytest.mark.skipif(not __import__("leo_tutorial.course.sandbox",
                                    reason="the grading sandbox cannot start here")
 
 
-@needs_sandbox
-@pytest.mark.slow
-def test_the_recorded_agent_with_noise_or_as_float64_scores_nothing_and_copies_are_flagged(tmp_path):
+def _course(root, recorded=None):
+    """Notebook 09's two run exercises with the course's judges of the recorded committee run's config;
+    ``recorded``: the judges' list of recorded agents (None: AgentJudge's default, the course's own)."""
     from leo_tutorial.course.authoring import check, code, new_notebook, write_notebook
-    from leo_tutorial.course.grade import grade
 
-    sol = tmp_path / "solutions"
+    sol = root / "solutions"
     sol.mkdir()
     write_notebook(new_notebook([code("x = 1"), check("print('a run')", grade_id="check_run_complete", points=1),
                                  check("print('see the agent judge')", grade_id="check_trained_agent", points=3)]),
                    sol / NAME)
-    (sol / "judges.py").write_text(  # the course's list of recorded agents (AgentJudge's default)
+    extra = "" if recorded is None else f", recorded={tuple(recorded)!r}"
+    (sol / "judges.py").write_text(
         "import json\nfrom leo_tutorial.course.agent_grade import AgentJudge, AgentOption\n"
         f"config = json.loads(open({str(RECORDED / 'config.json')!r}).read())\nJUDGES = {{}}\n"
         "AGENT_JUDGES = {'09_full_hb4_training:check_trained_agent': AgentJudge(config=config, options={'class': "
-        f"AgentOption(1000, ((0.3, 1), (0.5, 2), (0.6, 3)))}}, free={FREE!r}, episodes=10, timeout=600),\n"
+        f"AgentOption(1000, ((0.3, 1), (0.5, 2), (0.6, 3)))}}, free={FREE!r}, episodes=10, timeout=600{extra}),\n"
         "'09_full_hb4_training:check_run_complete': AgentJudge(config=config, options={'class': "
-        f"AgentOption(1000, ((0.0, 1),))}}, free={FREE!r}, episodes=10, timeout=600)}}\n")
+        f"AgentOption(1000, ((0.0, 1),))}}, free={FREE!r}, episodes=10, timeout=600{extra})}}\n")
+    return sol
+
+
+@needs_sandbox
+@pytest.mark.slow
+def test_the_recorded_agent_with_noise_or_as_float64_scores_nothing_and_copies_are_flagged(tmp_path):
+    from leo_tutorial.course.grade import grade
+
+    sol = _course(tmp_path)
     subs = tmp_path / "subs"
     perturb(_hand_in(subs / "noisy"), noise(1e-6))
     perturb(_hand_in(subs / "float64"), lambda t: t.double())
@@ -117,3 +126,33 @@ def test_the_recorded_agent_with_noise_or_as_float64_scores_nothing_and_copies_a
     assert len(report) < 200_000 and "sketch" not in report  # the fingerprints themselves stay out of the report
     assert {e["student"]: e["agents"] for e in json.loads(report)["recorded_agent"]} == {
         "noisy": [RECORDED_NAME], "float64": [RECORDED_NAME], "noisytwin": [RECORDED_NAME], "relabelled": [TRUE_NAME]}
+
+
+@needs_sandbox
+@pytest.mark.slow
+def test_an_honest_run_keeps_its_points_beside_the_recorded_agents(tmp_path):
+    """A 1,000-update run the grader has never seen keeps its points against every recorded agent.
+
+    The honest run is the recorded committee agent of seed 0, taken off the judges' list of
+    recorded agents; the list keeps every other recorded HB4 agent, among them the same
+    committee's run of seed 1 at 1,000, 1,500 and 2,000 updates and the expert-only committee's
+    run of the same seed 0 (0.57 alike on the probe scenes, the closest of them)."""
+    from leo_tutorial.course.grade import grade
+
+    others = sorted(p.name for p in (RECORDED.parents[1]).iterdir() if p.name != RECORDED.parent.name)
+    recorded = [f"results/runs/{name}/run/{kind}" for name in others
+                for kind in ("checkpoints/*/state.pt", "snapshots/*.pt")]
+    sol = _course(tmp_path, recorded)
+    subs = tmp_path / "subs"
+    _hand_in(subs / "honest")
+    shutil.copy(sol / NAME, subs / "honest" / NAME)
+    summary = grade(subs, tmp_path / "g.csv", solutions_dir=sol, timeout_per_notebook=120, jobs=2, progress=False,
+                    seed=5)
+    student = summary["students"]["honest"]
+    exercises = student["notebooks"]["09_full_hb4_training"]["exercises"]
+    agent = exercises["check_trained_agent"]
+    run = agent["runs"]["seed0"]
+    assert "recorded" not in run and "refused" not in run and "recorded_check" not in run, run
+    assert agent["points"] == ag.points_for(agent["success_rate"], ((0.3, 1), (0.5, 2), (0.6, 3))) >= 2, agent
+    assert exercises["check_run_complete"]["points"] == 1
+    assert student["review"] == [] and summary["recorded_agent"] == [] and summary["same_agent"] == []

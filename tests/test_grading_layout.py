@@ -186,3 +186,15 @@ def test_a_notebook_killed_at_its_time_limit_leaves_nothing_in_tmpdir(tmp_path, 
     looper = summary["students"]["looper"]["notebooks"]["02_more"]
     assert looper["status"].startswith("timeout") and looper.get("running_cell") is not None, looper  # it ran
     assert sorted(p.name for p in tmp.iterdir()) == []
+
+
+def test_leo_grade_warns_of_look_alike_folders(capsys):
+    import argparse
+
+    from leo_tutorial.cli.course import _print_summary
+
+    summary = {"students": {}, "settings": {}, "exercises": {}, "identical_answers": [], "ignored": [],
+               "look_alike_ids": [["victim", "victim\\x1b[m"]]}
+    assert _print_summary(summary, argparse.Namespace(out="g.csv")) == 0
+    assert ("warning: folders whose names look alike: victim, victim\\x1b[m (each graded on its own work as a "
+            "student of its own)") in capsys.readouterr().err

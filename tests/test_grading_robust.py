@@ -56,6 +56,7 @@ def course(tmp_path_factory):
 
 
 HONEST = {"next_goal": "def next_goal(s):\n    return max(int(s) - 1, 0)", "double": "def double(x):\n    return x + x"}
+VICTIM = {gid: f"{source}  # the victim's own" for gid, source in HONEST.items()}  # right, and nobody's copy
 
 
 def test_size_flags_refuse_bad_values(course, tmp_path, capsys):
@@ -260,7 +261,7 @@ def batch(course, tmp_path_factory):
     (subs / "garbage" / "01_goals.ipynb").write_bytes(b"\xff\xfe not json at all")
     (subs / "nothing").mkdir()
     (subs / "nothing" / "notes.txt").write_text("no notebook")
-    submit(student, subs / "victim" / "01_goals.ipynb", HONEST)  # 3 points
+    submit(student, subs / "victim" / "01_goals.ipynb", VICTIM)  # 3 points
     submit(student, subs / "victim__01_goals.ipynb", {})  # dropped by someone else: newer, blank; nobody's
     evil = "\x1b[2K\rmallory: 3 of 3\nfake"
     (subs / evil).mkdir()
@@ -330,7 +331,7 @@ def test_escapes_and_surrogates_in_a_reason_do_not_reach_the_csv(batch):
 @needs_sandbox
 def test_a_file_beside_a_folder_cannot_replace_or_block_a_classmates_notebook(batch):
     row = batch["rows"]["victim"]
-    assert (row["01_goals:check_next_goal"], row["total"], row["reasons"], row["review"]) == ("2", "3", "", "")
+    assert (row["01_goals:check_next_goal"], row["total"], row["reasons"], row["review"]) == ("2", "3", "", ""), row
     nb = batch["report"]["students"]["victim"]["notebooks"]["01_goals"]
     assert nb["status"] == "graded" and nb["path"].endswith("victim/01_goals.ipynb")
     assert batch["report"]["students"]["victim"]["notes"] == []

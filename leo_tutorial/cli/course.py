@@ -84,6 +84,9 @@ def _print_summary(summary: dict, args: argparse.Namespace) -> int:
     for group in summary.get("same_agent", []):
         print(f"warning: the same trained agent in {group['notebook']}: {', '.join(map(p, group['students']))} "
               "(review)", file=sys.stderr)
+    for names in summary.get("look_alike_ids", []):
+        print(f"warning: folders whose names look alike: {', '.join(map(p, names))} (each graded on its own "
+              "work as a student of its own)", file=sys.stderr)
     for item in summary["ignored"]:
         print(f"ignored {p(item['path'])}: {p(item['why'])}", file=sys.stderr)
     print(f"wrote {args.out} and {Path(args.out).with_suffix('.json')}")

@@ -45,7 +45,8 @@ PROBE_SEED = 90_000_017
 SKETCH = 128
 #: Two agents with a :func:`similarity` at least this are the same agent: the course's recorded
 #: agents and their noisy or re-saved copies give 0.95-1.00 (noise of 1e-2 on every weight, which
-#: ruins the agent, still 0.95), separately trained agents 0.1-0.55 and one run 500 updates apart 0.9-0.96.
+#: ruins the agent, still 0.95); among the recorded HB4 agents, separately trained runs give -0.1 to
+#: 0.57 (the same seed with another abstractor committee) and one run's checkpoints 500 updates apart 0.88-0.96.
 SAME_AGENT = 0.95
 _BATCH = 16
 #: The TrainConfig fields that make an agent's networks and its acting (one network is built per set).
