@@ -7,8 +7,9 @@ students who hand in the recorded committee agent (update 1,000) with a hand-wri
 and latest.json: one with 1e-6 noise added to every weight, one re-saved in float64, one with the
 first one's perturbed file; and a fourth hands in the course's 7,000-update agent trained with the
 true abstract state as a 1,000-update run of the invariant abstractor (its config, another run's
-log), with 1e-6 noise on its weights. The honest case (a run that is not a recorded agent keeps its points,
-and a noisy copy of it is flagged and keeps them too) is tests/test_grading_agent.py's.
+log), with 1e-6 noise on its weights. A second test grades an honest run (one the judges' list of
+recorded agents does not hold) beside every other recorded agent: it keeps its points. A noisy
+copy of an honest run is flagged and keeps its points too: tests/test_grading_agent.py.
 """
 from __future__ import annotations
 
