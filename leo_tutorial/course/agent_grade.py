@@ -417,6 +417,29 @@ def _wait(scratch: Path, timeout: float, uid: int | None) -> dict:
 
 
 # --------------------------------------------------------------------------- one student
+def _handed_in_runs(judge: AgentJudge, notebook: Path, student_folder: Path | None) -> tuple[list[Path], str]:
+    """The seed folders handed in beside ``notebook`` (sorted; at most the first 100 entries looked at),
+    or an empty list and the reason there are none to grade."""
+    where = f"{judge.folder}/seed<N>/"
+    if student_folder is None:
+        return [], (f"no trained agent: a notebook outside a student's folder cannot carry a run; hand in "
+                    f"your folder with the notebook and {where} beside it")
+    top = Path(notebook).parent / judge.folder
+    if any(os.path.islink(p) for p in [top, *top.parents] if str(p).startswith(str(student_folder))):
+        return [], f"no trained agent: {judge.folder} is a link (hand in the folder itself)"
+    folders = []
+    if top.is_dir():
+        with os.scandir(top) as entries:
+            for k, entry in enumerate(entries):
+                if k >= 100:  # a folder of thousands of entries is not a set of seed runs
+                    break
+                if entry.is_dir(follow_symlinks=False):
+                    folders.append(top / entry.name)
+    if not folders:
+        return [], f"no trained agent: hand in the run folder(s) {where} beside the notebook"
+    return sorted(folders), ""
+
+
 def grade_agent(judge: AgentJudge, notebook: Path, student_folder: Path | None, max_points: float, seed: int,
                 *, sandboxed: bool = True, limits: sandbox.Limits | None = None, uid: int | None = None) -> dict:
     """The exercise's result for the runs handed in beside ``notebook``: ``points``, ``reason``
@@ -428,27 +451,9 @@ def grade_agent(judge: AgentJudge, notebook: Path, student_folder: Path | None, 
     limits = limits or sandbox.Limits()
     result = {"points": 0, "max_points": max_points, "reason": "", "judged": True, "runs": {}, "digests": [],
               "fingerprints": [], "recorded": []}
-    where = f"{judge.folder}/seed<N>/"
-    if student_folder is None:
-        result["reason"] = (f"no trained agent: a notebook outside a student's folder cannot carry a run; hand in "
-                            f"your folder with the notebook and {where} beside it")
-        return result
-    parent = Path(notebook).parent
-    top = parent / judge.folder
-    if any(os.path.islink(p) for p in [top, *top.parents] if str(p).startswith(str(student_folder))):
-        result["reason"] = f"no trained agent: {judge.folder} is a link (hand in the folder itself)"
-        return result
-    folders = []
-    if top.is_dir():
-        with os.scandir(top) as entries:
-            for k, entry in enumerate(entries):
-                if k >= 100:  # a folder of thousands of entries is not a set of seed runs
-                    break
-                if entry.is_dir(follow_symlinks=False):
-                    folders.append(top / entry.name)
-    folders.sort()
-    if not folders:
-        result["reason"] = f"no trained agent: hand in the run folder(s) {where} beside the notebook"
+    folders, why = _handed_in_runs(judge, notebook, student_folder)
+    if why:
+        result["reason"] = why
         return result
     graded = folders[:MAX_RUNS]
     successes, option, rng = [], None, __import__("random").Random(seed)

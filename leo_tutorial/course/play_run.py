@@ -76,7 +76,7 @@ def weights_digest(weights: Any) -> str:
 
 
 # --------------------------------------------------------------------------- fingerprints
-def probe_scenes(task: str, preset) -> dict:
+def probe_scenes(task: str, preset: Any) -> dict:
     """The probe scenes for ``task`` at ``preset``'s image sizes (the same for every agent that acts on them)."""
     import numpy as np
 
@@ -92,7 +92,7 @@ def probe_scenes(task: str, preset) -> dict:
     return scenes
 
 
-def fingerprint(agent, scenes: dict) -> dict:
+def fingerprint(agent: Any, scenes: dict) -> dict:
     """What ``agent`` does on the probe ``scenes``: ``probe`` (which scenes), ``states``, ``sketch``
     (per scene its Q-map, in float32, centred, unit length, projected on :data:`SKETCH` fixed random
     directions; float16, base64) and ``actions`` (its greedy actions, as it acts). The abstract
