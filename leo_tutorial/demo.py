@@ -72,10 +72,14 @@ def reference_speed(kind: str, root: Path = ROOT) -> dict | None:
 
 def seconds_per_update(timed_seconds: float, timed_updates: int, evaluations: int, eval_seconds: float) -> float:
     """Seconds per update of ``timed_updates`` updates that took ``timed_seconds`` together with
-    ``evaluations`` evaluations of ``eval_seconds`` each."""
+    ``evaluations`` evaluations of ``eval_seconds`` each. The evaluations' time is an estimate (the
+    step-0 evaluation's length); where it is not below ``timed_seconds`` (evaluations varied more than
+    the updates took), the evaluations cannot be told apart and the whole time counts: an upper
+    bound, never 0."""
     if timed_updates < 1:
         raise ValueError(f"timed_updates={timed_updates!r}: time at least one update")
-    return max(timed_seconds - evaluations * eval_seconds, 0.0) / timed_updates
+    updates_only = timed_seconds - evaluations * eval_seconds
+    return (updates_only if updates_only > 0 else timed_seconds) / timed_updates
 
 
 def evaluations_after(done: int, updates: int, eval_every: int) -> int:

@@ -53,7 +53,8 @@ def test_reference_speed_is_read_from_the_benchmark_result(kind):
 
 def test_seconds_per_update_leaves_the_evaluations_out():
     assert demo.seconds_per_update(12.0, 10, evaluations=1, eval_seconds=2.0) == pytest.approx(1.0)
-    assert demo.seconds_per_update(1.0, 4, evaluations=1, eval_seconds=2.0) == 0.0
+    # evaluations that seem to take longer than the whole: the whole time counts (never 0)
+    assert demo.seconds_per_update(1.0, 4, evaluations=1, eval_seconds=2.0) == pytest.approx(0.25)
     with pytest.raises(ValueError, match="timed_updates"):
         demo.seconds_per_update(1.0, 0, 0, 0.0)
 
