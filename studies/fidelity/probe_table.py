@@ -87,7 +87,10 @@ def probe_rows(runs: Path = RUNS) -> list[dict]:
         drops = [a[1] - b[1] for a, b in zip(curve, curve[1:])]
         trained = [r for r in log if r["step"] > 0]
         seconds = (log[-1]["wall_time"] - log[0]["wall_time"]) / max(log[-1]["step"] - log[0]["step"], 1)
+        goals = sorted(int(k.rsplit("_", 1)[1]) for k in log[0] if k.startswith("goal_success_"))
+        by_goal = {g: [(int(r["step"]), r[f"goal_success_{g}"]) for r in log] for g in goals}
         rows.append({"probe": f"P{number}", "name": trial.name, "settings": describe(trial.config), "updates": trial.config.updates,
+                     "agent": trial.config.agent, "goal_curves": by_goal,
                      "curve": curve, "largest_drop": round(max(max(drops), 0.0), 2) if drops else None,
                      "episodes_per_eval": [int(r["train_episodes"]) for r in trained],
                      "seconds_per_update_with_evals": round(seconds, 2),
@@ -106,6 +109,24 @@ def markdown(rows: list[dict]) -> str:
         lines.append(f"| {row['probe']} `{row['name']}` | {row['settings']} | " + " | ".join(cells)
                      + f" | {row['largest_drop'] if row['largest_drop'] is not None else '-'} "
                      f"| {row['seconds_per_update_with_evals']} |")
+    return "\n".join(lines) + "\n"
+
+
+def goal_table(rows: list[dict]) -> str:
+    """LEO-DQN-0's probes goal by goal: the greedy evaluation's success at each goal it reached
+    (goal g = g steps left; the first goal of an episode is the largest), at 250 ... 1,500 updates.
+    "-": no evaluation episode got as far as that goal."""
+    steps = [0, 250, 500, 750, 1000, 1250, 1500]
+    lines = ["| probe | goal (steps left after it) | " + " | ".join(f"{s:,}" for s in steps) + " |",
+             "|---|---|" + "---|" * len(steps)]
+    for row in rows:
+        if row["agent"] != "leo-dqn":
+            continue
+        for goal in sorted(row["goal_curves"], reverse=True):
+            at = dict(row["goal_curves"][goal])
+            cells = [("-" if at[s] is None else f"{at[s]:.2f}") if s in at else
+                     ("-" if s > row["updates"] else "…") for s in steps]
+            lines.append(f"| {row['probe']} | {goal} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -169,11 +190,11 @@ def plan_text(rows: list[dict]) -> str:
 
 
 def fill_readme(rows: list[dict]) -> None:
-    """Write the three generated parts of ``results/fidelity/README.md`` between their markers."""
+    """Write the four generated parts of ``results/fidelity/README.md`` between their markers."""
     readme = FIDELITY / "README.md"
     text = readme.read_text()
-    for marker, body in (("probe table", markdown(rows)), ("wrong-pick table", wrong_pick_table()),
-                         ("plan", plan_text(rows))):
+    for marker, body in (("probe table", markdown(rows)), ("goal table", goal_table(rows)),
+                         ("wrong-pick table", wrong_pick_table()), ("plan", plan_text(rows))):
         start = text.index(f"<!-- {marker}: written by")
         start = text.index("-->", start) + 3
         end = text.index(f"<!-- end of {marker} -->")
