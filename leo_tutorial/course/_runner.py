@@ -36,7 +36,9 @@ What this script adds to nbclient:
 * the grader's probes (:mod:`leo_tutorial.course.judge`) run each right after its graded cell
   (when that cell ran cleanly); their ``display_data`` answer is passed to the parent, and
   they are removed from the executed copy. Cell indices in the reports are those of the
-  notebook without the probes.
+  notebook without the probes. A probe marked ``always`` runs whether or not its cell raised
+  (the twins' second kernel, :mod:`leo_tutorial.course.twin_kernel`, runs its cells with errors
+  allowed and probes after them).
 """
 from __future__ import annotations
 
@@ -136,7 +138,7 @@ class GradingClient(NotebookClient):
         probe = self.probes.get(cell_index)
         if probe is None:
             cell_index_reported = self.original_index.get(cell_index, cell_index)
-        if probe is not None and self.status.get(probe["after"]) != "ok":
+        if probe is not None and not probe.get("always") and self.status.get(probe["after"]) != "ok":
             self.record({"probe": probe["key"], "status": "skipped"})
             return cell
         runs = cell.cell_type == "code" and cell.source.strip()
@@ -237,7 +239,7 @@ def run(job: dict) -> int:
         original[len(cells)] = i
         cells.append(cell)
         for probe in by_cell.get(i, []):
-            probes.append({"index": len(cells), "key": probe["key"], "after": i})
+            probes.append({"index": len(cells), "key": probe["key"], "after": i, "always": bool(probe.get("always"))})
             cells.append(nbformat.v4.new_code_cell(probe["code"], metadata={"leo_probe": probe["key"]}))
     nb.cells = cells
     client = GradingClient(

@@ -93,6 +93,9 @@ class Run:
     seconds: float = 0.0
     executed: Path | None = None
     left_alive: int = 0  # processes of the sandbox's uid still there after the run (killed)
+    #: nothing of the sandbox is left: its PID namespace's init gone (and with it every process of the
+    #: namespace), its cgroups removed, no process of its uid (where these apply; see :func:`execute`)
+    sandbox_gone: bool = False
     cgroup_why: str = ""  # why the sandbox had no cgroup of its own, when it had none
     oom_kills: int = 0  # processes its cgroup's memory limit killed
     cgroup_left: str = ""  # cgroups that could not be removed
@@ -145,6 +148,16 @@ def wait_then_kill(proc: subprocess.Popen, timeout: float, uid: int | None = Non
             left = max(left, alive)
             time.sleep(0.05)
     return Ended(code, over, left)
+
+
+def _watch_for_init(proc: subprocess.Popen, init: dict, every: float = 0.2) -> None:
+    """Until ``proc`` ends, look among its descendants for a PID namespace's init; put it in ``init["init"]``."""
+    while proc.poll() is None and "init" not in init:
+        found = sandbox.namespace_init(proc.pid)
+        if found is not None:
+            init["init"] = found
+            return
+        time.sleep(every)
 
 
 def _copy_capped(fd: int, path: Path, cap: int) -> None:
@@ -206,7 +219,7 @@ def _take_entries(run: Run, lines: list[str]) -> None:
 
 # --------------------------------------------------------------------------- one notebook
 def execute(nb_path: Path, scratch: Path, settings: RunSettings, *, uid: int | None, probes: list[dict],
-            twin_stub: TwinStub | None = None) -> Run:
+            twin_stub: TwinStub | None = None, real_twins: bool = True) -> Run:
     """Run the prepared notebook ``nb_path`` (then ``probes``) in a sandboxed kernel via ``_runner.py``.
 
     ``nb_path`` lies in ``scratch``, outside the sandbox's view (the kernel cannot change it);
@@ -215,7 +228,15 @@ def execute(nb_path: Path, scratch: Path, settings: RunSettings, *, uid: int | N
     (``{"key", "after", "code"}``), each run right after its graded cell ran cleanly.
     ``twin_stub``: the library with this notebook's twins stubbed, which the sandbox sees in
     place of the real package (the kernel alone gets the real source; see
-    :mod:`leo_tutorial.course.twin_stubs`). Ignored without the sandbox.
+    :mod:`leo_tutorial.course.twin_stubs`). Ignored without the sandbox. ``real_twins=False``:
+    the kernel is not given their real source either (a plain ``ipykernel`` launch), so nothing in
+    the sandbox has the twins' code (the second kernel of :mod:`leo_tutorial.course.twin_kernel`).
+
+    When the run is over, the sandbox is ended whole: the runner's process group is killed, then
+    the sandbox's PID namespace init (found while the run went on; the kernel then kills every
+    process of the namespace, zombies and their threads included, before the init itself can be
+    reaped), the processes of ``uid`` and of its cgroups; :attr:`Run.sandbox_gone` says whether
+    all of that was confirmed.
     """
     work, runtime = scratch / "work", scratch / "runtime"
     ipc = _ipc_dir(scratch)
@@ -226,11 +247,18 @@ def execute(nb_path: Path, scratch: Path, settings: RunSettings, *, uid: int | N
             os.chown(folder, uid, uid)
     run = Run()
     cgroups, run.cgroup_why = sandbox.make_cgroup(f"leo-grade-{os.getpid()}-{secrets.token_hex(6)}", settings.limits)
+    init: dict = {}
     try:
-        _launch_and_wait(run, scratch, nb_path, cgroups, settings, uid, probes, ipc, twin_stub)
+        _launch_and_wait(run, scratch, nb_path, cgroups, settings, uid, probes, ipc, twin_stub, real_twins, init)
     finally:
+        gone = [sandbox.end_namespace(init["init"])] if init.get("init") else []
         run.oom_kills = sandbox.cgroup_oom_kills(cgroups)
         run.cgroup_left = sandbox.remove_cgroup(cgroups)
+        if cgroups:
+            gone.append(not run.cgroup_left)
+        if uid is not None and settings.sandboxed:
+            gone.append(sandbox.kill_uid(uid) == 0)
+        run.sandbox_gone = bool(gone) and all(gone)
         if ipc.parent != scratch:
             sandbox.remove_tree(ipc)
         # the kernel's keys: gone however the runner ended (a runner killed at the time limit cleans up nothing)
@@ -263,7 +291,7 @@ def _ipc_dir(scratch: Path) -> Path:
 
 
 def _write_sandbox_config(scratch: Path, cgroups: list[str], settings: RunSettings, uid: int | None,
-                          ipc: Path, twin_stub: TwinStub | None) -> None:
+                          ipc: Path, twin_stub: TwinStub | None, real_twins: bool = True) -> None:
     """``scratch/sandbox.json``: how the launcher starts the kernel (:func:`sandbox.launch`)."""
     sandboxed = settings.sandboxed
     stubbed = sandboxed and twin_stub is not None
@@ -279,8 +307,9 @@ def _write_sandbox_config(scratch: Path, cgroups: list[str], settings: RunSettin
     }
     if stubbed:  # the stubbed copy over the package's own path (bound last, so over the venv's too)
         config["binds"].append((str(twin_stub.package), str(twin_stub.replaces)))
-        config["twin_sources"] = str(twin_stub.sources)
-        config["command"] = [sys.executable, "-c", twin_stubs.KERNEL_BOOT, "-f", "{connection_file}"]
+        if real_twins:  # the kernel alone gets the real source, through a descriptor
+            config["twin_sources"] = str(twin_stub.sources)
+            config["command"] = [sys.executable, "-c", twin_stubs.KERNEL_BOOT, "-f", "{connection_file}"]
     (scratch / "sandbox.json").write_text(json.dumps(config), encoding="utf-8")
 
 
@@ -305,9 +334,13 @@ def _write_job(scratch: Path, nb_path: Path, settings: RunSettings, probes: list
 
 
 def _launch_and_wait(run: Run, scratch: Path, nb_path: Path, cgroups: list[str], settings: RunSettings,
-                     uid: int | None, probes: list[dict], ipc: Path, twin_stub: TwinStub | None) -> None:
-    """Start the runner on ``nb_path`` with the sandbox in ``cgroups``, wait, kill what is left; fill ``run``."""
-    _write_sandbox_config(scratch, cgroups, settings, uid, ipc, twin_stub)
+                     uid: int | None, probes: list[dict], ipc: Path, twin_stub: TwinStub | None,
+                     real_twins: bool, init: dict) -> None:
+    """Start the runner on ``nb_path`` with the sandbox in ``cgroups``, wait, kill what is left; fill ``run``.
+
+    ``init`` gets the sandbox's PID namespace init (``"init"``: pid and start time), looked for
+    among the runner's descendants while it runs."""
+    _write_sandbox_config(scratch, cgroups, settings, uid, ipc, twin_stub, real_twins)
     read_fd, write_fd = os.pipe()
     _write_job(scratch, nb_path, settings, probes, write_fd, ipc)
     env = dict(os.environ)
@@ -325,6 +358,8 @@ def _launch_and_wait(run: Run, scratch: Path, nb_path: Path, cgroups: list[str],
     reader = threading.Thread(target=_read_pipe, args=(read_fd, lines), daemon=True)
     logger = threading.Thread(target=_copy_capped, args=(log_read, scratch / "runner.log", RUNNER_LOG_CAP), daemon=True)
     reader.start(), logger.start()
+    if settings.sandboxed:
+        threading.Thread(target=_watch_for_init, args=(proc, init), daemon=True).start()
     ended = wait_then_kill(proc, settings.notebook_timeout, uid)
     run.over_time, run.left_alive = ended.over_time, ended.left_alive
     reader.join(timeout=10)

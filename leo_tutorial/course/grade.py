@@ -24,7 +24,9 @@ For each student and course notebook:
    ``allow_errors=True``, a per-cell timeout and a wall-clock limit for the whole notebook
    (the runner is killed when it is reached, and the sandbox with it), and each cell's
    output capped; right after each graded cell that ran cleanly, that exercise's judge
-   probes the student's function;
+   probes the student's function -- except for the exercises with a library twin, which are
+   probed in a second kernel, in a fresh sandbox that never had the twins' code, once the
+   first sandbox is confirmed gone (:mod:`~leo_tutorial.course.twin_kernel`);
 4. each graded cell scores full points when it ran without error and its judge (if any)
    agreed, 0 otherwise, with a short reason: ``not done yet (NotImplementedError)``,
    ``timeout``, ``kernel died``, ``missing notebook``, ``check cell deleted``,
@@ -63,6 +65,7 @@ from leo_tutorial.course.sandbox import remove_tree
 from leo_tutorial.course.score import (NOT_DONE, Exercise, course_exercises, draw_probes, failed, refuse_twin_uses,
                                        score_agents, score_notebook, twin_checks)
 from leo_tutorial.course.twin_stubs import TwinStub, make_twin_stub
+from leo_tutorial.course.twin_kernel import judge_twins
 from leo_tutorial.course.submissions import (MAX_FOLDER_DEPTH, MAX_FOLDER_ENTRIES, find_submissions, look_alike_ids,
                                              printable, read_roster, student_label)
 
@@ -215,8 +218,17 @@ def _run_and_score(report: dict, batch: _Batch, student: str, stem: str, nb_path
     exercises = batch.course.exercises[stem]
     judged, probes = draw_probes(exercises, batch.course.judges, where, twin_names, seed, batch.settings.quick,
                                  kill_others=batch.settings.sandboxed)
-    run = execute(nb_path, nb_path.parent, batch.settings, uid=uid, probes=probes,
-                  twin_stub=batch.twin_stubs.get(stem))
+    stub = batch.twin_stubs.get(stem)
+    # with the twins stubbed (the sandbox), the exercises that have one are judged in a second kernel
+    twinned = {e.grade_id for e in exercises if twin_names.get(e.column)} if stub is not None else set()
+    run = execute(nb_path, nb_path.parent, batch.settings, uid=uid,
+                  probes=[p for p in probes if p["key"] not in twinned], twin_stub=stub)
+    if twinned:
+        statics = batch.course.statics[stem]
+        report["twin_kernel"] = judge_twins(
+            run, nb_path, where, [p for p in probes if p["key"] in twinned],
+            {e.grade_id: batch.course.judges[e.column] for e in exercises if e.grade_id in judged},
+            statics[1], {n for names in twin_names.values() for n in names}, statics[2], batch.settings, uid, stub)
     record_run(report, run, batch.settings)
     report["exercises"] = score_notebook(where, exercises, run, judged)
     refuse_twin_uses(report["exercises"], exercises, twin_uses)

@@ -18,6 +18,10 @@ numpy arrays of plain dtypes, torch tensors as arrays); the grader never unpickl
 evaluates anything the kernel sends, and caps its size.
 
 A course's ``judges.py`` defines ``JUDGES = {"NN_name:check_grade_id": Judge(...), ...}``.
+
+``leo grade`` sends the probes of the exercises with a library twin to a second kernel that never
+had the twins' code (:mod:`leo_tutorial.course.twin_kernel`); there the twins' poison and the kill
+of other processes (:func:`probe_source`) are a second line of defence, kept because they cost little.
 """
 from __future__ import annotations
 

@@ -47,8 +47,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 __all__ = ["Limits", "SandboxUnavailable", "available", "bwrap_argv", "bwrap_sizes_tmpfs", "cgroup_oom_kills",
-           "cgroup_places", "kernel_argv", "kernel_env", "kill_uid", "launch", "make_cgroup", "remove_cgroup",
-           "remove_tree", "sandbox_binds"]
+           "cgroup_places", "end_namespace", "kernel_argv", "kernel_env", "kill_uid", "launch", "make_cgroup",
+           "namespace_init", "remove_cgroup", "remove_tree", "sandbox_binds"]
 
 #: Where the submission's scratch copy appears inside the sandbox (the kernel's working folder).
 SUBMISSION_DIR = "/submission"
@@ -454,6 +454,64 @@ def kill_uid(uid: int) -> int:
             except OSError:
                 pass
     return killed
+
+
+def _stat(pid: int) -> tuple[str, int, int] | None:
+    """(state, parent pid, start time) of process ``pid`` from /proc; None when there is none."""
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii", errors="replace") as fh:
+            fields = fh.read().rsplit(")", 1)[1].split()
+        return fields[0], int(fields[1]), int(fields[19])
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def namespace_init(ancestor: int) -> tuple[int, int] | None:
+    """(pid, start time) of the init of a PID namespace among the descendants of ``ancestor``; None if none.
+
+    The init is the process whose ``NSpid`` (in ``/proc/PID/status``) ends in 1 in a namespace
+    below this one: the sandbox's, for a runner (bwrap's ``--unshare-pid``).
+    """
+    children: dict[int, list[int]] = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit() and (st := _stat(int(entry))) is not None:
+            children.setdefault(st[1], []).append(int(entry))
+    todo = list(children.get(ancestor, []))
+    while todo:
+        pid = todo.pop()
+        try:
+            with open(f"/proc/{pid}/status", encoding="ascii", errors="replace") as fh:
+                nspid = next((line.split()[1:] for line in fh if line.startswith("NSpid:")), [])
+        except OSError:
+            nspid = []
+        st = _stat(pid)
+        if len(nspid) > 1 and nspid[-1] == "1" and st is not None:
+            return pid, st[2]
+        todo += children.get(pid, [])
+    return None
+
+
+def end_namespace(init: tuple[int, int], timeout: float = 10.0) -> bool:
+    """SIGKILL a PID namespace's ``init`` ((pid, start time), :func:`namespace_init`); True once it is gone.
+
+    When a namespace's init dies, the kernel kills every process left in it (a zombie whose
+    threads live on included) and lets the init be reaped only after all of them are: so once the
+    init is gone or a zombie, nothing of the namespace is left. False if that did not happen
+    within ``timeout`` seconds.
+    """
+    pid, start = init
+    deadline = time.monotonic() + timeout
+    while True:
+        st = _stat(pid)
+        if st is None or st[2] != start or st[0] in ("Z", "X"):
+            return True
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except OSError:
+            pass
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.02)
 
 
 def remove_tree(path: Path) -> str:

@@ -144,6 +144,8 @@ def _judge_clean_cell(res: dict, ex: Exercise, run: Run, judged: dict[str, tuple
     if not ok and answer is None:
         why = ("timeout" if run.over_time else "kernel died" if run.dead
                else "hidden test: the probe did not run")
+    elif not ok and (answer or {}).get("why"):  # the twins' second kernel did not answer (its reason)
+        why = str(answer["why"])
     res["points"], res["reason"] = (ex.points, "") if ok else (0, why[:500])
     if not ok and isinstance((answer or {}).get("reply"), dict) and answer["reply"].get("twin"):
         res["library_twin"] = True

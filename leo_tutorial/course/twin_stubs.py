@@ -21,6 +21,11 @@ probe calls the student's function every other process of the sandbox is killed
 (``_KILL_OTHERS`` in :mod:`leo_tutorial.course.judge`), and one forked during the call copies
 the poisoned twins.
 
+The exercises with a twin are not judged in that kernel: once it has run the notebook, its whole
+sandbox is killed, and their probes run in a second kernel, in a fresh sandbox with this stubbed
+copy and without the real source (``real_twins=False`` of
+:func:`leo_tutorial.course.execute.execute`; :mod:`leo_tutorial.course.twin_kernel`).
+
 Line numbers are kept (a stubbed body's other lines are left blank), so tracebacks through
 the library's other functions read the same in the kernel and in its children.
 """
