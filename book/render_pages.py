@@ -123,17 +123,30 @@ class Sources:
     def demo_table(self) -> str:
         """``leo demo`` on the two kinds of CPU: the bf16 record and the fp32 one (or "not measured yet")."""
         steps = " / ".join(f"{step:,}" for step, _ in json.loads((self.root / self.DEMO).read_text())["eval_success"])
-        lines = [f"| CPU | `leo demo` (after set-up) | of it, training | eval success at updates {steps} | record |",
-                 "|---|---|---|---|---|"]
+        lines = [f"| CPU | `leo demo` (after set-up) | of it, training | eval success at updates {steps} "
+                 "| trained with | the machine | record |",
+                 "|---|---|---|---|---|---|---|"]
         for kind, path in (("native bf16", self.DEMO), ("no native bf16 (fp32)", self.DEMO_FP32)):
             if not (self.root / path).is_file():
-                lines.append(f"| {kind} | {NOT_MEASURED} | | | `{path}` |")
+                lines.append(f"| {kind} | {NOT_MEASURED} | | | | | `{path}` |")
                 continue
             record = json.loads((self.root / path).read_text())
             success = " / ".join(f"{value:.2f}" for _, value in record["eval_success"])
             lines.append(f"| {kind} | {self.rec(path, 'wall_s_total', '{:.0f}')} s | "
-                         f"{self.rec(path, 'train_seconds', '{:.0f}')} s | {success} | `{path}` |")
+                         f"{self.rec(path, 'train_seconds', '{:.0f}')} s | {success} | "
+                         f"{self.training_words(record['training'])} | {record['machine']} | `{path}` |")
         return "\n".join(lines)
+
+    @staticmethod
+    def training_words(training: dict) -> str:
+        """A demo record's ``training`` (exploration, Adam, margin, missed goal) in a few words."""
+        start, end = training["epsilon_start"], training["epsilon_end"]
+        words = [f"ε {start:g}" if start == end else f"ε {start:g} → {end:g}", f"lr {training['lr']:g}"]
+        words.append(f"weight decay {training['weight_decay']:g}" if training["weight_decay"] else "no weight decay")
+        words.append(f"clamp ±{training['grad_clamp']:g}" if training["grad_clamp"] else "no clamp")
+        words.append(f"margin over the {'whole batch' if training['margin_average'] == 'batch' else 'expert rows'}")
+        words.append("a miss bootstraps" if training["leo_miss"] == "bootstrap" else "a miss is terminal")
+        return ", ".join(words)
 
     def env_table(self, bench: str = "results/bench_env.json",
                   verify: str = "results/expert_verify_200.jsonl") -> str:

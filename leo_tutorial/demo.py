@@ -214,7 +214,7 @@ def _train(task: str, out: Path, seed: int, updates: int, eval_every: int, eval_
                          eval_every=eval_every, eval_episodes=eval_episodes, checkpoint_every=max(eval_every, 100),
                          abstractor="invariant" if abstractor else "true",
                          abstractor_path=str(abstractor) if abstractor else None, threads=threads,
-                         out=str(run_dir))
+                         out=str(run_dir)).resolved()  # TrainConfig's defaults: the authors' protocol
     timer = _Timer(updates, eval_every, min(timed_updates, updates), say)
     t0 = time.perf_counter()
     if min(eval_every, updates) <= timed_updates:
@@ -234,7 +234,11 @@ def _train(task: str, out: Path, seed: int, updates: int, eval_every: int, eval_
                                 title=f"{task}: LEO-SDQfD-5, {config.preset} preset, seed {seed}")
     curve = out / f"{task}_learning_curve.png"
     fig.savefig(curve, dpi=130)
-    return {"run_dir": str(run_dir), "learning_curve": str(curve), "updates": updates,
+    preset = config.network_preset()
+    training = {"epsilon_start": config.epsilon_start, "epsilon_end": config.epsilon_end, "lr": preset.lr,
+                "weight_decay": preset.weight_decay, "grad_clamp": preset.grad_clamp,
+                "margin_average": preset.margin_average, "leo_miss": config.leo_miss}
+    return {"run_dir": str(run_dir), "learning_curve": str(curve), "updates": updates, "training": training,
             "abstractor": config.abstractor, "train_seconds": round(train_seconds, 1),
             "eval_success": list(zip(steps, success)), "final_eval_success": success[-1],
             "seconds_per_update": None if timer.per_update is None else round(timer.per_update, 3),

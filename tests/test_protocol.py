@@ -35,8 +35,67 @@ def test_optimiser_overrides_reach_the_preset_and_the_agent():
     assert dataclasses.replace(config, grad_clamp=0.0).network_preset().grad_clamp is None
     from leo_tutorial.networks import get_preset
 
+    # the defaults are the authors' optimiser; None gives the preset's own values
     base, cpu = TrainConfig(**TINY).network_preset(), get_preset("cpu")
-    assert (base.lr, base.grad_clamp, base.margin_average) == (cpu.lr, cpu.grad_clamp, cpu.margin_average)
+    assert (base.lr, base.weight_decay, base.grad_clamp, base.margin_average) == (cpu.lr, 1e-5, 1.0, "batch")
+    plain = TrainConfig(**TINY, weight_decay=None, grad_clamp=None, margin_average=None).network_preset()
+    assert (plain.weight_decay, plain.grad_clamp, plain.margin_average) == (
+        cpu.weight_decay, cpu.grad_clamp, cpu.margin_average) == (0.0, None, "expert")
+    assert TrainConfig().leo_miss == "bootstrap"
+
+
+@pytest.mark.parametrize("agent, demos, expected", [
+    ("leo-sdqfd", None, (0.0, 0.0, None)), ("leo-sdqfd", 5, (0.0, 0.0, None)),
+    ("sdqfd", 5, (0.01, 0.01, None)), ("sdqfd", None, (0.0, 0.0, None)), ("sdqfd", 100, (0.0, 0.0, None)),
+    ("hsdqfd", 5, (0.01, 0.01, None)), ("dqn", 0, (0.5, 0.01, 3000)), ("leo-dqn", 0, (0.5, 0.01, 3000)),
+    ("hdqn", 0, (0.5, 0.01, 3000)),
+])
+def test_each_agent_explores_as_the_authors(agent, demos, expected):
+    from leo_tutorial.training.config import protocol_exploration
+
+    assert protocol_exploration(agent, demos) == expected
+    config = TrainConfig(agent=agent, demos=demos, updates=3000)
+    start, end, episodes = expected
+    assert config.exploration() == (start, end, None, episodes)
+    assert config.epsilon(0) == start
+    if episodes:  # the floor: 0.01 once 3,000 episodes have ended, and it stays there
+        assert config.epsilon(0, episodes=1500) == pytest.approx((start + end) / 2)
+        assert config.epsilon(2999, episodes=50_000) == pytest.approx(0.01)
+    else:
+        assert config.epsilon(2999, episodes=50_000) == start
+
+
+def test_a_given_schedule_wins_over_the_protocol_and_config_json_spells_it_out(tmp_path):
+    given = TrainConfig(agent="leo-dqn", demos=0, epsilon_start=0.3)
+    assert given.exploration() == (0.3, 0.01, None, None)  # a schedule of its own decays over updates
+    with pytest.raises(ValueError, match="epsilon_start=True"):
+        TrainConfig(epsilon_start=True).validate()
+    with pytest.raises(ValueError, match="epsilon_end"):
+        TrainConfig(agent="leo-sdqfd", epsilon_end=0.5).validate()  # above the protocol's start 0
+    with pytest.raises(ValueError, match="unknown agent 'dqm'"):
+        from leo_tutorial.training.config import protocol_exploration
+
+        protocol_exploration("dqm", 0)
+    config = TrainConfig(**TINY, agent="sdqfd", demos=1, updates=2, eval_every=2, checkpoint_every=2,
+                         out=str(tmp_path / "run"))
+    train(config)
+    written = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert (written["epsilon_start"], written["epsilon_end"], written["epsilon_decay_episodes"]) == (0.01, 0.01, None)
+    assert written["lr"] is None  # an agent that learns from demonstrations keeps the preset's rate
+    assert load_config(tmp_path / "run").exploration() == config.exploration()
+
+
+def test_agents_without_demonstrations_train_at_the_authors_rate():
+    from leo_tutorial.training import protocol_lr
+
+    assert [protocol_lr(a) for a in ("dqn", "leo-dqn", "hdqn")] == [1e-4] * 3
+    assert [protocol_lr(a) for a in ("sdqfd", "leo-sdqfd", "hsdqfd")] == [None] * 3
+    resolved = TrainConfig(agent="leo-dqn", demos=0).resolved()
+    assert resolved.lr == 1e-4 and resolved.network_preset().lr == 1e-4
+    assert resolved.exploration() == (0.5, 0.01, None, 3000)
+    assert TrainConfig(agent="leo-dqn", demos=0, lr=3e-4).resolved().lr == 3e-4  # a given rate wins
+    # a config.json's lr None means the preset's, as it did when the run trained
+    assert dataclasses.replace(resolved, lr=None).network_preset().lr == 1e-3
 
 
 @pytest.mark.parametrize("options, words", [

@@ -22,11 +22,14 @@ if TYPE_CHECKING:
 #: its ``HB4_RUN``, ``FREE_FIELDS`` and the run lengths of its ``AGENT_OPTIONS``) accept exactly these runs;
 #: tests/test_grading_course.py checks that the notebook's cells make them. To change the run for a class
 #: (e.g. ``UPDATES = 5_000``), change it here.
+#: ``recipe``: the optimiser and missed-goal rule of the course's recorded HB4 runs (the notebook's RECIPE): the
+#: preset's Adam and a terminal missed goal, where TrainConfig's defaults are the authors' protocol.
+HB4_RECIPE = dict(weight_decay=None, grad_clamp=None, margin_average=None, leo_miss="terminal")
 COURSE_RUN = {
     False: dict(task="HB4", agent="leo-sdqfd", demos=25, preset="cpu-film-wide", updates=25_000, eval_every=500,
-                eval_episodes=20, epsilon=0.0, tiny={}),
+                eval_episodes=20, epsilon=0.0, tiny={}, recipe=HB4_RECIPE),
     True: dict(task="HB4", agent="leo-sdqfd", demos=1, preset="cpu-film-wide", updates=4, eval_every=2,
-               eval_episodes=1, epsilon=0.0,
+               eval_episodes=1, epsilon=0.0, recipe=HB4_RECIPE,
                tiny=dict(heightmap_size=32, patch_size=8, in_hand_size=8, n_envs=2, max_steps=4, target_update=2)),
 }
 #: the run lengths the course accepts in full mode: the full run and the notebook's class option (UPDATES = 1_000)
@@ -48,7 +51,7 @@ def course_config(seed: int, quick: bool, updates: int | None = None) -> dict:
     config = TrainConfig(task=run["task"], agent=run["agent"], demos=run["demos"], seed=int(seed), preset=run["preset"],
                          updates=updates, eval_every=run["eval_every"], eval_episodes=run["eval_episodes"],
                          checkpoint_every=run["eval_every"], epsilon_start=run["epsilon"], epsilon_end=run["epsilon"],
-                         epsilon_decay_updates=max(updates // 2, 1), **run["tiny"])
+                         epsilon_decay_updates=max(updates // 2, 1), **run["tiny"], **run["recipe"])
     return dataclasses.asdict(config)
 
 

@@ -50,16 +50,19 @@ TRAIN_FLAG_HELP = {
     "eval_every": "updates between greedy evaluations (one log row each)",
     "eval_episodes": "greedy episodes per evaluation",
     "eval_seed": "env seed of the first evaluation episode (episode i uses EVAL_SEED + i)",
-    "epsilon_start": "exploration rate at the first update",
-    "epsilon_end": "exploration rate at the end of its decay",
+    "epsilon_start": "exploration rate at the first update; none = the agent's protocol value (the authors': "
+                     "LEO-SDQfD and SDQfD-100 0, SDQfD with fewer demos 0.01, DQN / LEO-DQN / h-DQN 0.5)",
+    "epsilon_end": "exploration rate at the end of its decay; none = the agent's protocol value (DQN / LEO-DQN / "
+                   "h-DQN 0.01 after 3,000 episodes; the others as their start)",
     "epsilon_decay_updates": "updates over which exploration falls linearly; none = half the run",
     "epsilon_decay_episodes": "training episodes (all envs together) over which exploration falls linearly; "
                               "replaces --epsilon-decay-updates (the authors' unit)",
     "lr": "Adam's learning rate; none = the preset's (cpu-film 1e-3)",
-    "weight_decay": "Adam's L2 weight decay; none = the preset's",
-    "grad_clamp": "clamp each gradient element to [-C, C] before the step; 0 = off, none = the preset's",
+    "weight_decay": "Adam's L2 weight decay (the authors' 1e-5); none = the preset's (0)",
+    "grad_clamp": "clamp each gradient element to [-C, C] before the step (the authors' 1); 0 = off, none = the "
+                  "preset's (off)",
     "margin_average": "the strict margin loss's mean: expert (over the batch's expert samples) or batch (over "
-                      "the whole batch); none = the preset's",
+                      "the whole batch, the authors'); none = the preset's (expert)",
     "leo_miss": "LEO's transition on a missed goal: terminal (done, the paper's reading) or bootstrap (not "
                 "done, the next state is the reset observation: the authors' code)",
     "lr_end": "let the learning rate fall linearly to this by the last update; none = a constant lr",

@@ -22,7 +22,8 @@ lazy_package(__name__, {
     "checkpoints": ("CHECKPOINT_FILES", "KEEP_CHECKPOINTS", "CheckpointError", "RunBusyError", "RunLock",
                     "checkpoint_candidates", "latest_checkpoint", "load_agent", "load_checkpoint", "load_weights",
                     "save_checkpoint", "save_snapshot", "updates_done", "verify_checkpoint"),
-    "config": ("DEMO_SEED_OFFSET", "FP32_WORDS", "TrainConfig", "agent_from_config", "load_config"),
+    "config": ("DEMO_SEED_OFFSET", "FP32_WORDS", "TrainConfig", "agent_from_config", "load_config",
+               "protocol_exploration", "protocol_lr"),
     "evaluate": ("evaluate", "make_envs"),
     "loop": ("extend", "is_finished", "resume", "train"),
     "runlog": ("RunLog", "curves_of", "off_path_kind", "read_log", "run_label", "run_summary"),
@@ -31,5 +32,5 @@ lazy_package(__name__, {
 __all__ = ["CHECKPOINT_FILES", "KEEP_CHECKPOINTS", "CheckpointError", "DEMO_SEED_OFFSET", "FP32_WORDS",
            "RunBusyError", "RunLock", "RunLog", "TrainConfig", "agent_from_config", "checkpoint_candidates",
            "curves_of", "evaluate", "extend", "is_finished", "latest_checkpoint", "load_agent", "load_checkpoint",
-           "load_config", "load_weights", "make_envs", "off_path_kind", "read_log", "resume", "run_label",
-           "run_summary", "save_checkpoint", "save_snapshot", "train", "updates_done", "verify_checkpoint"]
+           "load_config", "load_weights", "make_envs", "off_path_kind", "protocol_exploration", "protocol_lr",
+           "read_log", "resume", "run_label", "run_summary", "save_checkpoint", "save_snapshot", "train", "updates_done", "verify_checkpoint"]

@@ -17,7 +17,20 @@ LEO_MISS_RULES = ("terminal", "bootstrap")  #: values of ``TrainConfig.leo_miss`
 
 @dataclasses.dataclass
 class TrainConfig:
-    """Every hyperparameter of a run (defaults: the paper's, at the ``cpu`` network preset)."""
+    """Every hyperparameter of a run.
+
+    Defaults: the authors' training protocol (their code, ``hmhuy2000/LEO``; item by item, with
+    the probes that chose it, in ``results/fidelity/README.md``) at the ``cpu-film`` network
+    preset: Adam with weight decay 1e-5, every gradient element clamped to +-1, the strict margin
+    averaged over the whole batch, a missed LEO goal bootstrapping from the reset observation, and
+    each agent's exploration (:func:`protocol_exploration`) and learning rate (:func:`protocol_lr`).
+    What differs from the authors: the networks (the preset's sizes, 64 x 64 heightmaps) and, for
+    the agents that learn from demonstrations, the learning rate (the preset's 1e-3 where the
+    authors use 1e-4: at 1e-4 the course's small networks learn more slowly, probe P8 against P7).
+    A run's ``config.json`` holds the values it trained with, exploration included
+    (:meth:`resolved`); one written before a field existed reads as it was trained
+    (:data:`LEGACY_DEFAULTS`).
+    """
 
     task: str = "HB1"
     agent: str = "leo-sdqfd"  # dqn | sdqfd | leo-dqn | leo-sdqfd | hdqn | hsdqfd
@@ -44,21 +57,24 @@ class TrainConfig:
     eval_every: int = 500
     eval_episodes: int = 100
     eval_seed: int = 1_000_000  # eval episode i uses env seed eval_seed + i
-    epsilon_start: float = 0.5  # exploration: linear from start to end ...
-    epsilon_end: float = 0.0
+    epsilon_start: float | None = None  # exploration: linear from start to end ... None: the
+    epsilon_end: float | None = None  #     agent's protocol value (:func:`protocol_exploration`)
     epsilon_decay_updates: int | None = None  # ... over this many updates (None: half the run)
     epsilon_decay_episodes: int | None = None  # ... or over this many training episodes, counted over
     #                                            all envs (the authors' unit: DQN-0 and LEO-DQN-0 decay
     #                                            0.5 -> 0.01 over 3,000 episodes); replaces the above
-    lr: float | None = None  # Adam's learning rate; None = the preset's (cpu-film 1e-3; the authors 1e-4)
-    weight_decay: float | None = None  # Adam's L2 weight decay; None = the preset's (authors 1e-5)
-    grad_clamp: float | None = None  # clamp each gradient element to [-c, c]; None = the preset's, 0 = off
-    #                                  (authors 1)
-    margin_average: str | None = None  # "expert" | "batch": the strict margin's mean (Preset docstring);
-    #                                    None = the preset's (authors "batch")
-    leo_miss: str = "terminal"  # LEO's transition on a missed goal: "terminal" (done = 1, the paper's
-    #                             R_g read as terminal) | "bootstrap" (the authors' code: done = 0 and the
-    #                             next state is the reset observation, so y = -1 + gamma * max Q(s_reset))
+    lr: float | None = None  # Adam's learning rate; None = the preset's (cpu-film 1e-3; the authors 1e-4),
+    #                          except that ``train`` gives DQN, LEO-DQN and h-DQN the authors' 1e-4
+    #                          (:func:`protocol_lr`)
+    weight_decay: float | None = 1e-5  # Adam's L2 weight decay (the authors'); None = the preset's (0)
+    grad_clamp: float | None = 1.0  # clamp each gradient element to [-c, c] (the authors' 1); 0 = off,
+    #                                 None = the preset's (off)
+    margin_average: str | None = "batch"  # "expert" | "batch": the strict margin's mean (Preset
+    #                                       docstring; "batch" is the authors'); None = the preset's
+    leo_miss: str = "bootstrap"  # LEO's transition on a missed goal: "bootstrap" (the authors' code:
+    #                              done = 0 and the next state is the reset observation, so
+    #                              y = -1 + gamma * max Q(s_reset)) | "terminal" (done = 1, the paper's
+    #                              R_g read as terminal)
     lr_end: float | None = None  # Adam's lr falls linearly from the preset's lr to this ...
     lr_decay_start: int | None = None  # ... from this update to the last one (None: half the run).
     #                                    None = constant lr, the paper's and the authors' (1e-4 there)
@@ -117,9 +133,13 @@ class TrainConfig:
             raise ValueError(f"margin_average={self.margin_average!r}: use 'expert', 'batch' or None (the preset's)")
         if self.leo_miss not in LEO_MISS_RULES:
             raise ValueError(f"leo_miss={self.leo_miss!r}: choose one of {list(LEO_MISS_RULES)}")
-        if not 0.0 <= self.epsilon_end <= self.epsilon_start <= 1.0:
-            raise ValueError(f"need 0 <= epsilon_end ({self.epsilon_end}) <= epsilon_start "
-                             f"({self.epsilon_start}) <= 1")
+        for name in ("epsilon_start", "epsilon_end"):
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))):
+                raise ValueError(f"{name}={value!r} must be a float in [0, 1], or None for the agent's protocol value")
+        start, end, _, _ = self.exploration()
+        if not 0.0 <= end <= start <= 1.0:
+            raise ValueError(f"need 0 <= epsilon_end ({end}) <= epsilon_start ({start}) <= 1")
 
     def network_preset(self) -> Preset:
         """The network preset with this config's image-size overrides applied."""
@@ -154,15 +174,38 @@ class TrainConfig:
         fraction = min(max(step - start, 0) / max(self.updates - start, 1), 1.0)
         return lr + fraction * (self.lr_end - lr)
 
+    def exploration(self) -> tuple[float, float, int | None, int | None]:
+        """``(epsilon_start, epsilon_end, epsilon_decay_updates, epsilon_decay_episodes)`` of this run:
+        the fields given, and for those left None the agent's protocol (:func:`protocol_exploration`).
+        The protocol's decay in episodes applies only when the whole schedule is left to it (no start,
+        end or decay given)."""
+        start, end, episodes = protocol_exploration(self.agent, self.demos)
+        whole = all(getattr(self, k) is None for k in ("epsilon_start", "epsilon_end", "epsilon_decay_updates",
+                                                       "epsilon_decay_episodes"))
+        return (start if self.epsilon_start is None else float(self.epsilon_start),
+                end if self.epsilon_end is None else float(self.epsilon_end),
+                self.epsilon_decay_updates, episodes if whole else self.epsilon_decay_episodes)
+
+    def resolved(self) -> TrainConfig:
+        """This config with the protocol it means written out: the exploration, and the learning rate
+        of the agents without demonstrations (:func:`protocol_lr`) where ``lr`` is None. ``train``
+        saves this as the run's ``config.json``, so a run reads the same whatever later defaults say
+        (there ``lr`` None always means the preset's)."""
+        start, end, updates, episodes = self.exploration()
+        lr = protocol_lr(self.agent) if self.lr is None else self.lr
+        return dataclasses.replace(self, epsilon_start=start, epsilon_end=end, epsilon_decay_updates=updates,
+                                   epsilon_decay_episodes=episodes, lr=lr)
+
     def epsilon(self, step: int, start_at: int = 0, episodes: int = 0) -> float:
         """Exploration rate at update ``step``: linear decay beginning at ``start_at``; with
         ``epsilon_decay_episodes``, linear in ``episodes`` (training episodes ended so far) instead."""
-        if self.epsilon_decay_episodes:
-            fraction = min(max(episodes, 0) / self.epsilon_decay_episodes, 1.0)
-            return self.epsilon_start + fraction * (self.epsilon_end - self.epsilon_start)
-        decay = self.epsilon_decay_updates or max(self.updates // 2, 1)
+        start, end, decay_updates, decay_episodes = self.exploration()
+        if decay_episodes:
+            fraction = min(max(episodes, 0) / decay_episodes, 1.0)
+            return start + fraction * (end - start)
+        decay = decay_updates or max(self.updates // 2, 1)
         fraction = min(max(step - start_at, 0) / decay, 1.0)
-        return self.epsilon_start + fraction * (self.epsilon_end - self.epsilon_start)
+        return start + fraction * (end - start)
 
 
 DEMO_SEED_OFFSET = 777  # expert episodes use planner seed = seed + this (never an env seed)
@@ -179,6 +222,46 @@ def load_config(run_dir: str | Path) -> TrainConfig:
 #: even where today's defaults differ.
 LEGACY_DEFAULTS = {"lr": None, "weight_decay": None, "grad_clamp": None, "margin_average": None,
                    "leo_miss": "terminal", "epsilon_decay_episodes": None}
+
+
+def protocol_lr(agent: str) -> float | None:
+    """The learning rate ``train`` gives ``agent`` when the config leaves ``lr`` None: the authors'
+    1e-4 for the agents without demonstrations (DQN, LEO-DQN, h-DQN), None (the preset's; cpu-film
+    1e-3) for those that learn from them.
+
+    Why two rates: at 1e-3 LEO-DQN-0's pick map flattens to one value within a few hundred updates,
+    before a grasp is learned (probe P4: -9.17 on every pixel, the bootstrapped miss's fixed point on
+    its way down, and never a success), while at 1e-4 it learns the first goals (P18). The margin loss
+    keeps the SDQfD family's maps shaped by the demonstrations, and there 1e-3 learned faster than
+    1e-4 (P7 against P8): ``results/fidelity/README.md``."""
+    from leo_tutorial.names import AGENT_NAMES
+
+    if agent not in AGENT_NAMES:
+        raise ValueError(f"unknown agent {agent!r}; choose one of {list(AGENT_NAMES)}")
+    return 1e-4 if agent in ("dqn", "leo-dqn", "hdqn") else None
+
+
+def protocol_exploration(agent: str, demos: int | None = None) -> tuple[float, float, int | None]:
+    """The authors' exploration for ``agent`` (their ``main_goal.py`` and run parameters):
+    ``(epsilon_start, epsilon_end, decay_episodes)``; decay_episodes None means constant.
+
+    * LEO-SDQfD: epsilon 0 (the margin loss on the demonstrations steers it from the start);
+    * SDQfD with LEO's few demonstrations (fewer than the paper's 100): 0.01; SDQfD-100: 0;
+    * DQN, LEO-DQN and h-DQN (no demonstrations to imitate): 0.5 -> 0.01 over 3,000 training
+      episodes, then 0.01; h-SDQfD as SDQfD.
+
+    ``demos`` None means the paper's number for the agent (``agent.default_demos``: LEO 5-25,
+    the baselines 100)."""
+    from leo_tutorial.names import AGENT_NAMES
+
+    if agent not in AGENT_NAMES:
+        raise ValueError(f"unknown agent {agent!r}; choose one of {list(AGENT_NAMES)}")
+    if agent in ("dqn", "leo-dqn", "hdqn"):
+        return 0.5, 0.01, 3000
+    if agent == "leo-sdqfd":
+        return 0.0, 0.0, None
+    few = demos is not None and demos < 100  # the baselines' paper default is 100
+    return (0.01, 0.01, None) if few else (0.0, 0.0, None)
 
 
 def agent_from_config(config: TrainConfig, preset: Preset | None = None) -> Agent:

@@ -65,6 +65,7 @@ def train(config: TrainConfig, report: Callable[[dict], None] | None = None, leo
     and h-SDQfD only, the top level's reward and Q-learning step (a student's, notebook 08;
     :class:`~leo_tutorial.agent.TabularTopLevel`'s ``reward_fn`` / ``update_fn``), not saved either."""
     config.validate()
+    config = config.resolved()  # config.json says what exploration the run had, whatever later defaults say
     run_dir = Path(config.out)
     if (run_dir / "config.json").exists():
         raise ValueError(f"{run_dir} already holds a run: resume it with `leo train --resume {run_dir}` "

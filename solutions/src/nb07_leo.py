@@ -102,6 +102,12 @@ cells = [
     not bootstrapped past it. Q(s, a, ḡ) therefore learns to answer one question, "will this
     action reach ḡ in one step?". Its values stay in [−1, 1], and the TD target is simple.
     The networks receive the goal as [one-hot s̄, one-hot ḡ] (notebook 05).
+
+    The authors' code does one thing differently, and the training loop does it too by default
+    (`TrainConfig(leo_miss="bootstrap")`): a **missed** goal's transition is stored with done = 0
+    and the observation *after the reset* as its next state, so its target is
+    −1 + γ max Q(s_reset, ḡ'): a miss costs −1 plus the value of starting over.
+    `leo_miss="terminal"` stores every transition exactly as the step below returns it.
     """),
     md("""
     ## How expert transitions are labelled
@@ -205,8 +211,12 @@ cells = [
     with **your** `leo_step` deciding every LEO transition (the expert's and the agent's own):
     5 environments in lockstep, epsilon-greedy actions, one update per vector step on a
     half-expert batch, hard target updates every 100 updates, greedy evaluation every
-    `eval_every` updates. Both agents get **5 demonstrations** and the same number of updates.
-    The only difference is LEO's goals (goal-conditioned networks, goal reward, reset on a miss).
+    `eval_every` updates. Both agents get **5 demonstrations**, the same number of updates and
+    `TrainConfig`'s defaults, the authors' training protocol: Adam with weight decay 1e-5 and
+    every gradient element clamped to ±1, the margin averaged over the whole batch, and each
+    agent's own exploration (ε = 0 for LEO-SDQfD, 0.01 for SDQfD with LEO's few
+    demonstrations). Beyond that, the difference is LEO's goals (goal-conditioned networks,
+    goal reward, reset on a miss).
 
     By default (a student's run) each agent trains for 300 updates at the course's default
     preset (`cpu-film`: the goal as FiLM on every regular field, Adam lr 1e-3; notebook 05) with
@@ -239,7 +249,10 @@ cells = [
 
     Longer runs of both agents on HB1 (5 demonstrations each; LEO with the invariant abstractor
     of notebook 04; 50 evaluation episodes every 250 updates; one thread per run on this
-    course's 2-core CPU machine) are logged under `results/runs/`. Some of them may still be
+    course's 2-core CPU machine) are logged under `results/runs/`. They were trained with
+    another protocol than `TrainConfig`'s defaults, the one each folder's `config.json` holds:
+    ε 0.5 → 0 over half the run for both agents, Adam without weight decay or clamp, the margin
+    averaged over the expert rows, and every LEO transition terminal. Some of them may still be
     running while you read this. The cell reads whatever log rows exist, skips a folder
     without a log, and draws one line per seed.
     """),
@@ -402,7 +415,7 @@ cells = [
     | goal | ḡ = the next expert observation's index, s̄ − 1 | the same, ḡ = max(s̄ − 1, 0) | the `max(·, 0)` (goal 0 at the finished structure) is ours: the paper does not say what the goal of a finished state is |
     | goal 0 | reached when C(s') = 0 | reached exactly when the env pays its reward (r > 0) | ours: the label of the last step is not trusted, the env's success check is |
     | truncation | not discussed | a goal reached on the truncating step counts as missed, unless the structure is finished | ours: no next step is left in which to pursue the next goal |
-    | done | not stated | done = 1 on **every** LEO transition, reached or missed | ours: Q(s, a, ḡ) answers "does this action reach ḡ now?", values in [−1, 1] |
+    | done | not stated; the authors' code: done = 1 on a reached goal, 0 on a miss, which bootstraps from the reset observation | `leo_step` returns done = 1 on every transition; the training loop's default (`leo_miss="bootstrap"`) then stores a miss as the authors do | with `leo_miss="terminal"`, Q(s, a, ḡ) answers "does this action reach ḡ now?", values in [−1, 1] |
     | reset | LEO resets the environment when a goal is missed | the same | |
     | R_g | r if achieved, r − 1 otherwise | the same | |
     | expert transitions | expert observations label the goals; SDQfD's margin needs the expert's actions too | every expert step stored with ḡ = s̄ − 1, reward 0 (1 on the last), done 1 | LEO-DQN-0 (no expert actions at all) is the agent `leo-dqn` with `demos=0`; recorded above on HB1 |

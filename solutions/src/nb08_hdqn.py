@@ -265,6 +265,10 @@ cells = [
                 pretrain_updates=2, eval_every=2, eval_episodes=1, checkpoint_every=4, target_update=2, threads=1)
     full = dict(demos=20, updates=600, pretrain_updates=200, eval_every=100, eval_episodes=20, checkpoint_every=100)
     settings = quick.pick(full=full, quick=tiny)
+    # the protocol of the recorded runs quoted above, not TrainConfig's defaults (the authors' protocol for
+    # LEO and the flat agents): exploration 0.5 -> 0 over half the run, which the top level's goal choice
+    # uses too, and Adam without weight decay or clamp
+    settings.update(epsilon_start=0.5, epsilon_end=0.0, weight_decay=None, grad_clamp=None, margin_average=None)
     started = time.perf_counter()
     out = tempfile.mkdtemp(prefix="hsdqfd_")
     run_dirs = {}

@@ -144,13 +144,17 @@ cells = [
         abstractor_path = ",".join(str(p) for p in committee)   # one answer only where all three agree
     use_detector = OUTLIER_DETECTOR and ABSTRACTOR != "true" and detector_path.exists() and "," not in str(abstractor_path)
 
+    # the optimiser and missed-goal rule of the course's recorded HB4 runs (the table below): the preset's Adam
+    # (no weight decay, no clamp, the margin averaged over the expert rows) and a missed goal that is terminal
+    RECIPE = dict(weight_decay=None, grad_clamp=None, margin_average=None, leo_miss="terminal")
+
     def make_config(seed):
         return TrainConfig(task=TASK, agent=AGENT, demos=DEMOS, seed=seed, preset=PRESET, updates=UPDATES,
                            eval_every=EVAL_EVERY, eval_episodes=EVAL_EPISODES, checkpoint_every=EVAL_EVERY,
                            epsilon_start=EPSILON, epsilon_end=EPSILON, epsilon_decay_updates=max(UPDATES // 2, 1),
                            abstractor=ABSTRACTOR, abstractor_path=str(abstractor_path) if ABSTRACTOR != "true" else None,
                            outlier_detector=str(detector_path) if use_detector else None, async_envs=ASYNC_ENVS,
-                           threads=1, progress=False, out=str(Path(OUT) / f"seed{seed}"), **TINY)
+                           threads=1, progress=False, out=str(Path(OUT) / f"seed{seed}"), **TINY, **RECIPE)
 
     configs = [make_config(seed) for seed in SEEDS]
     print(f"{len(configs)} run(s): {run_label(configs[0])} on {TASK}, {UPDATES} updates, abstractor {ABSTRACTOR}, "
@@ -250,7 +254,7 @@ cells = [
             defaults = TrainConfig()
             changed = {k: v for k, v in dataclasses.asdict(config).items()
                        if v != getattr(defaults, k) and k not in ("progress", "out", "updates")}
-            args = " ".join(f"--{k.replace('_', '-')} {v}" for k, v in changed.items())
+            args = " ".join(f"--{k.replace('_', '-')} {'none' if v is None else v}" for k, v in changed.items())
             args += f" --updates {UPDATES} --out {run_dir}"
         return f"nohup {REPO / '.venv' / 'bin' / 'leo'} train {args} > {run_dir}.log 2>&1 &"
 
