@@ -10,6 +10,7 @@ grades that, and its noisy and re-saved copies, end to end).
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -120,6 +121,28 @@ def test_reading_refuses_what_is_not_the_course_run(tmp_path):
             ag.read_run(run, judge)
     assert ag.points_for(0.55, ((0.3, 1), (0.5, 2), (0.6, 3))) == 2
     assert ag.points_for(0.1, ((0.3, 1),)) == 0
+
+
+def test_a_run_is_not_scored_when_the_recorded_agents_could_not_be_fingerprinted(tmp_path, monkeypatch):
+    """Fingerprinting the recorded agents has its own time limit; when it runs over, no run is scored on
+    a check that did not run: each is refused, with what to do, and nothing is played."""
+    calls = []
+
+    def player(job, files, folders, timeout, *args):
+        calls.append((sorted(job), timeout))
+        return {"error": f"playing it ran over the grader's {timeout:g} s"}
+
+    monkeypatch.setattr(ag, "_run_player", player)
+    monkeypatch.setattr(ag, "_RECORDED_FP", {})
+    judge = dataclasses.replace(_judge(recorded=ag.AgentJudge.recorded), fingerprint_timeout=7.0)
+    student = tmp_path / "alice"
+    _hand_in(student)
+    result = ag.grade_agent(judge, student / NAME, student, 3, seed=1, sandboxed=False)
+    assert calls == [(["agents"], 7.0)]  # the recorded agents only, under their own limit: nothing else played
+    assert result["points"] == 0
+    refused = result["runs"]["seed0"]["refused"]
+    assert "could not fingerprint the course's recorded agents (playing it ran over the grader's 7 s)" in refused
+    assert "fingerprint_timeout" in refused and "not scored" in result["reason"]
 
 
 @pytest.mark.skipif(not __import__("leo_tutorial.course.sandbox", fromlist=["x"]).available()[0],

@@ -85,6 +85,10 @@ class AgentJudge:
     ``epsilon_decay_updates`` come from the option). ``free``: fields left to the student.
     ``folder``: where the seed folders are, relative to the notebook's folder. ``episodes``:
     held-out episodes per seed folder. ``timeout``: seconds for playing one seed folder.
+    ``fingerprint_timeout``: seconds for fingerprinting the course's recorded agents, once per
+    batch; when that does not finish, no run of the batch can be told from them, so every run is
+    refused with the reason (re-grade on a less busy machine, or with a larger value here) rather
+    than scored on a check that did not run.
     ``recorded``: glob patterns (relative to the repository) of the course's own recorded
     checkpoints, whose weights score 0. ``abstractor_kinds``: the abstractors a graded agent may
     act with (learned ones: the perfect labels of ``abstractor="true"`` come from the simulator,
@@ -97,6 +101,7 @@ class AgentJudge:
     folder: str = "runs/hb4"
     episodes: int = 20
     timeout: float = 900.0
+    fingerprint_timeout: float = 600.0
     recorded: tuple[str, ...] = ("results/runs/*/run/checkpoints/*/state.pt", "results/runs/*/run/snapshots/*.pt")
     abstractors: str = "results/abstractors"
     abstractor_kinds: tuple[str, ...] = ("invariant", "cnn")
@@ -287,7 +292,7 @@ def recorded_fingerprints(judge: AgentJudge, sandboxed: bool = True, limits: san
                 _RECORDED_FP[key] = ([], "")
             else:
                 folders = sorted({str(Path(a["state"]).parent) for a in agents})
-                answer = _run_player({"agents": agents}, {}, folders, judge.timeout, sandboxed,
+                answer = _run_player({"agents": agents}, {}, folders, judge.fingerprint_timeout, sandboxed,
                                      limits or sandbox.Limits(), uid)
                 found = answer.get("fingerprints") if isinstance(answer.get("fingerprints"), dict) else {}
                 errors = answer.get("errors") if isinstance(answer.get("errors"), dict) else {}
@@ -466,14 +471,19 @@ def grade_agent(judge: AgentJudge, notebook: Path, student_folder: Path | None, 
             continue
         held_seed = 10_000_000 + 1_000 * rng.randrange(10 ** 6)
         recorded, recorded_why = recorded_fingerprints(judge, sandboxed, limits, uid)
+        if recorded_why:  # the recorded agents are not all fingerprinted: this run cannot be told from them
+            result["runs"][name] = {"option": found["option"], "logged": found["logged"],
+                                    "refused": f"the grader could not fingerprint the course's recorded agents "
+                                               f"({recorded_why[:300]}), so it cannot tell this run from them: "
+                                               "not scored; re-grade on a less busy machine, or raise the agent "
+                                               "judge's fingerprint_timeout in solutions/judges.py"}
+            continue
         answer = _play(found, judge, held_seed, sandboxed, limits, uid, recorded)
         fp = answer.pop("fingerprint", None)
         record = {"option": found["option"], "logged": found["logged"], **answer}
         if isinstance(fp, dict):
             record["fingerprint"] = {"probe": fp.get("probe"), "states": fp.get("states")}
             result["fingerprints"].append(fp)
-        if recorded_why:
-            record["recorded_check"] = f"incomplete: {recorded_why}"
         if isinstance(answer.get("digest"), str):
             result["digests"].append(answer["digest"])
         match = best_match(fp, recorded) if isinstance(fp, dict) else None
