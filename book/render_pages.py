@@ -124,28 +124,33 @@ class Sources:
         """``leo demo`` on the two kinds of CPU: the bf16 record and the fp32 one (or "not measured yet")."""
         steps = " / ".join(f"{step:,}" for step, _ in json.loads((self.root / self.DEMO).read_text())["eval_success"])
         lines = [f"| CPU | `leo demo` (after set-up) | of it, training | eval success at updates {steps} "
-                 "| trained with | the machine | record |",
-                 "|---|---|---|---|---|---|---|"]
+                 "| trained with | record |", "|---|---|---|---|---|---|"]
+        machines = []
         for kind, path in (("native bf16", self.DEMO), ("no native bf16 (fp32)", self.DEMO_FP32)):
             if not (self.root / path).is_file():
-                lines.append(f"| {kind} | {NOT_MEASURED} | | | | | `{path}` |")
+                lines.append(f"| {kind} | {NOT_MEASURED} | | | | `{path}` |")
                 continue
             record = json.loads((self.root / path).read_text())
             success = " / ".join(f"{value:.2f}" for _, value in record["eval_success"])
             lines.append(f"| {kind} | {self.rec(path, 'wall_s_total', '{:.0f}')} s | "
                          f"{self.rec(path, 'train_seconds', '{:.0f}')} s | {success} | "
-                         f"{self.training_words(record['training'])} | {record['machine']} | `{path}` |")
-        return "\n".join(lines)
+                         f"{self.training_words(record['training'])} | `{path}` |")
+            machines.append(f"{kind}: {record['machine']}")
+        return "\n".join(lines) + "\n\nThe machines: " + "; ".join(machines) + "."
 
     @staticmethod
     def training_words(training: dict) -> str:
         """A demo record's ``training`` (exploration, Adam, margin, missed goal) in a few words."""
         start, end = training["epsilon_start"], training["epsilon_end"]
         words = [f"ε {start:g}" if start == end else f"ε {start:g} → {end:g}", f"lr {training['lr']:g}"]
-        words.append(f"weight decay {training['weight_decay']:g}" if training["weight_decay"] else "no weight decay")
-        words.append(f"clamp ±{training['grad_clamp']:g}" if training["grad_clamp"] else "no clamp")
-        words.append(f"margin over the {'whole batch' if training['margin_average'] == 'batch' else 'expert rows'}")
-        words.append("a miss bootstraps" if training["leo_miss"] == "bootstrap" else "a miss is terminal")
+        if (training["weight_decay"], training["grad_clamp"], training["margin_average"]) == (1e-5, 1.0, "batch"):
+            words.append("the authors' optimiser")
+        elif not training["weight_decay"] and not training["grad_clamp"] and training["margin_average"] == "expert":
+            words.append("Adam alone")
+        else:
+            words.append(f"weight decay {training['weight_decay'] or 0:g}, clamp {training['grad_clamp'] or 'off'}, "
+                         f"{training['margin_average']} margin")
+        words.append("a miss bootstraps" if training["leo_miss"] == "bootstrap" else "a terminal miss")
         return ", ".join(words)
 
     def env_table(self, bench: str = "results/bench_env.json",

@@ -25,8 +25,9 @@ Which cells run in the second kernel: those that bind the names a judged functio
 then the names those cells read, until nothing new is needed (statically: the cells' code as
 IPython would run it, parsed, never executed), among the code cells before the exercise's check
 cell; the check cells themselves are not run (the first kernel ran them). A given cell (one the
-course wrote, unchanged) that uses a twin by name is left out, since it would only fail: a name
-only such a cell binds is then missing there, and an answer that needs it fails its hidden test.
+course wrote, unchanged) that uses a twin runs there too: the twin's stub raises, so the names the
+cell binds before that call are there (its imports, say) and the rest are missing; an answer that
+needs a missing one fails its hidden test.
 Cells run in notebook order, errors allowed, each probe right after the last cell its function
 needs. A name bound only by a side effect the parser cannot see (``names.append(...)``,
 ``exec``) does not pull its cell in; an answer that relies on one fails its hidden test.
@@ -144,13 +145,7 @@ def twin_notebook(nb: nbformat.NotebookNode, where: dict[str, int], probes: list
     for i, cell in enumerate(nb.cells):
         if cell.get("cell_type") != "code" or i in checks or not cell.source.strip():
             continue
-        if cell.source.strip() in given:
-            try:
-                tree = ast.parse(twins_mod._python(cell.source))
-            except Exception:  # noqa: BLE001
-                continue
-            if twins_mod._cell_findings(tree, twin_names, aliases)[0]:
-                continue  # a given cell that uses a twin: left out (it would only raise the stub's error)
+        # a given cell that uses a twin runs too: what it binds before the stub raises is there
         names = cell_names(cell.source)
         if names is not None:
             cells[i] = names

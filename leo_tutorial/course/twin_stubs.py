@@ -82,6 +82,13 @@ _runpy.run_module("ipykernel_launcher", run_name="__main__", alter_sys=True)
 '''
 
 
+def _stub_line(name: str) -> str:
+    """A stubbed twin's body, one line: note the call where a probe reads it (the builtins list the
+    probe's poison writes to, so a call in the judged kernel reads as the twin called), then raise."""
+    return (f"__import__('builtins').__dict__.setdefault('_leo_twin_reached', []).append({name!r}); "
+            f"raise RuntimeError({STUB_MESSAGE.format(name=name)!r})")
+
+
 def _twin_defs(tree: ast.Module, names: set[str]) -> list[ast.FunctionDef | ast.AsyncFunctionDef]:
     """The module- and class-level functions of ``tree`` named in ``names`` (what the probe poisons too)."""
     found = []
@@ -105,12 +112,12 @@ def stub_source(source: str, names: set[str]) -> str | None:
     lines = source.splitlines(keepends=True)
     if any(d.body[0].lineno == d.lineno for d in defs):
         for d in defs:
-            d.body = [ast.parse(f"raise RuntimeError({STUB_MESSAGE.format(name=d.name)!r})").body[0]]
+            d.body = ast.parse(_stub_line(d.name)).body
         return ast.unparse(tree) + "\n"
     for d in sorted(defs, key=lambda d: d.lineno, reverse=True):
         first, last = d.body[0].lineno - 1, d.end_lineno  # 0-based first body line, 1-based last line
         indent = " " * d.body[0].col_offset
-        stub = f"{indent}raise RuntimeError({STUB_MESSAGE.format(name=d.name)!r})\n"
+        stub = f"{indent}{_stub_line(d.name)}\n"
         lines[first:last] = [stub] + ["\n"] * (last - first - 1)
     return "".join(lines)
 

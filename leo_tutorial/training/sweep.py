@@ -245,8 +245,12 @@ def evaluate_on_test_seeds(run_dir: str | Path, test: dict) -> dict:
 
 
 def _differences(run_dir: Path, config: TrainConfig) -> list[str]:
-    old, new = dataclasses.asdict(load_config(run_dir)), dataclasses.asdict(config)
-    return [k for k in new if k not in NOT_IN_NAME | NOT_OPTIONS and old.get(k) != new[k]]
+    """The fields where the run in ``run_dir`` was trained otherwise than ``config`` says: its
+    ``config.json`` holds the protocol written out (``TrainConfig.resolved``), so a field the
+    sweep file leaves to the protocol matches either way."""
+    old = dataclasses.asdict(load_config(run_dir))
+    new, resolved = dataclasses.asdict(config), dataclasses.asdict(config.resolved())
+    return [k for k in new if k not in NOT_IN_NAME | NOT_OPTIONS and old.get(k) not in (new[k], resolved[k])]
 
 
 def plan(trials: list[Trial], out: Path, test: dict | None = None) -> dict:
