@@ -303,6 +303,12 @@ cells = [
     once instead of wasting the remaining steps. The expert's 5 episodes give all 6 goals
     positive examples.
 
+    How much of SDQfD-5's fall is its exploration: these runs explored with ε 0.5 → 0, and with
+    the authors' exploration and optimiser (ε 0.01, the defaults, as in this notebook's short run)
+    a BS SDQfD-5 run holds much more of its early success (`results/fidelity/README.md`, probes P7
+    and P8). The course's figure is trained again under the defaults, four seeds a cell
+    (`results/sweeps/paper_figure_authors.toml`); read the gap from it once its HB1 cells are in.
+
     """),
     md("""
     ## Without expert actions, and without invariance
