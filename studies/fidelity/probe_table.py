@@ -189,12 +189,35 @@ def plan_text(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def figure_progress(out: Path = ROOT / "results" / "sweeps" / "paper_figure_authors") -> str:
+    """The figure sweep's trials that have a log so far: eval success every 500 updates and the
+    held-out test (100 episodes on the seeds 2,000,000 + i) of the finished ones."""
+    if not FIGURE_SWEEP.exists():
+        return "(the figure's sweep file is not written yet)\n"
+    steps = [0, 500, 1000, 1500, 2000, 2500, 3000]
+    lines = ["| trial | " + " | ".join(f"{s:,}" for s in steps) + " | test |", "|---|" + "---|" * (len(steps) + 1)]
+    started = 0
+    for trial in load_spec(FIGURE_SWEEP):
+        run_dir = out / trial.name
+        if not (run_dir / "log.jsonl").exists():
+            continue
+        started += 1
+        at = {int(r["step"]): float(r["eval_success"]) for r in read_log(run_dir)}
+        test = run_dir / "test_eval.json"
+        test_cell = f"{json.loads(test.read_text())['success_rate']:.2f}" if test.exists() else "…"
+        lines.append(f"| `{trial.name}` | " + " | ".join(f"{at[s]:.2f}" if s in at else "…" for s in steps)
+                     + f" | {test_cell} |")
+    total = len(load_spec(FIGURE_SWEEP))
+    return f"{started} of {total} trials started.\n\n" + "\n".join(lines) + "\n"
+
+
 def fill_readme(rows: list[dict]) -> None:
-    """Write the four generated parts of ``results/fidelity/README.md`` between their markers."""
+    """Write the five generated parts of ``results/fidelity/README.md`` between their markers."""
     readme = FIDELITY / "README.md"
     text = readme.read_text()
     for marker, body in (("probe table", markdown(rows)), ("goal table", goal_table(rows)),
-                         ("wrong-pick table", wrong_pick_table()), ("plan", plan_text(rows))):
+                         ("wrong-pick table", wrong_pick_table()), ("plan", plan_text(rows)),
+                         ("figure progress", figure_progress())):
         start = text.index(f"<!-- {marker}: written by")
         start = text.index("-->", start) + 3
         end = text.index(f"<!-- end of {marker} -->")
