@@ -224,6 +224,16 @@ LEGACY_DEFAULTS = {"lr": None, "weight_decay": None, "grad_clamp": None, "margin
                    "leo_miss": "terminal", "epsilon_decay_episodes": None}
 
 
+def _without_demos(agent: str) -> bool:
+    """True for the agents the protocol treats as learning without demonstrations (DQN, LEO-DQN,
+    h-DQN); ValueError naming the choices for an unknown agent."""
+    from leo_tutorial.names import AGENT_NAMES
+
+    if agent not in AGENT_NAMES:
+        raise ValueError(f"unknown agent {agent!r}; choose one of {list(AGENT_NAMES)}")
+    return agent in ("dqn", "leo-dqn", "hdqn")
+
+
 def protocol_lr(agent: str) -> float | None:
     """The learning rate ``train`` gives ``agent`` when the config leaves ``lr`` None: the authors'
     1e-4 for the agents without demonstrations (DQN, LEO-DQN, h-DQN), None (the preset's; cpu-film
@@ -234,11 +244,7 @@ def protocol_lr(agent: str) -> float | None:
     its way down, and never a success), while at 1e-4 it learns the first goals (P18). The margin loss
     keeps the SDQfD family's maps shaped by the demonstrations, and there 1e-3 learned faster than
     1e-4 (P7 against P8): ``results/fidelity/README.md``."""
-    from leo_tutorial.names import AGENT_NAMES
-
-    if agent not in AGENT_NAMES:
-        raise ValueError(f"unknown agent {agent!r}; choose one of {list(AGENT_NAMES)}")
-    return 1e-4 if agent in ("dqn", "leo-dqn", "hdqn") else None
+    return 1e-4 if _without_demos(agent) else None
 
 
 def protocol_exploration(agent: str, demos: int | None = None) -> tuple[float, float, int | None]:
@@ -252,11 +258,7 @@ def protocol_exploration(agent: str, demos: int | None = None) -> tuple[float, f
 
     ``demos`` None means the paper's number for the agent (``agent.default_demos``: LEO 5-25,
     the baselines 100)."""
-    from leo_tutorial.names import AGENT_NAMES
-
-    if agent not in AGENT_NAMES:
-        raise ValueError(f"unknown agent {agent!r}; choose one of {list(AGENT_NAMES)}")
-    if agent in ("dqn", "leo-dqn", "hdqn"):
+    if _without_demos(agent):
         return 0.5, 0.01, 3000
     if agent == "leo-sdqfd":
         return 0.0, 0.0, None
